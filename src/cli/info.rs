@@ -1,0 +1,113 @@
+//! `bonvol info`: the volume's statistics, its tree, and optionally a selection's region counts.
+
+use super::{load_importance, InputError, SourceArgs};
+use anyhow::Result;
+use bonvol::selection::{Selection, SelectionParams};
+use bonvol::tree::BonTree;
+use clap::Args;
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    #[command(flatten)]
+    source: SourceArgs,
+    /// Selection tolerance as a fraction of the data's standard deviation (0.15 = 15 %).
+    #[arg(long)]
+    tolerance: Option<f32>,
+    /// Importance function file (TOML: points = [[value, weight], ...]); the selection then uses the
+    /// importance-weighted errors.
+    #[arg(long, value_name = "FILE")]
+    importance: Option<PathBuf>,
+    /// Print one JSON object on stdout instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: &InfoArgs) -> Result<()> {
+    if let Some(t) = a.tolerance {
+        if !t.is_finite() || t < 0.0 {
+            return Err(InputError(format!("--tolerance {t}: must be a finite number ≥ 0")).into());
+        }
+    }
+    let importance = load_importance(&a.importance)?;
+    let (volume, label) = a.source.load()?;
+    let tree = BonTree::build(&volume, a.source.time_step, importance.as_ref())?;
+    let stats = tree.stats();
+    let samples = volume.dims().iter().product::<usize>();
+    let selection = a.tolerance.map(|tolerance| {
+        let start = Instant::now();
+        let params = SelectionParams { tolerance, use_importance: importance.is_some(), ..Default::default() };
+        let frame = volume.frame(a.source.time_step).expect("time step checked by the tree build");
+        let sel = Selection::new(&tree, frame, volume.dims(), params);
+        (sel, start.elapsed().as_secs_f64())
+    });
+    let out = json!({
+        "source": label,
+        "dims": volume.dims(),
+        "time_steps": volume.time_steps(),
+        "time_step": a.source.time_step,
+        "spacing": volume.spacing(),
+        "voxel_type": volume.voxel_type().name(),
+        "min": stats.min,
+        "max": stats.max,
+        "mean": stats.mean,
+        "std": stats.std,
+        "cells": tree.cells().iter().map(|&c| c as u64).product::<u64>(),
+        "nodes": tree.nodes().len(),
+        "bytes": tree.bytes(),
+        "bytes_per_sample": tree.bytes() as f64 / samples as f64,
+        "build_seconds": tree.build_seconds(),
+        "levels": tree.nodes_per_level(),
+        "selection": selection.as_ref().map(|(s, secs)| {
+            let c = s.counts();
+            json!({
+                "tolerance": s.params().tolerance,
+                "importance": s.params().use_importance,
+                "regions": c.regions,
+                "constant": c.constant,
+                "trilinear": c.trilinear,
+                "cells": c.cells,
+                "skipped": c.skipped,
+                "by_level": c.by_level,
+                "seconds": secs,
+            })
+        }),
+    });
+    if a.json {
+        println!("{out}");
+        return Ok(());
+    }
+    println!("source       {label}");
+    println!("dims         {:?} x {} time step(s), spacing {:?}, {}", volume.dims(), volume.time_steps(), volume.spacing(), volume.voxel_type());
+    println!("values       min {} max {} mean {:.6} std {:.6}", stats.min, stats.max, stats.mean, stats.std);
+    println!(
+        "tree         {} nodes, {:.1} MiB ({:.2} bytes/sample), built in {:.3} s",
+        tree.nodes().len(),
+        tree.bytes() as f64 / (1 << 20) as f64,
+        tree.bytes() as f64 / samples as f64,
+        tree.build_seconds()
+    );
+    for l in tree.nodes_per_level().iter().rev() {
+        println!("  level {:2}   {} nodes", l.level, l.nodes);
+    }
+    if let Some((s, secs)) = &selection {
+        let c = s.counts();
+        println!(
+            "selection    tolerance {} importance {}: {} regions ({} constant, {} trilinear, {} cells), {} skipped, {:.3} s",
+            s.params().tolerance,
+            if s.params().use_importance { "on" } else { "off" },
+            c.regions,
+            c.constant,
+            c.trilinear,
+            c.cells,
+            c.skipped,
+            secs
+        );
+        for l in c.by_level.iter().rev().filter(|l| l.constant + l.trilinear + l.cells + l.skipped > 0) {
+            println!("  level {:2}   {} constant, {} trilinear, {} cells, {} skipped", l.level, l.constant, l.trilinear, l.cells, l.skipped);
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,91 @@
+//! Command-line front end: argument parsing, the data-source flags every command shares, and the
+//! mapping from errors to exit codes (2 for bad input: files, flags, scenes; 1 for anything else).
+
+mod info;
+
+use anyhow::{Context, Result};
+use bonvol::io::LoadError;
+use bonvol::piecewise::{PiecewiseError, PiecewiseLinear};
+use bonvol::volume::synthetic::{Synthetic, SyntheticError};
+use bonvol::volume::{Volume, VolumeError};
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "bonvol", version, about = "Volume rendering with controlled error (Van Gelder, Kim & Wilhelms 1995)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Describe a volume and its BON tree; with --tolerance, the regions a selection draws.
+    Info(info::InfoArgs),
+}
+
+/// Where the volume comes from: a file or dataset, or a generated one.
+#[derive(Args, Debug, Clone)]
+pub struct SourceArgs {
+    /// A volume file, a dataset folder, a descriptor toml, or a dataset folder name looked up in
+    /// BONVOL_DATA and ../shared/data.
+    #[arg(long, value_name = "PATH", conflicts_with = "synthetic")]
+    pub data: Option<String>,
+    /// A generated dataset NAME[:DIMS] (hipip-like, marschner-lobb, sphere, linear-ramp, trilinear,
+    /// constant, slab, odd, step); the default when no --data is given is hipip-like.
+    #[arg(long, value_name = "NAME[:DIMS]")]
+    pub synthetic: Option<String>,
+    /// Time step of a 4-D volume.
+    #[arg(long, default_value_t = 0)]
+    pub time_step: usize,
+}
+
+impl SourceArgs {
+    /// Loads or generates the volume; returns it with a label for reports.
+    pub fn load(&self) -> Result<(Volume, String)> {
+        if let Some(spec) = &self.data {
+            let path = bonvol::io::resolve(spec)?;
+            let v = bonvol::io::load(&path)?;
+            return Ok((v, path.display().to_string()));
+        }
+        let s = Synthetic::parse(self.synthetic.as_deref().unwrap_or("hipip-like"))?;
+        Ok((s.generate()?, s.to_string()))
+    }
+}
+
+/// Reads an importance function file (`points = [[value, weight], ...]`).
+pub fn load_importance(path: &Option<PathBuf>) -> Result<Option<PiecewiseLinear>> {
+    path.as_ref().map(|p| PiecewiseLinear::from_toml_file(p).context("importance function")).transpose()
+}
+
+/// 2 when the error is about the user's input, 1 otherwise.
+fn exit_code(err: &anyhow::Error) -> u8 {
+    let input = err.chain().any(|e| {
+        e.is::<LoadError>() || e.is::<SyntheticError>() || e.is::<PiecewiseError>() || e.is::<VolumeError>() || e.is::<InputError>()
+    });
+    if input {
+        2
+    } else {
+        1
+    }
+}
+
+/// A problem with flags or their combination.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct InputError(pub String);
+
+pub fn run() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Info(a) => info::run(&a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("bonvol: error: {e:#}");
+            ExitCode::from(exit_code(&e))
+        }
+    }
+}

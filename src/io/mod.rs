@@ -1,0 +1,163 @@
+//! Reading volumes from files: one module per format, one entry point, one error type.
+//!
+//! [`load`] takes what a user passes to `--data`: a file in any supported format, a dataset folder
+//! (its `<name>.toml` descriptor) or a descriptor toml. Every reader checks the header's sizes against
+//! [`crate::volume::MAX_SAMPLES`] and against the bytes actually present *before* allocating samples,
+//! and reports problems as a [`LoadError`] naming the file — never a panic. Decoding of sample bytes is
+//! shared in [`raw`]; compressed streams are inflated with a size cap so a lying header cannot make a
+//! reader allocate more than the volume it claims.
+
+mod descriptor;
+mod metaimage;
+mod nifti;
+mod nrrd;
+pub mod raw;
+mod slc;
+mod text;
+mod vti;
+mod vtk_legacy;
+
+use crate::volume::{Volume, VolumeError};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// A volume file that could not be read, and why.
+#[derive(Debug, Error)]
+#[error("{}: {problem}", path.display())]
+pub struct LoadError {
+    pub path: PathBuf,
+    pub problem: Problem,
+}
+
+/// What was wrong with a volume file.
+#[derive(Debug, Error)]
+pub enum Problem {
+    #[error("cannot read: {0}")]
+    Io(#[from] std::io::Error),
+    #[error("truncated: the header needs {need} bytes of voxel data, the file has {have}")]
+    Truncated { need: u64, have: u64 },
+    #[error("size mismatch: the header needs {need} bytes of voxel data, the file has {have}")]
+    SizeMismatch { need: u64, have: u64 },
+    #[error("bad header: {0}")]
+    Header(String),
+    #[error("unsupported: {0}")]
+    Unsupported(String),
+    #[error("corrupt compressed data: {0}")]
+    Corrupt(String),
+    #[error("{0}")]
+    Volume(#[from] VolumeError),
+}
+
+impl Problem {
+    /// Attaches the file the problem was found in.
+    pub fn at(self, path: &Path) -> LoadError {
+        LoadError { path: path.to_path_buf(), problem: self }
+    }
+}
+
+/// Shorthand for a header problem.
+pub(crate) fn header(msg: impl Into<String>) -> Problem {
+    Problem::Header(msg.into())
+}
+
+/// The folders searched for datasets named by folder name: `BONVOL_DATA` (a `:`-separated list), then
+/// `../shared/data` from the current directory, then the same beside the crate's source tree.
+pub fn data_search_path() -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    if let Ok(v) = std::env::var("BONVOL_DATA") {
+        out.extend(std::env::split_paths(&v).filter(|p| !p.as_os_str().is_empty()));
+    }
+    out.push(PathBuf::from("../shared/data"));
+    out.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    out
+}
+
+/// Turns a `--data` argument into a path: an existing path as is, otherwise a dataset folder name
+/// looked up on [`data_search_path`].
+pub fn resolve(spec: &str) -> Result<PathBuf, LoadError> {
+    let direct = PathBuf::from(spec);
+    if direct.exists() {
+        return Ok(direct);
+    }
+    if !spec.contains(['/', '\\']) {
+        for root in data_search_path() {
+            let p = root.join(spec);
+            if p.is_dir() {
+                return Ok(p);
+            }
+        }
+    }
+    let searched: Vec<String> = data_search_path().iter().map(|p| p.display().to_string()).collect();
+    Err(header(format!(
+        "no such file or dataset (searched as a path and under: {}; set BONVOL_DATA to the data folder)",
+        searched.join(", ")
+    ))
+    .at(&direct))
+}
+
+/// Loads a volume from a file, a dataset folder or a descriptor toml.
+pub fn load(path: &Path) -> Result<Volume, LoadError> {
+    if path.is_dir() {
+        return descriptor::load(&descriptor::find_in_folder(path)?);
+    }
+    let name = path.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    let ext = |e: &str| name.ends_with(e);
+    if ext(".toml") {
+        descriptor::load(path)
+    } else if ext(".nrrd") || ext(".nhdr") {
+        nrrd::load(path)
+    } else if ext(".nii") || ext(".nii.gz") || ext(".hdr") {
+        nifti::load(path)
+    } else if ext(".mhd") || ext(".mha") {
+        metaimage::load(path)
+    } else if ext(".vtk") {
+        vtk_legacy::load(path)
+    } else if ext(".vti") {
+        vti::load(path)
+    } else if ext(".slc") {
+        slc::load(path)
+    } else if ext(".raw") {
+        raw::load_by_name(path)
+    } else {
+        Err(Problem::Unsupported(
+            "unknown format (expected .toml, .nrrd/.nhdr, .nii/.nii.gz/.hdr, .mhd/.mha, .vtk, .vti, .slc, \
+             or a raw file named NAME_XxYxZ_TYPE.raw, or a dataset folder)"
+                .into(),
+        )
+        .at(path))
+    }
+}
+
+/// Reads a whole file.
+pub(crate) fn read_all(path: &Path) -> Result<Vec<u8>, LoadError> {
+    std::fs::read(path).map_err(|e| Problem::Io(e).at(path))
+}
+
+/// Inflates a gzip stream, refusing to produce more than `limit` bytes.
+pub(crate) fn gunzip_limited(bytes: &[u8], limit: u64) -> Result<Vec<u8>, Problem> {
+    inflate_limited(flate2::read::MultiGzDecoder::new(bytes), limit, "gzip")
+}
+
+/// Inflates a zlib stream, refusing to produce more than `limit` bytes.
+pub(crate) fn unzlib_limited(bytes: &[u8], limit: u64) -> Result<Vec<u8>, Problem> {
+    inflate_limited(flate2::read::ZlibDecoder::new(bytes), limit, "zlib")
+}
+
+fn inflate_limited(reader: impl Read, limit: u64, what: &str) -> Result<Vec<u8>, Problem> {
+    let mut out = Vec::new();
+    // One byte past the limit tells "too long" apart from "exactly right".
+    reader
+        .take(limit.saturating_add(1))
+        .read_to_end(&mut out)
+        .map_err(|e| Problem::Corrupt(format!("{what}: {e}")))?;
+    if out.len() as u64 > limit {
+        return Err(Problem::Corrupt(format!("{what} stream inflates to more than the {limit} bytes the header describes")));
+    }
+    Ok(out)
+}
+
+/// The folder a header's relative data-file names are relative to.
+pub(crate) fn sibling(path: &Path, name: &str) -> PathBuf {
+    path.parent().unwrap_or(Path::new(".")).join(name)
+}

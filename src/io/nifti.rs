@@ -1,0 +1,114 @@
+//! NIfTI-1: single files (`.nii`, `.nii.gz`, magic `n+1`) and header/image pairs (`.hdr` + `.img`).
+//!
+//! The 348-byte header is parsed by the `nifti` crate (which also detects the byte order); the voxel
+//! block is read here, after `vox_offset`, so that its size is checked against the file before anything
+//! is allocated. Up to four dimensions (x, y, z, t); higher ones must be 1. When `scl_slope` is set
+//! (finite and non-zero, and not the identity 1/0) the samples are scaled to `slope·v + inter` and the
+//! volume's type becomes `f32`, since the scaled values no longer fit the stored type.
+
+use super::raw::Layout;
+use super::{header, sibling, LoadError, Problem};
+use crate::volume::{Endian, Volume, VoxelType};
+use nifti::{Endianness, NiftiHeader};
+use std::io::Read;
+use std::path::Path;
+
+const HEADER_LEN: usize = 348;
+
+pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
+    let name = path.to_string_lossy().to_ascii_lowercase();
+    let gz = name.ends_with(".gz");
+    let file = std::fs::File::open(path).map_err(|e| Problem::Io(e).at(path))?;
+    let mut reader: Box<dyn Read> = if gz {
+        Box::new(flate2::read::MultiGzDecoder::new(std::io::BufReader::new(file)))
+    } else {
+        Box::new(std::io::BufReader::new(file))
+    };
+    let mut head = vec![0u8; HEADER_LEN];
+    reader.read_exact(&mut head).map_err(|e| header(format!("cannot read the {HEADER_LEN}-byte header: {e}")).at(path))?;
+    let hdr = NiftiHeader::from_reader(&head[..]).map_err(|e| header(format!("{e}")).at(path))?;
+    let (layout, scale) = layout(&hdr).map_err(|p| p.at(path))?;
+    let need = layout.byte_len().map_err(|p| p.at(path))?;
+
+    let pair = &hdr.magic == b"ni1\0";
+    let bytes = if pair {
+        let img = sibling(path, &image_name(path));
+        let bytes = std::fs::read(&img).map_err(|e| Problem::Io(e).at(&img))?;
+        let off = hdr.vox_offset as u64;
+        super::raw::skip(&bytes, off, need).map_err(|p| p.at(&img))?.to_vec()
+    } else {
+        let off = hdr.vox_offset as usize;
+        if off < HEADER_LEN {
+            return Err(header(format!("vox_offset {} lies inside the header", hdr.vox_offset)).at(path));
+        }
+        // Skip extensions, then read no more than the voxel block (plus one byte to detect excess).
+        let mut skip = vec![0u8; off - HEADER_LEN];
+        reader
+            .read_exact(&mut skip)
+            .map_err(|_| header(format!("file ends before vox_offset {off} (inside the header extensions)")).at(path))?;
+        let mut data = Vec::with_capacity(need);
+        reader
+            .take(need as u64)
+            .read_to_end(&mut data)
+            .map_err(|e| Problem::Corrupt(format!("{e}")).at(path))?;
+        data
+    };
+    let vol = layout.decode(&bytes, false).map_err(|p| p.at(path))?;
+    match scale {
+        None => Ok(vol),
+        Some((slope, inter)) => {
+            let data = vol.data().iter().map(|&v| (slope as f64 * v as f64 + inter as f64) as f32).collect();
+            Volume::new(vol.dims(), vol.time_steps(), vol.spacing(), VoxelType::F32, data).map_err(|e| Problem::Volume(e).at(path))
+        }
+    }
+}
+
+/// `x.hdr` → `x.img`.
+fn image_name(path: &Path) -> String {
+    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    format!("{stem}.img")
+}
+
+fn layout(h: &NiftiHeader) -> Result<(Layout, Option<(f32, f32)>), Problem> {
+    if h.sizeof_hdr != HEADER_LEN as i32 {
+        return Err(header(format!("sizeof_hdr is {}, not 348 (not NIfTI-1)", h.sizeof_hdr)));
+    }
+    if &h.magic != b"n+1\0" && &h.magic != b"ni1\0" {
+        return Err(header("magic is neither 'n+1' nor 'ni1'"));
+    }
+    let nd = h.dim[0] as usize;
+    if !(3..=7).contains(&nd) {
+        return Err(header(format!("dim[0] = {nd}: bonvol needs 3 or 4 dimensions")));
+    }
+    let dims: Vec<usize> = h.dim[1..=nd].iter().map(|&d| d as i16 as i64).map(|d| d.max(0) as usize).collect();
+    if dims[4.min(nd)..].iter().any(|&d| d != 1) {
+        return Err(Problem::Unsupported(format!("dims {dims:?}: dimensions beyond time must be 1")));
+    }
+    let time_steps = if nd >= 4 { dims[3] } else { 1 };
+    if time_steps == 0 {
+        return Err(header("dim[4] (time) is 0"));
+    }
+    let voxel_type = match h.datatype {
+        2 => VoxelType::U8,
+        4 => VoxelType::I16,
+        8 => VoxelType::I32,
+        16 => VoxelType::F32,
+        64 => VoxelType::F64,
+        256 => VoxelType::I8,
+        512 => VoxelType::U16,
+        768 => VoxelType::U32,
+        t => return Err(Problem::Unsupported(format!("datatype code {t} (bonvol reads scalar integer and float types)"))),
+    };
+    if !h.vox_offset.is_finite() || h.vox_offset < 0.0 {
+        return Err(header(format!("vox_offset {} is invalid", h.vox_offset)));
+    }
+    let spacing: Vec<f64> = h.pixdim[1..4].iter().map(|&p| p as f64).collect();
+    let spacing = super::text::spacing(&spacing, "pixdim")?;
+    let endian = match h.endianness {
+        Endianness::Little => Endian::Little,
+        Endianness::Big => Endian::Big,
+    };
+    let scale = (h.scl_slope.is_finite() && h.scl_slope != 0.0 && !(h.scl_slope == 1.0 && h.scl_inter == 0.0))
+        .then_some((h.scl_slope, if h.scl_inter.is_finite() { h.scl_inter } else { 0.0 }));
+    Ok((Layout { dims: [dims[0], dims[1], dims[2]], time_steps, voxel_type, endian, spacing }, scale))
+}

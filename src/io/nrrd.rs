@@ -1,0 +1,247 @@
+//! NRRD (teem's "nearly raw raster data"): attached `.nrrd` and detached `.nhdr` headers.
+//!
+//! Supported: `type`, `dimension` 3 or 4 (the fourth axis is time), `sizes`, `endian`, `encoding`
+//! raw/gzip/ascii, `spacings` or `space directions` (spacing = length of each direction vector),
+//! `byte skip` (−1 = data at the end, raw only), `line skip`, and `data file` as one name, `LIST`, or
+//! `FORMAT MIN MAX STEP [SUBDIM]`. Fields bonvol has no use for (`kinds`, `space origin`, key/value
+//! pairs, ...) are ignored as the format allows.
+
+use super::raw::Layout;
+use super::{gunzip_limited, header, read_all, sibling, text, LoadError, Problem};
+use crate::volume::{Endian, Volume, VoxelType};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Encoding {
+    Raw,
+    Gzip,
+    Ascii,
+}
+
+#[derive(Debug, Default)]
+struct Header {
+    fields: Vec<(String, String)>,
+    list_files: Vec<String>,
+}
+
+impl Header {
+    fn get(&self, key: &str) -> Option<&str> {
+        self.fields.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str())
+    }
+}
+
+pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
+    let bytes = read_all(path)?;
+    let (hdr, data_start) = parse_header(&bytes).map_err(|p| p.at(path))?;
+    let (layout, encoding) = layout(&hdr).map_err(|p| p.at(path))?;
+    let need = layout.byte_len().map_err(|p| p.at(path))?;
+    let byte_skip: i64 = hdr.get("byte skip").map(|s| text::number(s, "byte skip")).transpose().map_err(|p| p.at(path))?.unwrap_or(0);
+    let line_skip: usize = hdr.get("line skip").map(|s| text::number(s, "line skip")).transpose().map_err(|p| p.at(path))?.unwrap_or(0);
+    if byte_skip < -1 || (byte_skip == -1 && encoding != Encoding::Raw) {
+        return Err(header(format!("byte skip {byte_skip}: only raw encoding may use -1")).at(path));
+    }
+    let files = data_files(path, &hdr).map_err(|p| p.at(path))?;
+    let per_file = need / files.len().max(1);
+    if files.is_empty() {
+        // Attached: the data follows the header's blank line.
+        let data = extract(&bytes[data_start..], encoding, byte_skip, line_skip, need).map_err(|p| p.at(path))?;
+        return decode(&layout, encoding, &data, need).map_err(|p| p.at(path));
+    }
+    if need % files.len() != 0 {
+        return Err(header(format!("{} data files do not split {need} bytes evenly", files.len())).at(path));
+    }
+    let mut all = Vec::with_capacity(if encoding == Encoding::Ascii { 0 } else { need });
+    for f in &files {
+        if !f.is_file() {
+            return Err(header("data file listed in the NRRD header is missing").at(f));
+        }
+        let raw = read_all(f)?;
+        all.extend(extract(&raw, encoding, byte_skip, line_skip, per_file).map_err(|p| p.at(f))?);
+    }
+    decode(&layout, encoding, &all, need).map_err(|p| p.at(path))
+}
+
+/// Splits the header lines from the attached data; returns the fields and where the data starts.
+fn parse_header(bytes: &[u8]) -> Result<(Header, usize), Problem> {
+    if !bytes.starts_with(b"NRRD000") {
+        return Err(header("not a NRRD file (no NRRD000x magic)"));
+    }
+    let mut hdr = Header::default();
+    let mut pos = 0;
+    let mut first = true;
+    let mut in_list = false;
+    while pos < bytes.len() {
+        let end = bytes[pos..].iter().position(|&b| b == b'\n').map_or(bytes.len(), |e| pos + e);
+        let line = std::str::from_utf8(&bytes[pos..end]).map_err(|_| header("header line is not text"))?;
+        let line = line.trim_end_matches('\r');
+        pos = (end + 1).min(bytes.len());
+        if first {
+            first = false;
+            continue;
+        }
+        if line.is_empty() {
+            return Ok((hdr, pos));
+        }
+        if in_list {
+            hdr.list_files.push(line.trim().to_string());
+            continue;
+        }
+        if line.starts_with('#') || line.contains(":=") {
+            continue;
+        }
+        let (k, v) = line.split_once(": ").ok_or_else(|| header(format!("line '{line}' is not 'field: value'")))?;
+        let k = k.trim().to_ascii_lowercase();
+        let k = if k == "datafile" { "data file".to_string() } else { k };
+        if k == "data file" && v.trim().starts_with("LIST") {
+            in_list = true;
+        }
+        hdr.fields.push((k, v.trim().to_string()));
+    }
+    Ok((hdr, bytes.len()))
+}
+
+fn layout(hdr: &Header) -> Result<(Layout, Encoding), Problem> {
+    let req = |k: &str| hdr.get(k).ok_or_else(|| header(format!("required field '{k}' missing")));
+    let tname = req("type")?;
+    let voxel_type = VoxelType::parse(tname).ok_or_else(|| header(format!("type '{tname}' is not supported")))?;
+    let dimension: usize = text::number(req("dimension")?, "dimension")?;
+    if !(3..=4).contains(&dimension) {
+        return Err(Problem::Unsupported(format!("dimension {dimension}: bonvol reads 3-D volumes and 4-D time series")));
+    }
+    let sizes = text::sizes(req("sizes")?, dimension, "sizes")?;
+    let endian = match hdr.get("endian") {
+        Some("little") => Endian::Little,
+        Some("big") => Endian::Big,
+        None if voxel_type.size() == 1 => Endian::Little,
+        None if hdr.get("encoding") == Some("ascii") || hdr.get("encoding") == Some("text") => Endian::Little,
+        None => return Err(header("field 'endian' is required for multi-byte types")),
+        Some(e) => return Err(header(format!("endian '{e}' is neither little nor big"))),
+    };
+    let encoding = match req("encoding")? {
+        "raw" => Encoding::Raw,
+        "gzip" | "gz" => Encoding::Gzip,
+        "ascii" | "text" | "txt" => Encoding::Ascii,
+        e => return Err(Problem::Unsupported(format!("encoding '{e}' (raw, gzip and ascii are)"))),
+    };
+    let spacing = if let Some(s) = hdr.get("spacings") {
+        let v: Vec<f64> = s.split_whitespace().take(3).map(|t| text::number(t, "spacings")).collect::<Result<_, _>>()?;
+        if v.len() < 3 {
+            return Err(header("spacings: expected a value per axis"));
+        }
+        text::spacing(&v, "spacings")?
+    } else if let Some(s) = hdr.get("space directions") {
+        text::spacing(&direction_lengths(s)?, "space directions")?
+    } else {
+        [1.0; 3]
+    };
+    let time_steps = if dimension == 4 { sizes[3] } else { 1 };
+    Ok((Layout { dims: [sizes[0], sizes[1], sizes[2]], time_steps, voxel_type, endian, spacing }, encoding))
+}
+
+/// Lengths of the first three `(x,y,z)` vectors of a `space directions` field.
+fn direction_lengths(s: &str) -> Result<Vec<f64>, Problem> {
+    let mut out = Vec::new();
+    for tok in s.split_whitespace().take(3) {
+        if tok == "none" {
+            return Err(header("space directions: a spatial axis is 'none'"));
+        }
+        let inner = tok.trim_start_matches('(').trim_end_matches(')');
+        let v: Vec<f64> = inner.split(',').map(|c| text::number(c, "space directions")).collect::<Result<_, _>>()?;
+        out.push(v.iter().map(|c| c * c).sum::<f64>().sqrt());
+    }
+    if out.len() < 3 {
+        return Err(header("space directions: expected a vector per axis"));
+    }
+    Ok(out)
+}
+
+/// The detached data files, in order (empty for attached data).
+fn data_files(path: &Path, hdr: &Header) -> Result<Vec<PathBuf>, Problem> {
+    let Some(spec) = hdr.get("data file") else { return Ok(Vec::new()) };
+    let parts: Vec<&str> = spec.split_whitespace().collect();
+    match parts[..] {
+        ["LIST", ..] => Ok(hdr.list_files.iter().map(|f| sibling(path, f)).collect()),
+        [pattern, min, max, step, ..] if pattern.contains('%') => {
+            let (min, max, step): (i64, i64, i64) = (text::number(min, "data file min")?, text::number(max, "data file max")?, text::number(step, "data file step")?);
+            if step == 0 || (max - min).signum() * step.signum() < 0 {
+                return Err(header(format!("data file range {min}..{max} step {step} is empty or endless")));
+            }
+            let n = (max - min) / step + 1;
+            if n > 1 << 20 {
+                return Err(header(format!("data file pattern lists {n} files")));
+            }
+            (0..n).map(|i| Ok(sibling(path, &text::expand_pattern(pattern, min + i * step)?))).collect()
+        }
+        [single] => Ok(vec![sibling(path, single)]),
+        _ => Err(header(format!("data file '{spec}' is neither a name, LIST, nor 'FORMAT MIN MAX STEP'"))),
+    }
+}
+
+/// Applies line/byte skips and inflation to one data block.
+fn extract(bytes: &[u8], encoding: Encoding, byte_skip: i64, line_skip: usize, need: usize) -> Result<Vec<u8>, Problem> {
+    let mut b = bytes;
+    for _ in 0..line_skip {
+        let nl = b.iter().position(|&c| c == b'\n').ok_or_else(|| header("line skip runs past the end of the data"))?;
+        b = &b[nl + 1..];
+    }
+    if byte_skip == -1 {
+        let start = b.len().checked_sub(need).ok_or(Problem::Truncated { need: need as u64, have: b.len() as u64 })?;
+        return Ok(b[start..].to_vec());
+    }
+    let b = super::raw::skip(b, byte_skip as u64, need)?;
+    Ok(match encoding {
+        Encoding::Raw | Encoding::Ascii => b.to_vec(),
+        Encoding::Gzip => gunzip_limited(b, need as u64)?,
+    })
+}
+
+fn decode(layout: &Layout, encoding: Encoding, data: &[u8], need: usize) -> Result<Volume, Problem> {
+    if encoding == Encoding::Ascii {
+        let text = std::str::from_utf8(data).map_err(|_| header("ascii data is not text"))?;
+        let n = need / layout.voxel_type.size();
+        let samples = text::ascii_samples(text, n, false)?;
+        return Ok(Volume::new(layout.dims, layout.time_steps, layout.spacing, layout.voxel_type, samples)?);
+    }
+    layout.decode(data, false)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hdr(text: &str) -> Header {
+        parse_header(text.as_bytes()).unwrap().0
+    }
+
+    #[test]
+    fn reads_spacing_from_space_directions() {
+        let h = hdr("NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\nspace directions: (2,0,0) (0,3,0) (0,0,4)\n\n");
+        assert_eq!(layout(&h).unwrap().0.spacing, [2.0, 3.0, 4.0]);
+    }
+
+    #[test]
+    fn rejects_bad_fields() {
+        let base = "NRRD0004\ntype: short\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n";
+        assert!(layout(&hdr(base)).is_err(), "endian missing for a 2-byte type");
+        assert!(layout(&hdr(&base.replace("short", "complex"))).is_err());
+        assert!(layout(&hdr(&base.replace("sizes: 2 2 2", "sizes: 2 two 2"))).is_err());
+        assert!(layout(&hdr(&base.replace("dimension: 3", "dimension: 2"))).is_err());
+        assert!(layout(&hdr(&format!("{base}endian: little\n").replace("raw", "bzip2"))).is_err());
+        assert!(parse_header(b"P5\n").is_err());
+    }
+
+    #[test]
+    fn attached_ascii_and_gzip_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.nrrd");
+        std::fs::write(&p, "NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nencoding: ascii\n\n1 2 3 4 5 6 7 8\n").unwrap();
+        assert_eq!(load(&p).unwrap().data(), &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        std::io::Write::write_all(&mut gz, &[1u8, 2, 3, 4, 5, 6, 7]).unwrap();
+        let mut f = b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: gzip\n\n".to_vec();
+        f.extend(gz.finish().unwrap());
+        std::fs::write(&p, &f).unwrap();
+        let e = load(&p).unwrap_err().to_string();
+        assert!(e.contains("truncated"), "{e}");
+    }
+}

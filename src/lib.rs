@@ -1,0 +1,14 @@
+//! bonvol: volume rendering with controlled error.
+//!
+//! A branch-on-need octree ([`tree::BonTree`]) fits every region of a [`volume::Volume`] with a
+//! least-squares trilinear model; a tolerance and a data-importance function pick the coarsest regions
+//! that are good enough ([`selection::Selection`]); the renderers draw exactly that selection. This
+//! crate's CPU core (volume, io, tree, selection) has no GPU dependency. The method is that of
+//! Van Gelder, Kim & Wilhelms, "Hierarchically Accelerated Ray Casting for Volume Rendering with
+//! Controlled Error" (UCSC-CRL-95-31, 1995).
+
+pub mod io;
+pub mod piecewise;
+pub mod selection;
+pub mod tree;
+pub mod volume;

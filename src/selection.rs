@@ -1,0 +1,311 @@
+//! Choosing the regions to draw: the coarsest nodes whose model is within tolerance (paper §7).
+//!
+//! The tolerance `τ` is a fraction of the data's standard deviation `σ`, scaled by the square-root
+//! rule: a node covering the fraction `f` of the cells is good enough when its (importance-weighted)
+//! RMS error is `≤ τ·σ·√f`. A node is tried with the constant model first, then the trilinear fit;
+//! cells are always exact. At `τ = 0` fits that are exact up to `f32` rounding (error within
+//! [`EXACT_EPS`] of the data's magnitude) are still accepted, so homogeneous data is drawn coarsely with
+//! no error, and `σ = 0` needs no special case. Regions whose value range is fully transparent under
+//! the transfer function's opacity are skipped (exact: the trilinear interpolant never leaves the range
+//! of its samples), as are regions outside the clip box. The decision is made once per node, so the
+//! selection is monotone in `τ` and every renderer sees the same regions.
+
+use crate::piecewise::PiecewiseLinear;
+use crate::tree::{BonNode, BonTree};
+use glam::Vec3;
+
+/// Fits whose RMS error is below this fraction of the data's largest magnitude count as exact.
+pub const EXACT_EPS: f32 = 1e-6;
+
+/// What the selection decided for a node.
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Decision {
+    /// Not reached: an ancestor was accepted or skipped.
+    Unreached = 0,
+    /// Refine: draw the children (cells, for a level-1 node).
+    Descend = 1,
+    /// Draw with the constant (mean) model.
+    Constant = 2,
+    /// Draw with the least-squares trilinear fit.
+    Trilinear = 3,
+    /// A lone cell stored as a node: draw exactly.
+    Cell = 4,
+    /// Transparent over its whole value range: skip.
+    Empty = 5,
+    /// Outside the clip box: skip.
+    Clipped = 6,
+}
+
+/// The model a drawn region is evaluated with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Model {
+    Constant,
+    Trilinear,
+    /// The 8 samples at the cell's corners.
+    Cell,
+}
+
+/// One region to draw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Region {
+    /// A node drawn with its constant or trilinear model, or a lone cell node.
+    Node { index: u32, model: Model },
+    /// A cell of a refined level-1 node, by its lowest corner.
+    Cell { cell: [u32; 3] },
+}
+
+/// An axis-aligned box in sample-index coordinates (sample `i` at `i`), `lo ≤ hi`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClipBox {
+    pub lo: [f32; 3],
+    pub hi: [f32; 3],
+}
+
+impl ClipBox {
+    fn misses(&self, lo: [u32; 3], hi: [u32; 3]) -> bool {
+        (0..3).any(|a| (hi[a] as f32) < self.lo[a] || (lo[a] as f32) > self.hi[a])
+    }
+}
+
+/// What to select for.
+#[derive(Debug, Clone, Default)]
+pub struct SelectionParams {
+    /// Tolerance as a fraction of σ (0.15 = 15 %).
+    pub tolerance: f32,
+    /// Judge nodes by their importance-weighted errors.
+    pub use_importance: bool,
+    /// Skip regions outside this box.
+    pub clip: Option<ClipBox>,
+    /// The transfer function's opacity: regions it maps to zero everywhere are skipped.
+    pub opacity: Option<PiecewiseLinear>,
+}
+
+/// Counts of one level's drawn and skipped regions.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct LevelRegions {
+    pub level: u32,
+    pub constant: u64,
+    pub trilinear: u64,
+    pub cells: u64,
+    pub skipped: u64,
+}
+
+/// How many regions of each kind the selection draws.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct SelectionCounts {
+    /// Drawn regions: constant + trilinear + cells.
+    pub regions: u64,
+    pub constant: u64,
+    pub trilinear: u64,
+    pub cells: u64,
+    /// Regions (nodes or cells) skipped as transparent or clipped.
+    pub skipped: u64,
+    pub by_level: Vec<LevelRegions>,
+}
+
+/// The cut through the tree that the renderers draw.
+#[derive(Debug, Clone)]
+pub struct Selection {
+    params: SelectionParams,
+    decisions: Vec<Decision>,
+    counts: SelectionCounts,
+}
+
+impl Selection {
+    /// Selects regions of `tree` (whose samples are `samples`, the tree's time step of the volume).
+    pub fn new(tree: &BonTree, samples: &[f32], dims: [usize; 3], params: SelectionParams) -> Selection {
+        let nodes = tree.nodes();
+        let fits = tree.fits();
+        let stats = tree.stats();
+        let total_cells = nodes.first().map_or(1, |n| n.cell_count()).max(1) as f64;
+        let scale = stats.min.abs().max(stats.max.abs());
+        let exact = EXACT_EPS * scale;
+        let tau_sigma = params.tolerance.max(0.0) as f64 * stats.std;
+        let levels = nodes.first().map_or(0, |n| n.level()) as usize + 1;
+        let mut counts = SelectionCounts { by_level: (0..levels).map(|l| LevelRegions { level: l as u32, ..Default::default() }).collect(), ..Default::default() };
+        let mut decisions = vec![Decision::Unreached; nodes.len()];
+        let mut stack = vec![0usize];
+        while let Some(i) = stack.pop() {
+            let n = &nodes[i];
+            let f = &fits[i];
+            let lvl = &mut counts.by_level[n.level() as usize];
+            let d = if params.clip.as_ref().is_some_and(|c| c.misses(n.lo, n.hi)) {
+                Decision::Clipped
+            } else if params.opacity.as_ref().is_some_and(|o| o.is_zero_over(f.min, f.max)) {
+                Decision::Empty
+            } else if n.level() == 0 {
+                Decision::Cell
+            } else {
+                let thr = ((tau_sigma * (n.cell_count() as f64 / total_cells).sqrt()) as f32).max(exact);
+                let (ec, el) = if params.use_importance { (f.werr_constant, f.werr_trilinear) } else { (f.err_constant, f.err_trilinear) };
+                if ec <= thr {
+                    Decision::Constant
+                } else if el <= thr {
+                    Decision::Trilinear
+                } else {
+                    Decision::Descend
+                }
+            };
+            decisions[i] = d;
+            match d {
+                Decision::Constant => lvl.constant += 1,
+                Decision::Trilinear => lvl.trilinear += 1,
+                Decision::Cell => lvl.cells += 1,
+                Decision::Empty | Decision::Clipped => lvl.skipped += 1,
+                Decision::Descend if n.level() == 1 => {
+                    let (drawn, skipped) = count_cells(n, samples, dims, &params);
+                    let l0 = &mut counts.by_level[0];
+                    l0.cells += drawn;
+                    l0.skipped += skipped;
+                }
+                Decision::Descend => stack.extend(tree.children(i)),
+                Decision::Unreached => {}
+            }
+        }
+        for l in &counts.by_level {
+            counts.constant += l.constant;
+            counts.trilinear += l.trilinear;
+            counts.cells += l.cells;
+            counts.skipped += l.skipped;
+        }
+        counts.regions = counts.constant + counts.trilinear + counts.cells;
+        Selection { params, decisions, counts }
+    }
+
+    /// The parameters it was made with.
+    pub fn params(&self) -> &SelectionParams {
+        &self.params
+    }
+
+    /// The decision per node, indexed like the tree's nodes (what the GPU renderers upload).
+    pub fn decisions(&self) -> &[Decision] {
+        &self.decisions
+    }
+
+    /// Region counts by model and level.
+    pub fn counts(&self) -> &SelectionCounts {
+        &self.counts
+    }
+
+    /// Whether a cell of a refined level-1 node is skipped (clipped or transparent).
+    pub fn skips_cell(&self, cell: [u32; 3], samples: &[f32], dims: [usize; 3]) -> bool {
+        cell_skipped(cell, samples, dims, &self.params)
+    }
+
+    /// Calls `visit` for every drawn region, front to back for `order` (skipped regions are left out).
+    pub fn visit_front_to_back(&self, tree: &BonTree, samples: &[f32], dims: [usize; 3], order: ViewOrder, mut visit: impl FnMut(Region)) {
+        let nodes = tree.nodes();
+        // Explicit stack; children are pushed in reverse so the nearest is popped first.
+        let mut stack = vec![0usize];
+        while let Some(i) = stack.pop() {
+            let n = &nodes[i];
+            match self.decisions[i] {
+                Decision::Constant => visit(Region::Node { index: i as u32, model: Model::Constant }),
+                Decision::Trilinear => visit(Region::Node { index: i as u32, model: Model::Trilinear }),
+                Decision::Cell => visit(Region::Node { index: i as u32, model: Model::Cell }),
+                Decision::Descend if n.level() == 1 => {
+                    for cell in order.cells_in(n) {
+                        if !self.skips_cell(cell, samples, dims) {
+                            visit(Region::Cell { cell });
+                        }
+                    }
+                }
+                Decision::Descend => {
+                    let first = n.first_child as usize;
+                    let rank = order.child_ranks(n);
+                    stack.extend(rank.iter().rev().map(|&r| first + r));
+                }
+                Decision::Empty | Decision::Clipped | Decision::Unreached => {}
+            }
+        }
+    }
+}
+
+fn cell_skipped(cell: [u32; 3], samples: &[f32], dims: [usize; 3], params: &SelectionParams) -> bool {
+    let hi = cell.map(|c| c + 1);
+    if params.clip.as_ref().is_some_and(|c| c.misses(cell, hi)) {
+        return true;
+    }
+    let Some(op) = &params.opacity else { return false };
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for k in 0..8 {
+        let [x, y, z] = [cell[0] as usize + (k & 1), cell[1] as usize + ((k >> 1) & 1), cell[2] as usize + (k >> 2)];
+        let v = samples[x + dims[0] * (y + dims[1] * z)];
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    op.is_zero_over(lo, hi)
+}
+
+/// Drawn and skipped cells of a refined level-1 node.
+fn count_cells(n: &BonNode, samples: &[f32], dims: [usize; 3], params: &SelectionParams) -> (u64, u64) {
+    if params.clip.is_none() && params.opacity.is_none() {
+        return (n.cell_count(), 0);
+    }
+    let mut skipped = 0;
+    for cell in ViewOrder::Direction(Vec3::ONE).cells_in(n) {
+        skipped += u64::from(cell_skipped(cell, samples, dims, params));
+    }
+    (n.cell_count() - skipped, skipped)
+}
+
+/// The viewing geometry that fixes a front-to-back order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ViewOrder {
+    /// Parallel rays along this direction (index space): one order for every ray.
+    Direction(Vec3),
+    /// Rays from this eye point, in cell coordinates (cell `i` spans `[i, i+1]`).
+    Eye(Vec3),
+}
+
+impl ViewOrder {
+    /// Per axis, whether the upper half comes first across the plane at `split`.
+    fn upper_first(&self, axis: usize, split: f32) -> bool {
+        match *self {
+            ViewOrder::Direction(d) => d[axis] < 0.0,
+            ViewOrder::Eye(e) => e[axis] > split,
+        }
+    }
+
+    /// XOR mask over octant bits that puts the near octants first (for the node's split planes).
+    fn flip(&self, n: &BonNode) -> u32 {
+        let half = 1u32 << (n.level().max(1) - 1);
+        let mut flip = 0;
+        for a in 0..3 {
+            if n.split_mask() & (1 << a) != 0 && self.upper_first(a, (n.lo[a] + half) as f32) {
+                flip |= 1 << a;
+            }
+        }
+        flip
+    }
+
+    /// The node's children as ranks into its child list, nearest first. Visiting octants in the order
+    /// `k XOR flip` is a valid front-to-back order: two octants that one ray can cross in turn differ
+    /// only in axes where the nearer one has the near bit.
+    pub fn child_ranks(&self, n: &BonNode) -> Vec<usize> {
+        let mask = n.split_mask();
+        let flip = self.flip(n);
+        (0u32..8)
+            .map(|k| k ^ flip)
+            .filter(|o| o & !mask == 0)
+            .map(|o| octant_rank(o, mask))
+            .collect()
+    }
+
+    /// The cells of a level-1 node, nearest first.
+    pub fn cells_in(&self, n: &BonNode) -> Vec<[u32; 3]> {
+        let mask = n.split_mask();
+        let flip = self.flip(n);
+        (0u32..8)
+            .map(|k| k ^ flip)
+            .filter(|o| o & !mask == 0)
+            .map(|o| [0, 1, 2].map(|a| n.lo[a] + ((o >> a) & 1)))
+            .collect()
+    }
+}
+
+/// Position of octant `o` among the octants allowed by `mask`, in increasing octant order.
+fn octant_rank(o: u32, mask: u32) -> usize {
+    (0..o).filter(|p| p & !mask == 0).count()
+}

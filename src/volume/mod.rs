@@ -1,0 +1,244 @@
+//! The sampled scalar field every other part of bonvol reads.
+//!
+//! A [`Volume`] is a rectilinear grid of `nx × ny × nz` samples (optionally `nt` time steps), x fastest,
+//! with a per-axis spacing. Samples are the corners of `(nx−1)(ny−1)(nz−1)` cells; inside a cell the
+//! field is the trilinear interpolant of its 8 corners. Values are kept as `f32` together with the type
+//! they were stored in, so a reader test can re-serialise them bit for bit. Construction validates
+//! everything the tree and the renderers rely on (at least two samples per axis, finite values, positive
+//! spacing), so no later stage has to.
+
+pub mod synthetic;
+mod voxel;
+
+pub use voxel::{Endian, VoxelType};
+
+use thiserror::Error;
+
+/// The largest number of samples bonvol will allocate for one volume (8 GiB of `f32`). Readers check
+/// a header's sizes against this before allocating anything.
+pub const MAX_SAMPLES: u64 = 1 << 31;
+
+/// Why a set of samples cannot be a [`Volume`].
+#[derive(Debug, Error, PartialEq)]
+pub enum VolumeError {
+    /// An axis has fewer than two samples, so it has no cell.
+    #[error("dims {dims:?}: every axis needs at least 2 samples (one cell); axis {axis} has {n}")]
+    TooThin { dims: [usize; 3], axis: usize, n: usize },
+    /// The sizes multiply to more than bonvol will hold.
+    #[error("dims {dims:?} x {time_steps} time steps = {samples} samples, over the limit of {MAX_SAMPLES}")]
+    TooLarge { dims: [usize; 3], time_steps: usize, samples: u128 },
+    /// The sample array does not match the sizes.
+    #[error("expected {expected} samples for the given dims, got {got}")]
+    WrongLength { expected: usize, got: usize },
+    /// A spacing that is not a positive finite number.
+    #[error("spacing {spacing:?} must be positive and finite on every axis")]
+    BadSpacing { spacing: [f32; 3] },
+    /// The data hold NaN or infinite values (rejected: no stage of the pipeline can render them).
+    #[error("{count} non-finite sample(s) (NaN or Inf), the first at index {first}; bonvol rejects them")]
+    NonFinite { count: usize, first: usize },
+    /// A time step was asked for that the volume does not have.
+    #[error("time step {step} out of range: the volume has {time_steps}")]
+    NoSuchTimeStep { step: usize, time_steps: usize },
+}
+
+/// Checks sizes before anything is allocated: every axis ≥ 2 samples, the product within [`MAX_SAMPLES`].
+/// Returns the number of samples.
+pub fn check_dims(dims: [usize; 3], time_steps: usize) -> Result<usize, VolumeError> {
+    for (axis, &n) in dims.iter().enumerate() {
+        if n < 2 {
+            return Err(VolumeError::TooThin { dims, axis, n });
+        }
+    }
+    let samples = dims.iter().map(|&n| n as u128).product::<u128>() * time_steps.max(1) as u128;
+    if samples > MAX_SAMPLES as u128 {
+        return Err(VolumeError::TooLarge { dims, time_steps, samples });
+    }
+    Ok(samples as usize)
+}
+
+/// Summary statistics of one time step, in data units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stats {
+    pub min: f32,
+    pub max: f32,
+    pub mean: f64,
+    /// Population standard deviation σ (the unit of the selection tolerance).
+    pub std: f64,
+}
+
+/// A scalar volume: samples on a rectilinear grid, x fastest, then y, z and t.
+#[derive(Debug, Clone)]
+pub struct Volume {
+    dims: [usize; 3],
+    time_steps: usize,
+    spacing: [f32; 3],
+    voxel_type: VoxelType,
+    data: Vec<f32>,
+    range: (f32, f32),
+}
+
+impl Volume {
+    /// Builds a volume, validating dims, spacing, length and finiteness.
+    pub fn new(
+        dims: [usize; 3],
+        time_steps: usize,
+        spacing: [f32; 3],
+        voxel_type: VoxelType,
+        data: Vec<f32>,
+    ) -> Result<Self, VolumeError> {
+        let time_steps = time_steps.max(1);
+        let expected = check_dims(dims, time_steps)?;
+        if data.len() != expected {
+            return Err(VolumeError::WrongLength { expected, got: data.len() });
+        }
+        if !spacing.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return Err(VolumeError::BadSpacing { spacing });
+        }
+        let count = data.iter().filter(|v| !v.is_finite()).count();
+        if count > 0 {
+            let first = data.iter().position(|v| !v.is_finite()).unwrap_or(0);
+            return Err(VolumeError::NonFinite { count, first });
+        }
+        let range = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        Ok(Volume { dims, time_steps, spacing, voxel_type, data, range })
+    }
+
+    /// Samples per axis `[x, y, z]`.
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    /// Cells per axis: one fewer than samples.
+    pub fn cells(&self) -> [usize; 3] {
+        self.dims.map(|n| n - 1)
+    }
+
+    /// Number of time steps (1 for a plain 3-D volume).
+    pub fn time_steps(&self) -> usize {
+        self.time_steps
+    }
+
+    /// Distance between samples along each axis, in the dataset's units.
+    pub fn spacing(&self) -> [f32; 3] {
+        self.spacing
+    }
+
+    /// The type the samples were stored in.
+    pub fn voxel_type(&self) -> VoxelType {
+        self.voxel_type
+    }
+
+    /// Smallest and largest sample over all time steps.
+    pub fn range(&self) -> (f32, f32) {
+        self.range
+    }
+
+    /// All samples, x fastest, then y, z, t.
+    pub fn data(&self) -> &[f32] {
+        &self.data
+    }
+
+    /// The samples of one time step.
+    pub fn frame(&self, step: usize) -> Result<&[f32], VolumeError> {
+        if step >= self.time_steps {
+            return Err(VolumeError::NoSuchTimeStep { step, time_steps: self.time_steps });
+        }
+        let n = self.dims.iter().product::<usize>();
+        Ok(&self.data[step * n..(step + 1) * n])
+    }
+
+    /// Linear index of sample `(x, y, z)` within a frame.
+    #[inline]
+    pub fn index(&self, x: usize, y: usize, z: usize) -> usize {
+        x + self.dims[0] * (y + self.dims[1] * z)
+    }
+
+    /// Mean and standard deviation of one time step, accumulated in `f64`.
+    pub fn stats(&self, step: usize) -> Result<Stats, VolumeError> {
+        let frame = self.frame(step)?;
+        Ok(stats_of(frame))
+    }
+
+    /// The samples written back in their original type, little-endian, x fastest (what the dataset
+    /// tomls' `decoded_sha256` hashes).
+    pub fn encode_le(&self) -> Vec<u8> {
+        self.voxel_type.encode_le(&self.data)
+    }
+
+    /// A volume over the same grid with other samples (same dims, spacing and type).
+    pub fn with_data(&self, data: Vec<f32>) -> Result<Self, VolumeError> {
+        Volume::new(self.dims, self.time_steps, self.spacing, self.voxel_type, data)
+    }
+}
+
+/// Min, max, mean and population σ of a slice of samples.
+pub fn stats_of(samples: &[f32]) -> Stats {
+    use rayon::prelude::*;
+    // Chunked so the f64 sums stay exact enough and the work splits over threads.
+    let (n, sum, min, max) = samples
+        .par_chunks(1 << 16)
+        .map(|c| {
+            let mut s = 0.0f64;
+            let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+            for &v in c {
+                s += v as f64;
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+            (c.len(), s, lo, hi)
+        })
+        .reduce(|| (0, 0.0, f32::INFINITY, f32::NEG_INFINITY), |a, b| (a.0 + b.0, a.1 + b.1, a.2.min(b.2), a.3.max(b.3)));
+    let mean = sum / n.max(1) as f64;
+    // Two passes: the variance from squared deviations, not E[x²] − E[x]², which cancels badly.
+    let ss: f64 = samples
+        .par_chunks(1 << 16)
+        .map(|c| c.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>())
+        .sum();
+    Stats { min, max, mean, std: (ss / n.max(1) as f64).sqrt() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rejects_thin_axes_and_overflow() {
+        assert!(matches!(check_dims([1, 4, 4], 1), Err(VolumeError::TooThin { axis: 0, .. })));
+        assert!(matches!(check_dims([4, 0, 4], 1), Err(VolumeError::TooThin { axis: 1, .. })));
+        let huge = usize::MAX / 2;
+        assert!(matches!(check_dims([huge, huge, huge], 1), Err(VolumeError::TooLarge { .. })));
+        assert_eq!(check_dims([2, 3, 4], 2), Ok(48));
+    }
+
+    #[test]
+    fn rejects_non_finite_and_bad_spacing() {
+        let mut d = vec![0.0; 8];
+        d[3] = f32::NAN;
+        d[5] = f32::INFINITY;
+        let e = Volume::new([2, 2, 2], 1, [1.0; 3], VoxelType::F32, d).unwrap_err();
+        assert_eq!(e, VolumeError::NonFinite { count: 2, first: 3 });
+        let e = Volume::new([2, 2, 2], 1, [1.0, 0.0, 1.0], VoxelType::F32, vec![0.0; 8]).unwrap_err();
+        assert!(matches!(e, VolumeError::BadSpacing { .. }));
+        let e = Volume::new([2, 2, 2], 1, [1.0; 3], VoxelType::F32, vec![0.0; 7]).unwrap_err();
+        assert_eq!(e, VolumeError::WrongLength { expected: 8, got: 7 });
+    }
+
+    #[test]
+    fn stats_match_closed_form() {
+        // 0..n-1: mean (n-1)/2, variance (n²-1)/12.
+        let n = 1000usize;
+        let s = stats_of(&(0..n).map(|i| i as f32).collect::<Vec<_>>());
+        assert_eq!((s.min, s.max), (0.0, 999.0));
+        assert!((s.mean - 499.5).abs() < 1e-9);
+        assert!((s.std - (((n * n - 1) as f64) / 12.0).sqrt()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn frames_split_time_steps() {
+        let data: Vec<f32> = (0..16).map(|i| i as f32).collect();
+        let v = Volume::new([2, 2, 2], 2, [1.0; 3], VoxelType::F32, data).unwrap();
+        assert_eq!(v.frame(1).unwrap()[0], 8.0);
+        assert!(v.frame(2).is_err());
+        assert_eq!(v.range(), (0.0, 15.0));
+    }
+}
