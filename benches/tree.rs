@@ -1,1 +1,34 @@
-fn main() {}
+//! Tree build and selection on the paper's datasets (cthead 256×256×113, neghip 64³).
+//! Reads the shared data folder (`BONVOL_DATA`, else `../shared/data`); run with `cargo bench`.
+
+use bonvol::selection::{Selection, SelectionParams};
+use bonvol::tree::BonTree;
+use criterion::{criterion_group, criterion_main, Criterion};
+use std::path::PathBuf;
+
+fn dataset(name: &str) -> bonvol::volume::Volume {
+    let root = std::env::var_os("BONVOL_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    let p = root.join(name);
+    assert!(p.is_dir(), "benchmark data {} not found: set BONVOL_DATA to the shared data folder", p.display());
+    bonvol::io::load(&p).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn tree(c: &mut Criterion) {
+    let mut g = c.benchmark_group("tree");
+    g.sample_size(10);
+    for name in ["neghip", "cthead"] {
+        let v = dataset(name);
+        g.bench_function(format!("build/{name}"), |b| b.iter(|| BonTree::build(&v, 0, None).unwrap()));
+        let t = BonTree::build(&v, 0, None).unwrap();
+        let frame = v.frame(0).unwrap();
+        g.bench_function(format!("select_0.15/{name}"), |b| {
+            b.iter(|| Selection::new(&t, frame, v.dims(), SelectionParams { tolerance: 0.15, ..Default::default() }))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, tree);
+criterion_main!(benches);

@@ -123,7 +123,10 @@ impl Selection {
         let exact = EXACT_EPS * scale;
         let tau_sigma = params.tolerance.max(0.0) as f64 * stats.std;
         let levels = nodes.first().map_or(0, |n| n.level()) as usize + 1;
-        let mut counts = SelectionCounts { by_level: (0..levels).map(|l| LevelRegions { level: l as u32, ..Default::default() }).collect(), ..Default::default() };
+        let mut counts = SelectionCounts {
+            by_level: (0..levels).map(|l| LevelRegions { level: l as u32, ..Default::default() }).collect(),
+            ..Default::default()
+        };
         let mut decisions = vec![Decision::Unreached; nodes.len()];
         let mut stack = vec![0usize];
         while let Some(i) = stack.pop() {
@@ -138,7 +141,11 @@ impl Selection {
                 Decision::Cell
             } else {
                 let thr = ((tau_sigma * (n.cell_count() as f64 / total_cells).sqrt()) as f32).max(exact);
-                let (ec, el) = if params.use_importance { (f.werr_constant, f.werr_trilinear) } else { (f.err_constant, f.err_trilinear) };
+                let (ec, el) = if params.use_importance {
+                    (f.werr_constant, f.werr_trilinear)
+                } else {
+                    (f.err_constant, f.err_trilinear)
+                };
                 if ec <= thr {
                     Decision::Constant
                 } else if el <= thr {
@@ -194,7 +201,14 @@ impl Selection {
     }
 
     /// Calls `visit` for every drawn region, front to back for `order` (skipped regions are left out).
-    pub fn visit_front_to_back(&self, tree: &BonTree, samples: &[f32], dims: [usize; 3], order: ViewOrder, mut visit: impl FnMut(Region)) {
+    pub fn visit_front_to_back(
+        &self,
+        tree: &BonTree,
+        samples: &[f32],
+        dims: [usize; 3],
+        order: ViewOrder,
+        mut visit: impl FnMut(Region),
+    ) {
         let nodes = tree.nodes();
         // Explicit stack; children are pushed in reverse so the nearest is popped first.
         let mut stack = vec![0usize];
@@ -286,11 +300,7 @@ impl ViewOrder {
     pub fn child_ranks(&self, n: &BonNode) -> Vec<usize> {
         let mask = n.split_mask();
         let flip = self.flip(n);
-        (0u32..8)
-            .map(|k| k ^ flip)
-            .filter(|o| o & !mask == 0)
-            .map(|o| octant_rank(o, mask))
-            .collect()
+        (0u32..8).map(|k| k ^ flip).filter(|o| o & !mask == 0).map(|o| octant_rank(o, mask)).collect()
     }
 
     /// The cells of a level-1 node, nearest first.

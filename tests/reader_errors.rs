@@ -39,7 +39,9 @@ fn f32_le(v: &[f32]) -> Vec<u8> {
 }
 
 fn raw_toml(dims: &str, ty: &str, extra: &str) -> String {
-    format!("[volume]\nformat = \"raw\"\nfile = \"d.raw\"\ndims = {dims}\ntype = \"{ty}\"\nendian = \"little\"\n{extra}")
+    format!(
+        "[volume]\nformat = \"raw\"\nfile = \"d.raw\"\ndims = {dims}\ntype = \"{ty}\"\nendian = \"little\"\n{extra}"
+    )
 }
 
 #[test]
@@ -63,7 +65,8 @@ fn descriptor_raw_and_slices() {
     // A slice stack with slice 2 missing.
     d.write("s1.raw", [0u8; 4]);
     d.write("s3.raw", [0u8; 4]);
-    let t = "[volume]\nformat = \"slices\"\nslices = \"s{}.raw\"\nfirst = 1\ncount = 3\ndims = [2, 2, 3]\ntype = \"u8\"\n";
+    let t =
+        "[volume]\nformat = \"slices\"\nslices = \"s{}.raw\"\nfirst = 1\ncount = 3\ndims = [2, 2, 3]\ntype = \"u8\"\n";
     rejects(&d.write("s.toml", t), "missing");
     d.write("s2.raw", [0u8; 5]);
     rejects(&d.write("s.toml", t), "size mismatch");
@@ -73,7 +76,9 @@ fn descriptor_raw_and_slices() {
 #[test]
 fn nrrd() {
     let d = Dir::new();
-    let h = |ty: &str, sizes: &str, enc: &str| format!("NRRD0004\ntype: {ty}\ndimension: 3\nsizes: {sizes}\nendian: little\nencoding: {enc}\n\n");
+    let h = |ty: &str, sizes: &str, enc: &str| {
+        format!("NRRD0004\ntype: {ty}\ndimension: 3\nsizes: {sizes}\nendian: little\nencoding: {enc}\n\n")
+    };
     rejects(&d.write("a.nrrd", format!("{}{}", h("uint8", "2 2 2", "raw"), "1234567")), "truncated");
     rejects(&d.write("a.nrrd", format!("{}{}", h("uint8", "2 2 2", "raw"), "123456789")), "size mismatch");
     rejects(&d.write("a.nrrd", format!("{}{}", h("uint8", "2 1 2", "raw"), "1234")), "at least 2 samples");
@@ -85,7 +90,13 @@ fn nrrd() {
     let mut nan = h("float", "2 2 2", "raw").into_bytes();
     nan.extend(f32_le(&[0.0, 1.0, 2.0, 3.0, f32::NAN, 5.0, 6.0, 7.0]));
     rejects(&d.write("a.nrrd", nan), "non-finite");
-    rejects(&d.write("b.nhdr", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: s%d.raw 1 2 1\n"), "missing");
+    rejects(
+        &d.write(
+            "b.nhdr",
+            "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: s%d.raw 1 2 1\n",
+        ),
+        "missing",
+    );
 }
 
 /// The real big-endian NIfTI file with patched fields (offsets from the NIfTI-1 header layout).
@@ -134,7 +145,9 @@ fn nifti() {
 #[test]
 fn metaimage() {
     let d = Dir::new();
-    let h = |dims: &str, ty: &str| format!("ObjectType = Image\nNDims = 3\nDimSize = {dims}\nElementType = {ty}\nElementDataFile = v.raw\n");
+    let h = |dims: &str, ty: &str| {
+        format!("ObjectType = Image\nNDims = 3\nDimSize = {dims}\nElementType = {ty}\nElementDataFile = v.raw\n")
+    };
     d.write("v.raw", [0u8; 7]);
     rejects(&d.write("a.mhd", h("2 2 2", "MET_UCHAR")), "truncated");
     d.write("v.raw", [0u8; 9]);
@@ -171,9 +184,18 @@ fn vti() {
     // Cut the base64 payload short.
     let cut = real.find("</DataArray>").unwrap();
     rejects(&d.write("t.vti", format!("{}{}", &real[..cut - 2000], &real[cut..])), "t.vti");
-    rejects(&d.write("t.vti", real.replace("WholeExtent=\"0 63 0 63 0 63\"", "WholeExtent=\"0 63 0 0 0 63\"")), "at least 2 samples");
+    rejects(
+        &d.write("t.vti", real.replace("WholeExtent=\"0 63 0 63 0 63\"", "WholeExtent=\"0 63 0 0 0 63\"")),
+        "at least 2 samples",
+    );
     rejects(&d.write("t.vti", real.replace("type=\"Float32\"", "type=\"Complex\"")), "DataArray type");
-    rejects(&d.write("t.vti", real.replace("WholeExtent=\"0 63 0 63 0 63\"", "WholeExtent=\"0 4000000000 0 4000000000 0 63\"")), "over the limit");
+    rejects(
+        &d.write(
+            "t.vti",
+            real.replace("WholeExtent=\"0 63 0 63 0 63\"", "WholeExtent=\"0 4000000000 0 4000000000 0 63\""),
+        ),
+        "over the limit",
+    );
     rejects(&d.write("t.vti", real.replace("<ImageData", "<Image")), "XML");
     let ascii = |body: &str| {
         format!("<VTKFile type=\"ImageData\"><ImageData WholeExtent=\"0 1 0 1 0 1\"><Piece><PointData><DataArray type=\"Float32\" format=\"ascii\">{body}</DataArray></PointData></Piece></ImageData></VTKFile>")

@@ -36,7 +36,9 @@ fn check_file(name: &str, file: &str) -> Volume {
 
 #[test]
 fn descriptor_raw() {
-    for name in ["neghip", "marschner_lobb", "fuel", "nucleon", "silicium", "bucky", "hydrogen_atom", "blunt_fin", "frog"] {
+    for name in
+        ["neghip", "marschner_lobb", "fuel", "nucleon", "silicium", "bucky", "hydrogen_atom", "blunt_fin", "frog"]
+    {
         check_dataset(name);
     }
 }

@@ -54,7 +54,11 @@ fn exact_data_selects_the_root_at_zero_tolerance() {
     let v = Synthetic::parse("constant:9x9x9").unwrap().generate().unwrap();
     let tree = BonTree::build(&v, 0, None).unwrap();
     assert_eq!(tree.stats().std, 0.0);
-    assert!(tree.fits().iter().all(|f| f.corners.iter().chain([&f.err_trilinear, &f.werr_constant]).all(|x| x.is_finite())));
+    assert!(tree.fits().iter().all(|f| f
+        .corners
+        .iter()
+        .chain([&f.err_trilinear, &f.werr_constant])
+        .all(|x| x.is_finite())));
     assert_eq!(select(&v, &tree, tol(0.5, false)).decisions()[0], Decision::Constant);
 }
 

@@ -39,7 +39,11 @@ fn check_invariants(tree: &BonTree) {
             _ => {
                 let kids: Vec<_> = tree.children(i).map(|c| nodes[c]).collect();
                 assert!(kids.len() >= 2, "node {i} has a single child: chains must collapse");
-                assert_eq!(kids.iter().map(|k| k.cell_count()).sum::<u64>(), n.cell_count(), "children of {i} do not tile it");
+                assert_eq!(
+                    kids.iter().map(|k| k.cell_count()).sum::<u64>(),
+                    n.cell_count(),
+                    "children of {i} do not tile it"
+                );
                 for k in &kids {
                     assert!(k.level() < n.level());
                     for a in 0..3 {

@@ -14,7 +14,7 @@ pub struct InfoArgs {
     #[command(flatten)]
     source: SourceArgs,
     /// Selection tolerance as a fraction of the data's standard deviation (0.15 = 15 %).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     tolerance: Option<f32>,
     /// Importance function file (TOML: points = [[value, weight], ...]); the selection then uses the
     /// importance-weighted errors.
@@ -80,7 +80,13 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         return Ok(());
     }
     println!("source       {label}");
-    println!("dims         {:?} x {} time step(s), spacing {:?}, {}", volume.dims(), volume.time_steps(), volume.spacing(), volume.voxel_type());
+    println!(
+        "dims         {:?} x {} time step(s), spacing {:?}, {}",
+        volume.dims(),
+        volume.time_steps(),
+        volume.spacing(),
+        volume.voxel_type()
+    );
     println!("values       min {} max {} mean {:.6} std {:.6}", stats.min, stats.max, stats.mean, stats.std);
     println!(
         "tree         {} nodes, {:.1} MiB ({:.2} bytes/sample), built in {:.3} s",
@@ -106,7 +112,10 @@ pub fn run(a: &InfoArgs) -> Result<()> {
             secs
         );
         for l in c.by_level.iter().rev().filter(|l| l.constant + l.trilinear + l.cells + l.skipped > 0) {
-            println!("  level {:2}   {} constant, {} trilinear, {} cells, {} skipped", l.level, l.constant, l.trilinear, l.cells, l.skipped);
+            println!(
+                "  level {:2}   {} constant, {} trilinear, {} cells, {} skipped",
+                l.level, l.constant, l.trilinear, l.cells, l.skipped
+            );
         }
     }
     Ok(())

@@ -62,7 +62,11 @@ pub fn load_importance(path: &Option<PathBuf>) -> Result<Option<PiecewiseLinear>
 /// 2 when the error is about the user's input, 1 otherwise.
 fn exit_code(err: &anyhow::Error) -> u8 {
     let input = err.chain().any(|e| {
-        e.is::<LoadError>() || e.is::<SyntheticError>() || e.is::<PiecewiseError>() || e.is::<VolumeError>() || e.is::<InputError>()
+        e.is::<LoadError>()
+            || e.is::<SyntheticError>()
+            || e.is::<PiecewiseError>()
+            || e.is::<VolumeError>()
+            || e.is::<InputError>()
     });
     if input {
         2

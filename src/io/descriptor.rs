@@ -52,15 +52,32 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     let text = String::from_utf8(read_all(path)?).map_err(|_| header("descriptor is not UTF-8 text").at(path))?;
     let table: toml::Table = text.parse().map_err(|e: toml::de::Error| header(e.message().to_string()).at(path))?;
     let volume = table.get("volume").ok_or_else(|| header("no [volume] table").at(path))?;
-    let v: VolumeTable = volume.clone().try_into().map_err(|e: toml::de::Error| header(format!("[volume]: {}", e.message())).at(path))?;
+    let v: VolumeTable = volume
+        .clone()
+        .try_into()
+        .map_err(|e: toml::de::Error| header(format!("[volume]: {}", e.message())).at(path))?;
     match v.format.as_str() {
         "raw" => load_raw(path, &v),
         "slices" => load_slices(path, &v),
         "nrrd" | "nifti" | "mhd" | "vtk" | "vti" | "slc" => {
-            reject_keys(path, &v, &[("slices", v.slices.is_some()), ("first", v.first.is_some()), ("count", v.count.is_some()),
-                ("dims", v.dims.is_some()), ("type", v.voxel_type.is_some()), ("endian", v.endian.is_some()),
-                ("header_bytes", v.header_bytes.is_some()), ("spacing", v.spacing.is_some())])?;
-            let file = v.file.as_deref().ok_or_else(|| header(format!("[volume] format '{}' needs `file`", v.format)).at(path))?;
+            reject_keys(
+                path,
+                &v,
+                &[
+                    ("slices", v.slices.is_some()),
+                    ("first", v.first.is_some()),
+                    ("count", v.count.is_some()),
+                    ("dims", v.dims.is_some()),
+                    ("type", v.voxel_type.is_some()),
+                    ("endian", v.endian.is_some()),
+                    ("header_bytes", v.header_bytes.is_some()),
+                    ("spacing", v.spacing.is_some()),
+                ],
+            )?;
+            let file = v
+                .file
+                .as_deref()
+                .ok_or_else(|| header(format!("[volume] format '{}' needs `file`", v.format)).at(path))?;
             let target = sibling(path, file);
             let expected_ext: &[&str] = match v.format.as_str() {
                 "nrrd" => &[".nrrd", ".nhdr"],
@@ -71,11 +88,19 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
                 _ => &[".slc"],
             };
             if !expected_ext.iter().any(|e| file.to_ascii_lowercase().ends_with(e)) {
-                return Err(header(format!("[volume] format '{}' but file '{file}' does not end in {}", v.format, expected_ext.join(" or "))).at(path));
+                return Err(header(format!(
+                    "[volume] format '{}' but file '{file}' does not end in {}",
+                    v.format,
+                    expected_ext.join(" or ")
+                ))
+                .at(path));
             }
             super::load(&target)
         }
-        other => Err(header(format!("[volume] unknown format '{other}' (raw, slices, nrrd, nifti, mhd, vtk, vti, slc)")).at(path)),
+        other => {
+            Err(header(format!("[volume] unknown format '{other}' (raw, slices, nrrd, nifti, mhd, vtk, vti, slc)"))
+                .at(path))
+        }
     }
 }
 
@@ -96,7 +121,9 @@ fn layout(path: &Path, v: &VolumeTable) -> Result<Layout, LoadError> {
         _ => return Err(header(format!("[volume] dims must have 3 or 4 entries, got {}", dims.len())).at(path)),
     };
     let tname = v.voxel_type.as_deref().ok_or_else(|| need("type"))?;
-    let voxel_type = VoxelType::parse(tname).ok_or_else(|| header(format!("[volume] unknown type '{tname}' (u8, i8, u16, i16, u32, i32, f32, f64)")).at(path))?;
+    let voxel_type = VoxelType::parse(tname).ok_or_else(|| {
+        header(format!("[volume] unknown type '{tname}' (u8, i8, u16, i16, u32, i32, f32, f64)")).at(path)
+    })?;
     let endian = match v.endian.as_deref() {
         Some("little") => Endian::Little,
         Some("big") => Endian::Big,
@@ -113,7 +140,11 @@ fn layout(path: &Path, v: &VolumeTable) -> Result<Layout, LoadError> {
 }
 
 fn load_raw(path: &Path, v: &VolumeTable) -> Result<Volume, LoadError> {
-    reject_keys(path, v, &[("slices", v.slices.is_some()), ("first", v.first.is_some()), ("count", v.count.is_some())])?;
+    reject_keys(
+        path,
+        v,
+        &[("slices", v.slices.is_some()), ("first", v.first.is_some()), ("count", v.count.is_some())],
+    )?;
     let layout = layout(path, v)?;
     let file = sibling(path, v.file.as_deref().ok_or_else(|| header("[volume] format 'raw' needs `file`").at(path))?);
     let need = layout.byte_len().map_err(|p| p.at(path))?;
@@ -133,9 +164,14 @@ fn load_slices(path: &Path, v: &VolumeTable) -> Result<Volume, LoadError> {
     let first = v.first.unwrap_or(1);
     let count = v.count.unwrap_or(layout.dims[2] * layout.time_steps);
     if count != layout.dims[2] * layout.time_steps {
-        return Err(header(format!("[volume] count {count} does not match dims z × t = {}", layout.dims[2] * layout.time_steps)).at(path));
+        return Err(header(format!(
+            "[volume] count {count} does not match dims z × t = {}",
+            layout.dims[2] * layout.time_steps
+        ))
+        .at(path));
     }
-    let files: Vec<PathBuf> = (0..count as i64).map(|i| sibling(path, &pattern.replace("{}", &(first + i).to_string()))).collect();
+    let files: Vec<PathBuf> =
+        (0..count as i64).map(|i| sibling(path, &pattern.replace("{}", &(first + i).to_string()))).collect();
     let bytes = concat_slices(&files, total / count, v.header_bytes.unwrap_or(0))?;
     layout.decode(&bytes, false).map_err(|p| p.at(path))
 }
@@ -150,8 +186,12 @@ pub(crate) fn concat_slices(files: &[PathBuf], per: usize, header_bytes: u64) ->
         let bytes = read_all(f)?;
         let data = super::raw::skip(&bytes, header_bytes, per).map_err(|p| p.at(f))?;
         match data.len().cmp(&per) {
-            std::cmp::Ordering::Less => return Err(Problem::Truncated { need: per as u64, have: data.len() as u64 }.at(f)),
-            std::cmp::Ordering::Greater => return Err(Problem::SizeMismatch { need: per as u64, have: data.len() as u64 }.at(f)),
+            std::cmp::Ordering::Less => {
+                return Err(Problem::Truncated { need: per as u64, have: data.len() as u64 }.at(f))
+            }
+            std::cmp::Ordering::Greater => {
+                return Err(Problem::SizeMismatch { need: per as u64, have: data.len() as u64 }.at(f))
+            }
             std::cmp::Ordering::Equal => out.extend_from_slice(data),
         }
     }

@@ -17,7 +17,8 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     let get = |k: &str| fields.iter().find(|(f, _)| f.eq_ignore_ascii_case(k)).map(|(_, v)| v.as_str());
     let (layout, compressed) = layout(&get).map_err(|p| p.at(path))?;
     let need = layout.byte_len().map_err(|p| p.at(path))?;
-    let header_size: i64 = get("HeaderSize").map(|s| text::number(s, "HeaderSize")).transpose().map_err(|p| p.at(path))?.unwrap_or(0);
+    let header_size: i64 =
+        get("HeaderSize").map(|s| text::number(s, "HeaderSize")).transpose().map_err(|p| p.at(path))?.unwrap_or(0);
     if header_size < -1 {
         return Err(header(format!("HeaderSize {header_size} is negative")).at(path));
     }
@@ -114,11 +115,14 @@ fn data_files(path: &Path, spec: &str, list: &[String]) -> Result<Vec<PathBuf>, 
         ["LOCAL"] => Ok(Vec::new()),
         ["LIST", ..] => Ok(list.iter().map(|f| sibling(path, f)).collect()),
         [pattern, min, max, step] if pattern.contains('%') => {
-            let (min, max, step): (i64, i64, i64) = (text::number(min, "min")?, text::number(max, "max")?, text::number(step, "step")?);
+            let (min, max, step): (i64, i64, i64) =
+                (text::number(min, "min")?, text::number(max, "max")?, text::number(step, "step")?);
             if step <= 0 || max < min || (max - min) / step > 1 << 20 {
                 return Err(header(format!("ElementDataFile range {min}..{max} step {step} is invalid")));
             }
-            (0..=(max - min) / step).map(|i| Ok(sibling(path, &text::expand_pattern(pattern, min + i * step)?))).collect()
+            (0..=(max - min) / step)
+                .map(|i| Ok(sibling(path, &text::expand_pattern(pattern, min + i * step)?)))
+                .collect()
         }
         _ => Ok(vec![sibling(path, spec)]),
     }
@@ -130,7 +134,8 @@ fn payload(bytes: &[u8], header_size: i64, compressed: bool, need: usize) -> Res
         return unzlib_limited(super::raw::skip(bytes, header_size.max(0) as u64, need)?, need as u64);
     }
     if header_size == -1 {
-        let start = bytes.len().checked_sub(need).ok_or(Problem::Truncated { need: need as u64, have: bytes.len() as u64 })?;
+        let start =
+            bytes.len().checked_sub(need).ok_or(Problem::Truncated { need: need as u64, have: bytes.len() as u64 })?;
         return Ok(bytes[start..].to_vec());
     }
     Ok(super::raw::skip(bytes, header_size as u64, need)?.to_vec())
@@ -144,7 +149,8 @@ mod tests {
     fn mha_local_and_compressed() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("v.mha");
-        let hdr = "ObjectType = Image\nNDims = 3\nDimSize = 2 2 2\nElementType = MET_SHORT\nElementByteOrderMSB = True\n";
+        let hdr =
+            "ObjectType = Image\nNDims = 3\nDimSize = 2 2 2\nElementType = MET_SHORT\nElementByteOrderMSB = True\n";
         let mut f = format!("{hdr}ElementDataFile = LOCAL\n").into_bytes();
         for i in 0..8i16 {
             f.extend((i - 4).to_be_bytes());

@@ -147,12 +147,11 @@ pub(crate) fn unzlib_limited(bytes: &[u8], limit: u64) -> Result<Vec<u8>, Proble
 fn inflate_limited(reader: impl Read, limit: u64, what: &str) -> Result<Vec<u8>, Problem> {
     let mut out = Vec::new();
     // One byte past the limit tells "too long" apart from "exactly right".
-    reader
-        .take(limit.saturating_add(1))
-        .read_to_end(&mut out)
-        .map_err(|e| Problem::Corrupt(format!("{what}: {e}")))?;
+    reader.take(limit.saturating_add(1)).read_to_end(&mut out).map_err(|e| Problem::Corrupt(format!("{what}: {e}")))?;
     if out.len() as u64 > limit {
-        return Err(Problem::Corrupt(format!("{what} stream inflates to more than the {limit} bytes the header describes")));
+        return Err(Problem::Corrupt(format!(
+            "{what} stream inflates to more than the {limit} bytes the header describes"
+        )));
     }
     Ok(out)
 }

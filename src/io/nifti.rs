@@ -25,7 +25,9 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
         Box::new(std::io::BufReader::new(file))
     };
     let mut head = vec![0u8; HEADER_LEN];
-    reader.read_exact(&mut head).map_err(|e| header(format!("cannot read the {HEADER_LEN}-byte header: {e}")).at(path))?;
+    reader
+        .read_exact(&mut head)
+        .map_err(|e| header(format!("cannot read the {HEADER_LEN}-byte header: {e}")).at(path))?;
     let hdr = NiftiHeader::from_reader(&head[..]).map_err(|e| header(format!("{e}")).at(path))?;
     let (layout, scale) = layout(&hdr).map_err(|p| p.at(path))?;
     let need = layout.byte_len().map_err(|p| p.at(path))?;
@@ -43,14 +45,11 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
         }
         // Skip extensions, then read no more than the voxel block (plus one byte to detect excess).
         let mut skip = vec![0u8; off - HEADER_LEN];
-        reader
-            .read_exact(&mut skip)
-            .map_err(|_| header(format!("file ends before vox_offset {off} (inside the header extensions)")).at(path))?;
+        reader.read_exact(&mut skip).map_err(|_| {
+            header(format!("file ends before vox_offset {off} (inside the header extensions)")).at(path)
+        })?;
         let mut data = Vec::with_capacity(need);
-        reader
-            .take(need as u64)
-            .read_to_end(&mut data)
-            .map_err(|e| Problem::Corrupt(format!("{e}")).at(path))?;
+        reader.take(need as u64).read_to_end(&mut data).map_err(|e| Problem::Corrupt(format!("{e}")).at(path))?;
         data
     };
     let vol = layout.decode(&bytes, false).map_err(|p| p.at(path))?;
@@ -58,7 +57,8 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
         None => Ok(vol),
         Some((slope, inter)) => {
             let data = vol.data().iter().map(|&v| (slope as f64 * v as f64 + inter as f64) as f32).collect();
-            Volume::new(vol.dims(), vol.time_steps(), vol.spacing(), VoxelType::F32, data).map_err(|e| Problem::Volume(e).at(path))
+            Volume::new(vol.dims(), vol.time_steps(), vol.spacing(), VoxelType::F32, data)
+                .map_err(|e| Problem::Volume(e).at(path))
         }
     }
 }
@@ -97,7 +97,11 @@ fn layout(h: &NiftiHeader) -> Result<(Layout, Option<(f32, f32)>), Problem> {
         256 => VoxelType::I8,
         512 => VoxelType::U16,
         768 => VoxelType::U32,
-        t => return Err(Problem::Unsupported(format!("datatype code {t} (bonvol reads scalar integer and float types)"))),
+        t => {
+            return Err(Problem::Unsupported(format!(
+                "datatype code {t} (bonvol reads scalar integer and float types)"
+            )))
+        }
     };
     if !h.vox_offset.is_finite() || h.vox_offset < 0.0 {
         return Err(header(format!("vox_offset {} is invalid", h.vox_offset)));

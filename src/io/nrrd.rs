@@ -35,8 +35,10 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     let (hdr, data_start) = parse_header(&bytes).map_err(|p| p.at(path))?;
     let (layout, encoding) = layout(&hdr).map_err(|p| p.at(path))?;
     let need = layout.byte_len().map_err(|p| p.at(path))?;
-    let byte_skip: i64 = hdr.get("byte skip").map(|s| text::number(s, "byte skip")).transpose().map_err(|p| p.at(path))?.unwrap_or(0);
-    let line_skip: usize = hdr.get("line skip").map(|s| text::number(s, "line skip")).transpose().map_err(|p| p.at(path))?.unwrap_or(0);
+    let byte_skip: i64 =
+        hdr.get("byte skip").map(|s| text::number(s, "byte skip")).transpose().map_err(|p| p.at(path))?.unwrap_or(0);
+    let line_skip: usize =
+        hdr.get("line skip").map(|s| text::number(s, "line skip")).transpose().map_err(|p| p.at(path))?.unwrap_or(0);
     if byte_skip < -1 || (byte_skip == -1 && encoding != Encoding::Raw) {
         return Err(header(format!("byte skip {byte_skip}: only raw encoding may use -1")).at(path));
     }
@@ -106,7 +108,9 @@ fn layout(hdr: &Header) -> Result<(Layout, Encoding), Problem> {
     let voxel_type = VoxelType::parse(tname).ok_or_else(|| header(format!("type '{tname}' is not supported")))?;
     let dimension: usize = text::number(req("dimension")?, "dimension")?;
     if !(3..=4).contains(&dimension) {
-        return Err(Problem::Unsupported(format!("dimension {dimension}: bonvol reads 3-D volumes and 4-D time series")));
+        return Err(Problem::Unsupported(format!(
+            "dimension {dimension}: bonvol reads 3-D volumes and 4-D time series"
+        )));
     }
     let sizes = text::sizes(req("sizes")?, dimension, "sizes")?;
     let endian = match hdr.get("endian") {
@@ -124,7 +128,8 @@ fn layout(hdr: &Header) -> Result<(Layout, Encoding), Problem> {
         e => return Err(Problem::Unsupported(format!("encoding '{e}' (raw, gzip and ascii are)"))),
     };
     let spacing = if let Some(s) = hdr.get("spacings") {
-        let v: Vec<f64> = s.split_whitespace().take(3).map(|t| text::number(t, "spacings")).collect::<Result<_, _>>()?;
+        let v: Vec<f64> =
+            s.split_whitespace().take(3).map(|t| text::number(t, "spacings")).collect::<Result<_, _>>()?;
         if v.len() < 3 {
             return Err(header("spacings: expected a value per axis"));
         }
@@ -162,7 +167,11 @@ fn data_files(path: &Path, hdr: &Header) -> Result<Vec<PathBuf>, Problem> {
     match parts[..] {
         ["LIST", ..] => Ok(hdr.list_files.iter().map(|f| sibling(path, f)).collect()),
         [pattern, min, max, step, ..] if pattern.contains('%') => {
-            let (min, max, step): (i64, i64, i64) = (text::number(min, "data file min")?, text::number(max, "data file max")?, text::number(step, "data file step")?);
+            let (min, max, step): (i64, i64, i64) = (
+                text::number(min, "data file min")?,
+                text::number(max, "data file max")?,
+                text::number(step, "data file step")?,
+            );
             if step == 0 || (max - min).signum() * step.signum() < 0 {
                 return Err(header(format!("data file range {min}..{max} step {step} is empty or endless")));
             }
@@ -178,7 +187,13 @@ fn data_files(path: &Path, hdr: &Header) -> Result<Vec<PathBuf>, Problem> {
 }
 
 /// Applies line/byte skips and inflation to one data block.
-fn extract(bytes: &[u8], encoding: Encoding, byte_skip: i64, line_skip: usize, need: usize) -> Result<Vec<u8>, Problem> {
+fn extract(
+    bytes: &[u8],
+    encoding: Encoding,
+    byte_skip: i64,
+    line_skip: usize,
+    need: usize,
+) -> Result<Vec<u8>, Problem> {
     let mut b = bytes;
     for _ in 0..line_skip {
         let nl = b.iter().position(|&c| c == b'\n').ok_or_else(|| header("line skip runs past the end of the data"))?;
@@ -234,7 +249,8 @@ mod tests {
     fn attached_ascii_and_gzip_round_trip() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("a.nrrd");
-        std::fs::write(&p, "NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nencoding: ascii\n\n1 2 3 4 5 6 7 8\n").unwrap();
+        std::fs::write(&p, "NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nencoding: ascii\n\n1 2 3 4 5 6 7 8\n")
+            .unwrap();
         assert_eq!(load(&p).unwrap().data(), &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
         let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
         std::io::Write::write_all(&mut gz, &[1u8, 2, 3, 4, 5, 6, 7]).unwrap();

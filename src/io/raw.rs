@@ -40,10 +40,10 @@ impl Layout {
 
 /// Returns `bytes[offset..]`, or a truncation error naming how much was needed.
 pub(crate) fn skip(bytes: &[u8], offset: u64, need: usize) -> Result<&[u8], Problem> {
-    let offset = usize::try_from(offset).ok().filter(|&o| o <= bytes.len()).ok_or(Problem::Truncated {
-        need: offset.saturating_add(need as u64),
-        have: bytes.len() as u64,
-    })?;
+    let offset = usize::try_from(offset)
+        .ok()
+        .filter(|&o| o <= bytes.len())
+        .ok_or(Problem::Truncated { need: offset.saturating_add(need as u64), have: bytes.len() as u64 })?;
     Ok(&bytes[offset..])
 }
 
@@ -72,7 +72,11 @@ pub(crate) fn load_by_name(path: &Path) -> Result<Volume, LoadError> {
     let need = layout.byte_len().map_err(|p| p.at(path))?;
     let have = std::fs::metadata(path).map_err(|e| Problem::Io(e).at(path))?.len();
     if have != need as u64 {
-        let p = if have < need as u64 { Problem::Truncated { need: need as u64, have } } else { Problem::SizeMismatch { need: need as u64, have } };
+        let p = if have < need as u64 {
+            Problem::Truncated { need: need as u64, have }
+        } else {
+            Problem::SizeMismatch { need: need as u64, have }
+        };
         return Err(p.at(path));
     }
     layout.decode(&read_all(path)?, false).map_err(|p| p.at(path))
@@ -95,7 +99,13 @@ mod tests {
 
     #[test]
     fn decode_checks_sizes_first() {
-        let l = Layout { dims: [2, 2, 2], time_steps: 1, voxel_type: VoxelType::U16, endian: Endian::Big, spacing: [1.0; 3] };
+        let l = Layout {
+            dims: [2, 2, 2],
+            time_steps: 1,
+            voxel_type: VoxelType::U16,
+            endian: Endian::Big,
+            spacing: [1.0; 3],
+        };
         assert!(matches!(l.decode(&[0; 15], false), Err(Problem::Truncated { need: 16, have: 15 })));
         assert!(matches!(l.decode(&[0; 17], false), Err(Problem::SizeMismatch { need: 16, have: 17 })));
         assert!(l.decode(&[0; 17], true).is_ok());

@@ -59,8 +59,9 @@ impl<'a> Cursor<'a> {
     }
 
     fn bytes(&mut self, n: usize, what: &str) -> Result<&'a [u8], Problem> {
-        let end = self.pos.checked_add(n).filter(|&e| e <= self.b.len()).ok_or_else(|| {
-            Problem::Truncated { need: (self.pos as u64).saturating_add(n as u64), have: self.b.len() as u64 }
+        let end = self.pos.checked_add(n).filter(|&e| e <= self.b.len()).ok_or_else(|| Problem::Truncated {
+            need: (self.pos as u64).saturating_add(n as u64),
+            have: self.b.len() as u64,
         });
         let end = end.map_err(|e| header(format!("{what}: {e}")))?;
         let s = &self.b[self.pos..end];

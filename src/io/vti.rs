@@ -74,7 +74,11 @@ fn parse(bytes: &[u8]) -> Result<Volume, Problem> {
         Some(c) => return Err(Problem::Unsupported(format!("compressor {c} (only vtkZLibDataCompressor)"))),
     };
     let image = root.children().find(|n| n.has_tag_name("ImageData")).ok_or_else(|| header("no <ImageData>"))?;
-    let extent = text::numbers::<i64>(image.attribute("WholeExtent").ok_or_else(|| header("no WholeExtent"))?, 6, "WholeExtent")?;
+    let extent = text::numbers::<i64>(
+        image.attribute("WholeExtent").ok_or_else(|| header("no WholeExtent"))?,
+        6,
+        "WholeExtent",
+    )?;
     let mut dims = [0usize; 3];
     for a in 0..3 {
         let n = extent[2 * a + 1] - extent[2 * a] + 1;
@@ -115,7 +119,8 @@ fn parse(bytes: &[u8]) -> Result<Volume, Problem> {
         "appended" => {
             let app = appended.ok_or_else(|| header("format=\"appended\" but no <AppendedData>"))?;
             let off: usize = text::number(array.attribute("offset").unwrap_or("0"), "offset")?;
-            let payload = app.payload.get(off..).ok_or_else(|| header(format!("offset {off} is past the appended data")))?;
+            let payload =
+                app.payload.get(off..).ok_or_else(|| header(format!("offset {off} is past the appended data")))?;
             if app.base64 {
                 let text: Vec<u8> = payload.iter().copied().filter(|c| !c.is_ascii_whitespace()).collect();
                 binary_block(&Source::Base64(&text), word, endian, compressed, need)?
@@ -152,7 +157,7 @@ impl Source<'_> {
             Source::Base64(text) => {
                 let enc = n.div_ceil(3) * 4;
                 // A separately encoded header ends in padding (or on a quad boundary).
-                if text.len() >= enc && (n % 3 == 0 || text[enc - 1] == b'=') {
+                if text.len() >= enc && (n.is_multiple_of(3) || text[enc - 1] == b'=') {
                     let end = text.len().min(enc.saturating_add(len.div_ceil(3).saturating_mul(4)));
                     b64(&text[enc..end])
                 } else {
@@ -217,7 +222,10 @@ fn binary_block(src: &Source, word: usize, endian: Endian, compressed: bool, nee
     let mut out = Vec::with_capacity(need);
     let mut at = 0usize;
     for (i, &cs) in w[3..].iter().enumerate() {
-        let end = at.checked_add(cs as usize).filter(|&e| e <= body.len()).ok_or(Problem::Truncated { need: at as u64 + cs, have: body.len() as u64 })?;
+        let end = at
+            .checked_add(cs as usize)
+            .filter(|&e| e <= body.len())
+            .ok_or(Problem::Truncated { need: at as u64 + cs, have: body.len() as u64 })?;
         let expect = if i as u64 == nb - 1 && last != 0 { last } else { bs };
         let block = unzlib_limited(&body[at..end], expect)?;
         if block.len() as u64 != expect {

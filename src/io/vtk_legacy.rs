@@ -92,7 +92,9 @@ fn parse(bytes: &[u8]) -> Result<Volume, Problem> {
                 break;
             }
             "CELL_DATA" | "FIELD" | "VECTORS" | "NORMALS" | "TENSORS" | "COLOR_SCALARS" => {
-                return Err(Problem::Unsupported(format!("'{key}' before the point SCALARS; bonvol reads SCALARS point data")));
+                return Err(Problem::Unsupported(format!(
+                    "'{key}' before the point SCALARS; bonvol reads SCALARS point data"
+                )));
             }
             _ => return Err(header(format!("unexpected line '{line}'"))),
         }
@@ -136,6 +138,7 @@ mod tests {
         assert!(parse(HEAD.replace("POINT_DATA 8", "POINT_DATA 9").as_bytes()).is_err());
         assert!(parse(format!("{HEAD}0 1 2\n").as_bytes()).is_err());
         assert!(parse(format!("{}0 1 2 3 4 5 6 7", HEAD.replace("STRUCTURED_POINTS", "POLYDATA")).as_bytes()).is_err());
-        assert!(parse(format!("{}0 1 2 3 4 5 6 7", HEAD.replace("DIMENSIONS 2 2 2", "DIMENSIONS 2 x 2")).as_bytes()).is_err());
+        assert!(parse(format!("{}0 1 2 3 4 5 6 7", HEAD.replace("DIMENSIONS 2 2 2", "DIMENSIONS 2 x 2")).as_bytes())
+            .is_err());
     }
 }

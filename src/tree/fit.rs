@@ -57,7 +57,9 @@ pub(crate) fn fit_box(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
                 min = min.min(f);
                 max = max.max(f);
             }
-            for (b, (r, fac)) in [(s0, 1.0), (s1, 1.0), (s0, v), (s1, v), (s0, w), (s1, w), (s0, v * w), (s1, v * w)].iter().enumerate() {
+            for (b, (r, fac)) in
+                [(s0, 1.0), (s1, 1.0), (s0, v), (s1, v), (s0, w), (s1, w), (s0, v * w), (s1, v * w)].iter().enumerate()
+            {
                 mom[b] += r * fac;
             }
         }
@@ -129,6 +131,7 @@ pub(crate) fn fit_box(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)] // index loops read like the linear algebra they do
 mod tests {
     use super::*;
 
@@ -140,7 +143,8 @@ mod tests {
             for j in 0..n[1] {
                 for i in 0..n[0] {
                     // Basis in local corner form: values at the 8 corners (trilinear hat functions).
-                    let (x, y, z) = (i as f64 / (n[0] - 1) as f64, j as f64 / (n[1] - 1) as f64, k as f64 / (n[2] - 1) as f64);
+                    let (x, y, z) =
+                        (i as f64 / (n[0] - 1) as f64, j as f64 / (n[1] - 1) as f64, k as f64 / (n[2] - 1) as f64);
                     let mut phi = [0.0; 8];
                     for (c, p) in phi.iter_mut().enumerate() {
                         let fx = if c & 1 != 0 { x } else { 1.0 - x };
@@ -195,7 +199,12 @@ mod tests {
             let n = [0, 1, 2].map(|a| (hi[a] - lo[a]) as usize + 1);
             let want = brute_force(&samples, dims, lo.map(|v| v as usize), n);
             for c in 0..8 {
-                assert!((fit.corners[c] as f64 - want[c]).abs() < 1e-5 * 50.0, "corner {c}: {} vs {}", fit.corners[c], want[c]);
+                assert!(
+                    (fit.corners[c] as f64 - want[c]).abs() < 1e-5 * 50.0,
+                    "corner {c}: {} vs {}",
+                    fit.corners[c],
+                    want[c]
+                );
             }
             // The constant fit is the mean.
             let mut sum = 0.0f64;

@@ -8,8 +8,8 @@
 //! The split rule is in [`layout`], the fits in [`fit`]. Fits are computed in parallel with rayon, each
 //! node reading its own samples.
 
-pub mod layout;
 pub(crate) mod fit;
+pub mod layout;
 
 use crate::piecewise::PiecewiseLinear;
 use crate::volume::{Stats, Volume, VolumeError};
@@ -119,7 +119,8 @@ impl BonTree {
         let cells = volume.cells().map(|c| c as u32);
         let nodes = layout::build_topology(cells);
         let stats = crate::volume::stats_of(frame);
-        let mut tree = BonTree { cells, time_step: step, nodes, fits: Vec::new(), stats, importance: None, build_seconds: 0.0 };
+        let mut tree =
+            BonTree { cells, time_step: step, nodes, fits: Vec::new(), stats, importance: None, build_seconds: 0.0 };
         tree.fit(volume, importance)?;
         tree.build_seconds = start.elapsed().as_secs_f64();
         Ok(tree)

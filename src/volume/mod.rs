@@ -187,13 +187,13 @@ pub fn stats_of(samples: &[f32]) -> Stats {
             }
             (c.len(), s, lo, hi)
         })
-        .reduce(|| (0, 0.0, f32::INFINITY, f32::NEG_INFINITY), |a, b| (a.0 + b.0, a.1 + b.1, a.2.min(b.2), a.3.max(b.3)));
+        .reduce(
+            || (0, 0.0, f32::INFINITY, f32::NEG_INFINITY),
+            |a, b| (a.0 + b.0, a.1 + b.1, a.2.min(b.2), a.3.max(b.3)),
+        );
     let mean = sum / n.max(1) as f64;
     // Two passes: the variance from squared deviations, not E[x²] − E[x]², which cancels badly.
-    let ss: f64 = samples
-        .par_chunks(1 << 16)
-        .map(|c| c.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>())
-        .sum();
+    let ss: f64 = samples.par_chunks(1 << 16).map(|c| c.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>()).sum();
     Stats { min, max, mean, std: (ss / n.max(1) as f64).sqrt() }
 }
 

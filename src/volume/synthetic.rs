@@ -74,10 +74,8 @@ impl Synthetic {
             Some((n, d)) => (n, Some(d)),
             None => (spec, None),
         };
-        let &(_, kind, default) = KINDS
-            .iter()
-            .find(|k| k.0 == name.trim())
-            .ok_or_else(|| SyntheticError::UnknownName(name.to_string()))?;
+        let &(_, kind, default) =
+            KINDS.iter().find(|k| k.0 == name.trim()).ok_or_else(|| SyntheticError::UnknownName(name.to_string()))?;
         let dims = match dims {
             None => default,
             Some(d) => parse_dims(d).ok_or_else(|| SyntheticError::BadDims(d.to_string()))?,
@@ -163,9 +161,13 @@ impl Field {
                         break p;
                     }
                 };
-                let q = rng.uniform(0.3, 1.0) * if rng.next() & 1 == 0 { 1.0 } else { -1.0 };
+                // Alternating signs, so both lobes appear.
+                let q = rng.uniform(0.3, 1.0) * if charges.len() % 2 == 0 { 1.0 } else { -1.0 };
                 charges.push((p, q));
             }
+            // Net charge zero: the far field decays to the "white" low potential.
+            let net = charges.iter().map(|c| c.1).sum::<f64>() / charges.len() as f64;
+            charges.iter_mut().for_each(|c| c.1 -= net);
         }
         let mut coeffs = [0.0; 8];
         for c in &mut coeffs {
