@@ -7,8 +7,15 @@
 //! Van Gelder, Kim & Wilhelms, "Hierarchically Accelerated Ray Casting for Volume Rendering with
 //! Controlled Error" (UCSC-CRL-95-31, 1995).
 
+pub mod camera;
+pub mod compare;
+pub mod cpu;
+pub mod framebuffer;
 pub mod io;
+pub mod optics;
 pub mod piecewise;
+pub mod scene;
 pub mod selection;
+pub mod transfer;
 pub mod tree;
 pub mod volume;

@@ -94,3 +94,73 @@ fn bad_input_exits_2_with_one_line() {
     let o = bonvol(&["info", "--data", bad.to_str().unwrap()]);
     assert_eq!(String::from_utf8_lossy(&o.stderr).trim().lines().count(), 1);
 }
+
+#[test]
+fn render_and_compare_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.exr");
+    let b = dir.path().join("b.exr");
+    let j = json(&["render", "--size", "40x30", "--out", a.to_str().unwrap(), "--json"]);
+    for k in [
+        "method",
+        "integrator",
+        "width",
+        "height",
+        "tolerance",
+        "importance",
+        "regions",
+        "segments",
+        "cells_visited",
+        "seconds",
+        "tree_seconds",
+        "out",
+    ] {
+        assert!(!j[k].is_null(), "render --json lacks {k}");
+    }
+    assert_eq!((j["width"].as_u64(), j["height"].as_u64()), (Some(40), Some(30)));
+    assert_eq!(j["method"], "cpu");
+    let j2 = json(&["render", "--size", "40x30", "--method", "cpu-grid", "--out", b.to_str().unwrap(), "--json"]);
+    assert_eq!(j2["method"], "cpu-grid");
+    let m = json(&["compare", a.to_str().unwrap(), b.to_str().unwrap(), "--json"]);
+    assert!(m["rms"].as_f64().unwrap() < 1e-4, "cpu vs cpu-grid on the default scene: {m}");
+    // Against a different view the images differ, and the diff image is written.
+    let c = dir.path().join("c.exr");
+    json(&["render", "--size", "40x30", "--azimuth", "100", "--out", c.to_str().unwrap(), "--json"]);
+    let diff = dir.path().join("d.png");
+    let m = json(&["compare", a.to_str().unwrap(), c.to_str().unwrap(), "--diff", diff.to_str().unwrap(), "--json"]);
+    assert!(m["rms"].as_f64().unwrap() > 1e-3 && m["psnr"].as_f64().unwrap().is_finite());
+    assert_eq!(bonvol::framebuffer::Framebuffer::load(&diff).unwrap().width, 40);
+    // The EXR holds exactly what the library renders.
+    let saved = bonvol::framebuffer::Framebuffer::load(&a).unwrap();
+    let mut s = bonvol::scene::Scene::load("default").unwrap();
+    s.image.width = 40;
+    s.image.height = 30;
+    let (fb, _, _) = bonvol::cpu::render(&s.prepare().unwrap(), bonvol::cpu::CpuMethod::Tree, None).unwrap();
+    assert_eq!(saved, fb);
+}
+
+#[test]
+fn render_rejects_bad_flags_with_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let tf = dir.path().join("tf.toml");
+    std::fs::write(&tf, "points = [[0.0, 0.5, 0.5, 0.5, 1.5]]\n").unwrap();
+    let scene = dir.path().join("s.toml");
+    std::fs::write(&scene, "[camera]\nzoom = 1\nazimth = 3\n").unwrap();
+    for (args, fragment) in [
+        (vec!["render", "--size", "0x10"], "image size"),
+        (vec!["render", "--size", "big"], "--size"),
+        (vec!["render", "--out", "x.jpg"], ".png or .exr"),
+        (vec!["render", "--tf", tf.to_str().unwrap()], "outside [0, 1]"),
+        (vec!["render", scene.to_str().unwrap()], "unknown field"),
+        (vec!["render", "nosuchpreset"], "preset"),
+        (vec!["render", "--clip", "1,2,3"], "--clip"),
+        (vec!["render", "--zoom", "0"], "zoom"),
+        (vec!["render", "--threads", "0"], "threads"),
+        (vec!["compare", "/no/a.exr", "/no/b.exr"], "/no/a.exr"),
+    ] {
+        let o = bonvol(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(fragment), "{args:?}: expected '{fragment}' in {err}");
+    }
+}

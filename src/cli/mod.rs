@@ -1,7 +1,9 @@
 //! Command-line front end: argument parsing, the data-source flags every command shares, and the
 //! mapping from errors to exit codes (2 for bad input: files, flags, scenes; 1 for anything else).
 
+mod compare;
 mod info;
+mod render;
 
 use anyhow::{Context, Result};
 use bonvol::io::LoadError;
@@ -23,6 +25,10 @@ struct Cli {
 enum Command {
     /// Describe a volume and its BON tree; with --tolerance, the regions a selection draws.
     Info(info::InfoArgs),
+    /// Render a scene to PNG or EXR.
+    Render(render::RenderArgs),
+    /// Compare two framebuffers: RMS, max, PSNR (and a difference image).
+    Compare(compare::CompareArgs),
 }
 
 /// Where the volume comes from: a file or dataset, or a generated one.
@@ -67,6 +73,9 @@ fn exit_code(err: &anyhow::Error) -> u8 {
             || e.is::<PiecewiseError>()
             || e.is::<VolumeError>()
             || e.is::<InputError>()
+            || e.is::<bonvol::scene::SceneError>()
+            || e.is::<bonvol::framebuffer::ImageError>()
+            || e.is::<bonvol::transfer::TransferError>()
     });
     if input {
         2
@@ -84,6 +93,8 @@ pub fn run() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Info(a) => info::run(&a),
+        Command::Render(a) => render::run(&a),
+        Command::Compare(a) => compare::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

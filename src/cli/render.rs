@@ -1,0 +1,234 @@
+//! `bonvol render`: a scene (preset, file, or the default) with command-line overrides, rendered by
+//! one method, saved as PNG or EXR.
+
+use super::InputError;
+use anyhow::{Context, Result};
+use bonvol::camera::Projection;
+use bonvol::cpu::{self, CpuMethod};
+use bonvol::optics::Integrator;
+use bonvol::scene::{ImportanceSpec, Scene, TransferSpec};
+use clap::{Args, ValueEnum};
+use serde_json::json;
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Method {
+    /// Hierarchical CPU ray caster over the selection (the reference).
+    Cpu,
+    /// CPU ray caster over every cell of the regular grid, no tree.
+    CpuGrid,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Cpu => "cpu",
+            Method::CpuGrid => "cpu-grid",
+        }
+    }
+}
+
+/// Scene overrides shared by the commands that render.
+#[derive(Args, Debug, Clone, Default)]
+pub struct SceneArgs {
+    /// A scene file, or a preset: default, hipip, neghip, cthead, cthead-bone.
+    pub scene: Option<String>,
+    /// A dataset (file, folder, descriptor, or folder name on the data path); without a scene it gets
+    /// the default transfer function derived from its histogram.
+    #[arg(long, value_name = "PATH", conflicts_with = "synthetic")]
+    pub data: Option<String>,
+    /// A generated dataset NAME[:DIMS].
+    #[arg(long, value_name = "NAME[:DIMS]")]
+    pub synthetic: Option<String>,
+    /// Selection tolerance, a fraction of σ.
+    #[arg(long, allow_negative_numbers = true)]
+    pub tolerance: Option<f32>,
+    /// Importance function file (TOML points = [[value, weight], ...]), or `off`.
+    #[arg(long, value_name = "FILE|off")]
+    pub importance: Option<String>,
+    /// Transfer function file (TOML points = [[value, r, g, b, opacity], ...], normalized = bool).
+    #[arg(long, value_name = "FILE")]
+    pub tf: Option<PathBuf>,
+    #[arg(long, value_enum)]
+    pub integrator: Option<IntegratorArg>,
+    /// Image size WxH.
+    #[arg(long, value_name = "WxH")]
+    pub size: Option<String>,
+    #[arg(long, value_enum)]
+    pub projection: Option<ProjectionArg>,
+    #[arg(long, allow_negative_numbers = true)]
+    pub azimuth: Option<f32>,
+    #[arg(long, allow_negative_numbers = true)]
+    pub elevation: Option<f32>,
+    #[arg(long)]
+    pub zoom: Option<f32>,
+    /// Clip box in sample indices X0,Y0,Z0,X1,Y1,Z1.
+    #[arg(long, value_name = "X0,Y0,Z0,X1,Y1,Z1", allow_negative_numbers = true)]
+    pub clip: Option<String>,
+    #[arg(long, value_enum)]
+    pub shading: Option<OnOff>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum IntegratorArg {
+    Accurate,
+    Paper,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ProjectionArg {
+    Ortho,
+    Persp,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum OnOff {
+    On,
+    Off,
+}
+
+impl SceneArgs {
+    /// The scene with every override applied.
+    pub fn scene(&self) -> Result<Scene> {
+        let mut s = match (&self.scene, self.data.is_some() || self.synthetic.is_some()) {
+            (Some(spec), _) => Scene::load(spec)?,
+            (None, true) => Scene::default(),
+            (None, false) => Scene::load("default")?,
+        };
+        if let Some(d) = &self.data {
+            s.data.dataset = Some(d.clone());
+            s.data.synthetic = None;
+        }
+        if let Some(d) = &self.synthetic {
+            s.data.synthetic = Some(d.clone());
+            s.data.dataset = None;
+        }
+        if let Some(t) = self.tolerance {
+            s.selection.tolerance = t;
+        }
+        match self.importance.as_deref() {
+            None => {}
+            Some("off") => s.selection.use_importance = false,
+            Some(file) => {
+                let text = std::fs::read_to_string(file).with_context(|| format!("importance file {file}"))?;
+                let spec: ImportanceSpec =
+                    toml::from_str(&text).map_err(|e| InputError(format!("{file}: {}", e.message())))?;
+                s.importance = Some(spec);
+                s.selection.use_importance = true;
+            }
+        }
+        if let Some(file) = &self.tf {
+            let text = std::fs::read_to_string(file).map_err(|e| InputError(format!("{}: {e}", file.display())))?;
+            let spec: TransferSpec =
+                toml::from_str(&text).map_err(|e| InputError(format!("{}: {}", file.display(), e.message())))?;
+            s.transfer = Some(spec);
+        }
+        if let Some(i) = self.integrator {
+            s.render.integrator = match i {
+                IntegratorArg::Accurate => Integrator::Accurate,
+                IntegratorArg::Paper => Integrator::Paper,
+            };
+        }
+        if let Some(size) = &self.size {
+            let (w, h) = size
+                .split_once(['x', 'X'])
+                .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
+                .ok_or_else(|| InputError(format!("--size '{size}': expected WxH, e.g. 256x256")))?;
+            s.image.width = w;
+            s.image.height = h;
+        }
+        if let Some(p) = self.projection {
+            s.camera.projection = match p {
+                ProjectionArg::Ortho => Projection::Ortho,
+                ProjectionArg::Persp => Projection::Persp,
+            };
+        }
+        s.camera.azimuth = self.azimuth.unwrap_or(s.camera.azimuth);
+        s.camera.elevation = self.elevation.unwrap_or(s.camera.elevation);
+        s.camera.zoom = self.zoom.unwrap_or(s.camera.zoom);
+        if let Some(c) = &self.clip {
+            let v: Vec<f32> = c.split(',').map(|x| x.trim().parse().ok()).collect::<Option<_>>().unwrap_or_default();
+            let arr: [f32; 6] = v
+                .try_into()
+                .map_err(|_| InputError(format!("--clip '{c}': expected six numbers X0,Y0,Z0,X1,Y1,Z1")))?;
+            s.selection.clip = Some(arr);
+        }
+        if let Some(sh) = self.shading {
+            s.shading.enabled = sh == OnOff::On;
+        }
+        Ok(s)
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub method: Method,
+    /// CPU threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Output image (.png 8-bit, .exr float).
+    #[arg(long, default_value = "bonvol.png")]
+    pub out: PathBuf,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(a: &RenderArgs) -> Result<()> {
+    if a.threads == Some(0) {
+        return Err(InputError("--threads must be at least 1".into()).into());
+    }
+    let ext = a.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    if !matches!(ext.as_deref(), Some("png" | "exr")) {
+        return Err(InputError(format!("--out {}: use a .png or .exr file", a.out.display())).into());
+    }
+    let scene = a.scene.scene()?;
+    let prepared = scene.prepare()?;
+    let method = match a.method {
+        Method::Cpu => CpuMethod::Tree,
+        Method::CpuGrid => CpuMethod::Grid,
+    };
+    let (fb, counts, seconds) = cpu::render(&prepared, method, a.threads)?;
+    fb.save(&a.out)?;
+    let sel = prepared.selection.counts();
+    let out = json!({
+        "method": a.method.name(),
+        "integrator": prepared.optics.integrator.name(),
+        "width": fb.width,
+        "height": fb.height,
+        "tolerance": prepared.selection.params().tolerance,
+        "importance": prepared.selection.params().use_importance,
+        "regions": sel.regions,
+        "segments": counts.segments,
+        "cells_visited": counts.cells,
+        "regions_visited": counts.regions,
+        "rays": counts.rays,
+        "seconds": seconds,
+        "tree_seconds": prepared.tree_seconds,
+        "out": a.out.display().to_string(),
+        "data": prepared.label,
+    });
+    if a.json {
+        println!("{out}");
+    } else {
+        eprintln!(
+            "{}: {}x{} {} ({} integrator, τ = {}, importance {}) in {:.3} s (+{:.3} s tree), {} regions, {} segments -> {}",
+            prepared.label,
+            fb.width,
+            fb.height,
+            a.method.name(),
+            prepared.optics.integrator.name(),
+            prepared.selection.params().tolerance,
+            if prepared.selection.params().use_importance { "on" } else { "off" },
+            seconds,
+            prepared.tree_seconds,
+            sel.regions,
+            counts.segments,
+            a.out.display()
+        );
+    }
+    Ok(())
+}

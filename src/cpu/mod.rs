@@ -1,0 +1,135 @@
+//! The CPU ray casters — the reference every other method is measured against.
+//!
+//! `cpu` walks the selection hierarchically ([`traverse`]); `cpu-grid` walks every cell of the grid
+//! with no tree ([`grid`]). Both cast one ray per pixel centre from the scene's [`crate::camera::Camera`],
+//! integrate cell face to cell face (never at fixed steps) with the scene's optics, and composite
+//! front to back over the background. Work is split into 16×16 tiles over a rayon pool; each pixel is
+//! computed alone, so the image is bit-identical for any number of threads.
+
+mod grid;
+mod ray;
+mod traverse;
+
+use crate::framebuffer::Framebuffer;
+use crate::scene::Prepared;
+use glam::Vec3;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Which CPU traversal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CpuMethod {
+    /// Hierarchical: the selection's regions (the paper's method).
+    Tree,
+    /// Every cell of the regular grid.
+    Grid,
+}
+
+/// Work counters of one frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Counts {
+    pub rays: u64,
+    /// Segments integrated (regions or cells a ray passed through that were not skipped).
+    pub segments: u64,
+    /// Cells a ray entered (skipped or integrated).
+    pub cells: u64,
+    /// Tree nodes a ray entered.
+    pub regions: u64,
+}
+
+impl std::ops::AddAssign for Counts {
+    fn add_assign(&mut self, o: Counts) {
+        self.rays += o.rays;
+        self.segments += o.segments;
+        self.cells += o.cells;
+        self.regions += o.regions;
+    }
+}
+
+const TILE: u32 = 16;
+
+/// Renders the prepared scene; `threads` = None uses rayon's global pool.
+pub fn render(
+    p: &Prepared,
+    method: CpuMethod,
+    threads: Option<usize>,
+) -> Result<(Framebuffer, Counts, f64), rayon::ThreadPoolBuildError> {
+    let run = || render_in_pool(p, method);
+    match threads {
+        None => Ok(run()),
+        Some(n) => Ok(rayon::ThreadPoolBuilder::new().num_threads(n.max(1)).build()?.install(run)),
+    }
+}
+
+fn render_in_pool(p: &Prepared, method: CpuMethod) -> (Framebuffer, Counts, f64) {
+    let start = Instant::now();
+    let frame = ray::Frame::new(p);
+    let (w, h) = (p.camera.width, p.camera.height);
+    let tiles: Vec<(u32, u32)> =
+        (0..h.div_ceil(TILE)).flat_map(|ty| (0..w.div_ceil(TILE)).map(move |tx| (tx, ty))).collect();
+    let results: Vec<(Vec<[f32; 4]>, Counts)> = tiles
+        .par_iter()
+        .map(|&(tx, ty)| {
+            let mut px = Vec::with_capacity((TILE * TILE) as usize);
+            let mut counts = Counts::default();
+            for j in ty * TILE..((ty + 1) * TILE).min(h) {
+                for i in tx * TILE..((tx + 1) * TILE).min(w) {
+                    let (c, n) = pixel(&frame, method, i, j);
+                    px.push(c);
+                    counts += n;
+                }
+            }
+            (px, counts)
+        })
+        .collect();
+    let mut fb = Framebuffer::new(w, h);
+    let mut total = Counts::default();
+    for ((tx, ty), (px, counts)) in tiles.iter().zip(results) {
+        let mut k = 0;
+        for j in ty * TILE..((ty + 1) * TILE).min(h) {
+            for i in tx * TILE..((tx + 1) * TILE).min(w) {
+                fb.pixels[(j * w + i) as usize] = px[k];
+                k += 1;
+            }
+        }
+        total += counts;
+    }
+    (fb, total, start.elapsed().as_secs_f64())
+}
+
+/// One pixel: its ray through the volume (clipped to the clip box), over the background.
+fn pixel(f: &ray::Frame, method: CpuMethod, i: u32, j: u32) -> ([f32; 4], Counts) {
+    let ray = f.p.camera.ray(i, j);
+    let mut r = ray::RayState::new(f, &ray);
+    let mut lo = Vec3::ZERO;
+    let mut hi = Vec3::new(f.cells[0] as f32, f.cells[1] as f32, f.cells[2] as f32);
+    if let Some(c) = &f.p.selection.params().clip {
+        lo = lo.max(Vec3::from(c.lo));
+        hi = hi.min(Vec3::from(c.hi));
+    }
+    if let Some((t0, t1)) = r.clip(lo, hi) {
+        match method {
+            CpuMethod::Tree => traverse::node(f, &mut r, 0, t0, t1),
+            CpuMethod::Grid => grid::walk(f, &mut r, t0, t1),
+        }
+    }
+    let a = r.acc;
+    let bg = f.p.background;
+    let rgb = [0, 1, 2].map(|c| a.rgb[c] + (1.0 - a.alpha) * bg[c]);
+    ([rgb[0], rgb[1], rgb[2], a.alpha], r.counts)
+}
+
+/// Segment lengths a ray integrates, for the chord invariant tests: `(sum of lengths, chord)`.
+pub fn segment_lengths(p: &Prepared, method: CpuMethod, ray: &crate::camera::Ray) -> (f64, f64) {
+    let f = ray::Frame::new(p);
+    let mut r = ray::RayState::new(&f, ray);
+    r.record = Some(Vec::new());
+    let hi = Vec3::new(f.cells[0] as f32, f.cells[1] as f32, f.cells[2] as f32);
+    let Some((t0, t1)) = r.clip(Vec3::ZERO, hi) else { return (0.0, 0.0) };
+    match method {
+        CpuMethod::Tree => traverse::node(&f, &mut r, 0, t0, t1),
+        CpuMethod::Grid => grid::walk(&f, &mut r, t0, t1),
+    }
+    let sum = r.record.unwrap_or_default().iter().map(|(a, b)| (b - a) as f64).sum();
+    (sum, (t1 - t0) as f64)
+}

@@ -1,0 +1,181 @@
+//! One ray in index space, and the integration of one region along it — shared by the hierarchical
+//! and the regular-grid traversals so they differ only in how they walk the volume.
+
+use super::Counts;
+use crate::camera::Ray;
+use crate::optics::{GradientSource, Patch, Rgba};
+use crate::piecewise::ZeroTable;
+use crate::scene::Prepared;
+use glam::Vec3;
+
+/// What every ray of a frame shares.
+pub(crate) struct Frame<'a> {
+    pub p: &'a Prepared,
+    pub samples: &'a [f32],
+    pub dims: [usize; 3],
+    pub cells: [u32; 3],
+    pub zero: ZeroTable,
+    pub central_gradients: bool,
+}
+
+impl<'a> Frame<'a> {
+    pub fn new(p: &'a Prepared) -> Frame<'a> {
+        let samples = p.samples();
+        let (lo, hi) = p.volume.range();
+        let zero = ZeroTable::new(&p.optics.tf.opacity(), lo, hi, 4096);
+        let central_gradients =
+            p.optics.shading.as_ref().is_some_and(|s| s.gradient == GradientSource::CentralDifference);
+        Frame { p, samples, dims: p.volume.dims(), cells: p.tree.cells(), zero, central_gradients }
+    }
+
+    #[inline]
+    pub fn sample(&self, x: u32, y: u32, z: u32) -> f32 {
+        self.samples[x as usize + self.dims[0] * (y as usize + self.dims[1] * z as usize)]
+    }
+
+    /// The 8 samples of a cell, x-high = bit 0, y-high = bit 1, z-high = bit 2.
+    #[inline]
+    pub fn cell_corners(&self, c: [u32; 3]) -> [f32; 8] {
+        let base = c[0] as usize + self.dims[0] * (c[1] as usize + self.dims[1] * c[2] as usize);
+        let (sx, sy) = (self.dims[0], self.dims[0] * self.dims[1]);
+        let s = self.samples;
+        [
+            s[base],
+            s[base + 1],
+            s[base + sx],
+            s[base + sx + 1],
+            s[base + sy],
+            s[base + sy + 1],
+            s[base + sy + sx],
+            s[base + sy + sx + 1],
+        ]
+    }
+
+    /// Central-difference gradient (world units) at a sample; one-sided at the borders.
+    fn central_gradient(&self, x: u32, y: u32, z: u32) -> Vec3 {
+        let scale = self.p.world.scale;
+        let d = |a: usize, c: [u32; 3]| -> f32 {
+            let n = self.dims[a] as u32;
+            let (mut lo, mut hi) = (c, c);
+            lo[a] = c[a].saturating_sub(1);
+            hi[a] = (c[a] + 1).min(n - 1);
+            (self.sample(hi[0], hi[1], hi[2]) - self.sample(lo[0], lo[1], lo[2])) / ((hi[a] - lo[a]) as f32 * scale[a])
+        };
+        let c = [x, y, z];
+        Vec3::new(d(0, c), d(1, c), d(2, c))
+    }
+}
+
+/// A ray's geometry in index space plus its accumulated colour.
+pub(crate) struct RayState {
+    pub o: Vec3,
+    pub d: Vec3,
+    pub inv_d: Vec3,
+    pub view: Vec3,
+    pub acc: Rgba,
+    pub counts: Counts,
+    /// When set, every leaf segment `[ta, tb]` walked (drawn or skipped) is recorded (tests).
+    pub record: Option<Vec<(f32, f32)>>,
+}
+
+impl RayState {
+    pub fn new(f: &Frame, ray: &Ray) -> RayState {
+        let o = f.p.world.to_index(ray.origin);
+        let d = ray.dir / f.p.world.scale;
+        RayState {
+            o,
+            d,
+            inv_d: Vec3::ONE / d,
+            view: -ray.dir,
+            acc: Rgba::default(),
+            counts: Counts { rays: 1, ..Default::default() },
+            record: None,
+        }
+    }
+
+    /// Ray parameter where it meets the plane `x_axis = plane` (±∞ when parallel).
+    #[inline]
+    pub fn t_plane(&self, axis: usize, plane: u32) -> f32 {
+        (plane as f32 - self.o[axis]) * self.inv_d[axis]
+    }
+
+    /// `[t0, t1]` of the ray inside the box `[lo, hi]` (index space), starting no earlier than 0.
+    pub fn clip(&self, lo: Vec3, hi: Vec3) -> Option<(f32, f32)> {
+        let (mut t0, mut t1) = (0.0f32, f32::INFINITY);
+        for a in 0..3 {
+            if self.d[a] == 0.0 {
+                if self.o[a] < lo[a] || self.o[a] > hi[a] {
+                    return None;
+                }
+                continue;
+            }
+            let (ta, tb) = ((lo[a] - self.o[a]) * self.inv_d[a], (hi[a] - self.o[a]) * self.inv_d[a]);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+        }
+        (t1 > t0).then_some((t0, t1))
+    }
+
+    #[inline]
+    pub fn leaf(&mut self, ta: f32, tb: f32) {
+        if let Some(r) = &mut self.record {
+            r.push((ta, tb));
+        }
+    }
+
+    pub fn done(&self, f: &Frame) -> bool {
+        self.acc.alpha >= f.p.optics.termination
+    }
+
+    /// Integrates the model `corners` over the box `[lo, hi]` (cells) between `ta` and `tb`.
+    pub fn integrate_box(
+        &mut self,
+        f: &Frame,
+        corners: [f32; 8],
+        (lo, hi): ([u32; 3], [u32; 3]),
+        (ta, tb): (f32, f32),
+        gradients: Option<[Vec3; 8]>,
+    ) {
+        let lo_v = Vec3::new(lo[0] as f32, lo[1] as f32, lo[2] as f32);
+        let ext = Vec3::new((hi[0] - lo[0]) as f32, (hi[1] - lo[1]) as f32, (hi[2] - lo[2]) as f32);
+        let u0 = (self.o + self.d * ta - lo_v) / ext;
+        let u1 = (self.o + self.d * tb - lo_v) / ext;
+        let mut patch = Patch::new(corners, u0, u1 - u0, Vec3::ONE / (ext * f.p.world.scale));
+        patch.corner_gradients = gradients;
+        self.integrate(f, &patch, ta, tb);
+    }
+
+    /// Integrates one region's patch over `[ta, tb]` and composites it behind what is there.
+    pub fn integrate(&mut self, f: &Frame, patch: &Patch, ta: f32, tb: f32) {
+        let cam = &f.p.camera;
+        let cue = f.p.scene.render.depth_cue;
+        let depth = if cue > 0.0 {
+            let rel = (0.5 * (ta + tb) - cam.near) / (cam.far - cam.near);
+            1.0 - cue * rel.clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        let seg = f.p.optics.integrate(patch, tb - ta, self.view, depth);
+        self.acc = self.acc.over(seg);
+        self.counts.segments += 1;
+    }
+
+    /// A cell: skipped when its whole range is transparent, else integrated with its 8 samples.
+    pub fn cell(&mut self, f: &Frame, c: [u32; 3], ta: f32, tb: f32) {
+        self.counts.cells += 1;
+        self.leaf(ta, tb);
+        if tb <= ta {
+            return;
+        }
+        let corners = f.cell_corners(c);
+        let (lo, hi) = corners.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        if f.zero.is_zero_over(lo, hi) {
+            return;
+        }
+        let grads = f.central_gradients.then(|| {
+            [0, 1, 2, 3, 4, 5, 6, 7]
+                .map(|k: u32| f.central_gradient(c[0] + (k & 1), c[1] + ((k >> 1) & 1), c[2] + (k >> 2)))
+        });
+        self.integrate_box(f, corners, (c, [c[0] + 1, c[1] + 1, c[2] + 1]), (ta, tb), grads);
+    }
+}

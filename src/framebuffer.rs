@@ -1,0 +1,67 @@
+//! The image every renderer returns: linear RGBA `f32`, row 0 at the top, background composited
+//! under the colour (alpha keeps the accumulated opacity). Saved as 8-bit PNG (RGB; what a person
+//! looks at) or float EXR (RGBA; what comparisons read back exactly).
+
+use std::path::Path;
+use thiserror::Error;
+
+/// A rendered image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Framebuffer {
+    pub width: u32,
+    pub height: u32,
+    /// Row-major from the top-left pixel.
+    pub pixels: Vec<[f32; 4]>,
+}
+
+/// Why an image could not be written or read.
+#[derive(Debug, Error)]
+#[error("{path}: {msg}")]
+pub struct ImageError {
+    pub path: String,
+    pub msg: String,
+}
+
+impl Framebuffer {
+    pub fn new(width: u32, height: u32) -> Framebuffer {
+        Framebuffer { width, height, pixels: vec![[0.0; 4]; width as usize * height as usize] }
+    }
+
+    #[inline]
+    pub fn get(&self, i: u32, j: u32) -> [f32; 4] {
+        self.pixels[(j * self.width + i) as usize]
+    }
+
+    /// Writes PNG (8-bit RGB) or EXR (32-bit float RGBA), chosen by the extension.
+    pub fn save(&self, path: &Path) -> Result<(), ImageError> {
+        let err = |msg: String| ImageError { path: path.display().to_string(), msg };
+        let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("png") => {
+                let img = image::RgbImage::from_fn(self.width, self.height, |i, j| {
+                    let p = self.get(i, j);
+                    image::Rgb([0, 1, 2].map(|c| (p[c].clamp(0.0, 1.0) * 255.0).round() as u8))
+                });
+                img.save(path).map_err(|e| err(e.to_string()))
+            }
+            Some("exr") => {
+                let img = image::Rgba32FImage::from_fn(self.width, self.height, |i, j| image::Rgba(self.get(i, j)));
+                img.save(path).map_err(|e| err(e.to_string()))
+            }
+            _ => Err(err("unknown image type: use .png or .exr".into())),
+        }
+    }
+
+    /// Reads a PNG (alpha 1 unless stored) or EXR written by [`save`](Self::save) or any other tool.
+    pub fn load(path: &Path) -> Result<Framebuffer, ImageError> {
+        let img = image::open(path).map_err(|e| ImageError { path: path.display().to_string(), msg: e.to_string() })?;
+        let float = img.to_rgba32f();
+        let (width, height) = float.dimensions();
+        Ok(Framebuffer { width, height, pixels: float.pixels().map(|p| p.0).collect() })
+    }
+
+    /// True when every channel of every pixel is finite.
+    pub fn all_finite(&self) -> bool {
+        self.pixels.iter().all(|p| p.iter().all(|c| c.is_finite()))
+    }
+}

@@ -1,0 +1,332 @@
+//! The optical model shared by every renderer: emission–absorption along a ray, premultiplied
+//! front-to-back compositing, two segment integrators and Blinn–Phong shading (paper §4, §5).
+//!
+//! A transfer function gives colour `c(s)` and opacity per unit length `α₁(s)`; extinction is
+//! `κ = −ln(1 − α₁)`. A segment of length `L` with constant `s` has opacity `1 − e^{−κL}`
+//! (computed as `−expm1(−κL)`) and premultiplied colour `c·(1 − e^{−κL})`. Lengths are in voxel units
+//! (see [`crate::transfer`]). The integrators:
+//! - [`Integrator::Paper`]: the paper's approximation — evaluate entry and exit, average colour and
+//!   opacity per unit length, treat the segment as constant (with the paper's shading rule);
+//! - [`Integrator::Accurate`], the reference: the field along a segment of a trilinear region is a
+//!   cubic in the ray parameter; split it where it turns and where it crosses a transfer-function
+//!   breakpoint (or a shading-range end), so on each piece the field is monotone and the transfer
+//!   function linear; integrate each piece adaptively until halving a step changes its RGBA by less
+//!   than `tolerance × length`. Pieces with zero opacity at both ends are exactly transparent and
+//!   skipped; pieces with a flat transfer function and no shading are integrated in closed form.
+//!
+//! The GLSL renderers mirror this file; tests pin them to it.
+
+pub mod patch;
+mod shading;
+
+pub use patch::{Cubic, Patch};
+pub use shading::{GradientSource, Shading};
+
+use crate::transfer::{extinction, TransferFunction};
+use glam::Vec3;
+
+/// Which segment integrator to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Integrator {
+    Paper,
+    Accurate,
+}
+
+impl Integrator {
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::Paper => "paper",
+            Integrator::Accurate => "accurate",
+        }
+    }
+}
+
+/// Premultiplied colour and opacity of a piece of ray.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Rgba {
+    pub rgb: [f32; 3],
+    pub alpha: f32,
+}
+
+impl Rgba {
+    /// `self` in front of `back` (the "over" operator, premultiplied).
+    #[inline]
+    pub fn over(self, back: Rgba) -> Rgba {
+        let w = 1.0 - self.alpha;
+        Rgba {
+            rgb: [self.rgb[0] + w * back.rgb[0], self.rgb[1] + w * back.rgb[1], self.rgb[2] + w * back.rgb[2]],
+            alpha: self.alpha + w * back.alpha,
+        }
+    }
+
+    #[inline]
+    fn max_diff(&self, o: &Rgba) -> f32 {
+        let d = |a: f32, b: f32| (a - b).abs();
+        d(self.rgb[0], o.rgb[0]).max(d(self.rgb[1], o.rgb[1])).max(d(self.rgb[2], o.rgb[2])).max(d(self.alpha, o.alpha))
+    }
+}
+
+/// Everything that turns field values along a ray into colour.
+#[derive(Debug, Clone)]
+pub struct Optics {
+    pub tf: TransferFunction,
+    pub integrator: Integrator,
+    /// Accurate integrator: allowed RGBA change per unit length when a step is halved.
+    pub tolerance: f32,
+    pub shading: Option<Shading>,
+    /// Stop a ray once its accumulated opacity reaches this.
+    pub termination: f32,
+    /// Breakpoints of the transfer function plus the shading range ends, sorted.
+    splits: Vec<f32>,
+}
+
+/// The accurate integrator's default tolerance (RGBA per unit length).
+pub const DEFAULT_TOLERANCE: f32 = 1e-4;
+
+/// State of the optical model at one point of a piece.
+#[derive(Clone, Copy)]
+struct State {
+    rgb: [f32; 3],
+    kappa: f32,
+}
+
+impl Optics {
+    pub fn new(tf: TransferFunction, integrator: Integrator, shading: Option<Shading>) -> Optics {
+        let mut splits: Vec<f32> = tf.breakpoints().to_vec();
+        if let Some(s) = &shading {
+            splits.extend(s.range);
+        }
+        splits.sort_by(f32::total_cmp);
+        splits.dedup();
+        Optics { tf, integrator, tolerance: DEFAULT_TOLERANCE, shading, termination: 0.999, splits }
+    }
+
+    /// The segment's own premultiplied colour and opacity (`view`: unit vector toward the eye;
+    /// `depth`: the depth-cue factor applied to emitted colour).
+    pub fn integrate(&self, patch: &Patch, length: f32, view: Vec3, depth: f32) -> Rgba {
+        if length <= 0.0 {
+            return Rgba::default();
+        }
+        let mut out = match self.integrator {
+            Integrator::Paper => self.paper(patch, length, view),
+            Integrator::Accurate => self.accurate(patch, length, view),
+        };
+        if depth != 1.0 {
+            out.rgb = out.rgb.map(|c| c * depth);
+        }
+        out
+    }
+
+    /// A constant slab: exact.
+    fn constant(rgb: [f32; 3], kappa: f32, length: f32) -> Rgba {
+        let alpha = -(-kappa * length).exp_m1();
+        Rgba { rgb: rgb.map(|c| c * alpha), alpha }
+    }
+
+    fn paper(&self, p: &Patch, length: f32, view: Vec3) -> Rgba {
+        let (s0, s1) = (p.value(0.0), p.value(1.0));
+        let (c0, c1) = (self.tf.eval(s0), self.tf.eval(s1));
+        let alpha = 0.5 * (c0[3] + c1[3]);
+        let mut rgb = [0, 1, 2].map(|k| 0.5 * (c0[k] + c1[k]));
+        if let Some(sh) = &self.shading {
+            if let Some(shaded) = sh.paper_rule(&self.tf, p, s0, s1, view) {
+                rgb = shaded;
+            }
+        }
+        Self::constant(rgb, extinction(alpha), length)
+    }
+
+    fn state(&self, p: &Patch, seg: usize, t: f32, view: Vec3) -> State {
+        let s = p.value(t);
+        let c = self.tf.eval_segment(seg, s);
+        let mut rgb = [c[0], c[1], c[2]];
+        if let Some(sh) = &self.shading {
+            rgb = sh.shade_point(rgb, s, p.gradient(t), view);
+        }
+        State { rgb, kappa: extinction(c[3]) }
+    }
+
+    fn accurate(&self, p: &Patch, length: f32, view: Vec3) -> Rgba {
+        // Cut points in τ: ends, turning points, crossings of breakpoints. At most 2 + 3·splits.
+        let (ext, n_ext) = p.cubic.extrema();
+        let mut cuts: [f32; 4] = [0.0, 0.0, 0.0, 1.0];
+        cuts[1..1 + n_ext].copy_from_slice(&ext[..n_ext]);
+        cuts[1 + n_ext] = 1.0;
+        let mut acc = Rgba::default();
+        for w in 0..=n_ext {
+            let (ta, tb) = (cuts[w], cuts[w + 1]);
+            let (sa, sb) = (p.value(ta), p.value(tb));
+            let (lo, hi) = (sa.min(sb), sa.max(sb));
+            // Breakpoints strictly inside the monotone piece, in ray order.
+            let first = self.splits.partition_point(|&x| x <= lo);
+            let last = self.splits.partition_point(|&x| x < hi);
+            let mut t_prev = ta;
+            let count = last.saturating_sub(first);
+            for k in 0..=count {
+                let t_next = if k == count {
+                    tb
+                } else {
+                    let x = if sb >= sa { self.splits[first + k] } else { self.splits[last - 1 - k] };
+                    p.cubic.solve_monotone(x, t_prev, tb)
+                };
+                if t_next > t_prev {
+                    let piece = self.piece(p, t_prev, t_next, length, view);
+                    acc = acc.over(piece);
+                    if acc.alpha >= self.termination {
+                        return acc;
+                    }
+                }
+                t_prev = t_next;
+            }
+        }
+        acc
+    }
+
+    /// One piece: field monotone, transfer function linear on it.
+    fn piece(&self, p: &Patch, ta: f32, tb: f32, length: f32, view: Vec3) -> Rgba {
+        let seg = self.tf.segment_of(p.value(0.5 * (ta + tb)));
+        let a = self.state(p, seg, ta, view);
+        let b = self.state(p, seg, tb, view);
+        let h = (tb - ta) * length;
+        if a.kappa == 0.0 && b.kappa == 0.0 {
+            // Opacity is linear in s and s is monotone here: zero at both ends is zero throughout.
+            return Rgba::default();
+        }
+        if self.shading.is_none() && self.tf.segment_is_flat(seg) {
+            return Self::constant(a.rgb, a.kappa, h);
+        }
+        self.adapt(p, seg, ta, tb, a, b, length, view, 0)
+    }
+
+    /// Adaptive bisection: accept two half steps when they agree with one whole step.
+    #[allow(clippy::too_many_arguments)]
+    fn adapt(
+        &self,
+        p: &Patch,
+        seg: usize,
+        ta: f32,
+        tb: f32,
+        a: State,
+        b: State,
+        length: f32,
+        view: Vec3,
+        depth: u32,
+    ) -> Rgba {
+        let tm = 0.5 * (ta + tb);
+        let m = self.state(p, seg, tm, view);
+        let h = (tb - ta) * length;
+        let whole = step(a, b, h);
+        let halves = step(a, m, 0.5 * h).over(step(m, b, 0.5 * h));
+        let err = halves.max_diff(&whole);
+        if depth >= 12 || err <= self.tolerance * h {
+            // Richardson: the step is second order, so (4·halves − whole)/3 cancels the leading error.
+            return richardson(halves, whole);
+        }
+        let front = self.adapt(p, seg, ta, tm, a, m, length, view, depth + 1);
+        if front.alpha >= self.termination {
+            return front;
+        }
+        front.over(self.adapt(p, seg, tm, tb, m, b, length, view, depth + 1))
+    }
+}
+
+#[inline]
+fn richardson(fine: Rgba, coarse: Rgba) -> Rgba {
+    let r = |f: f32, c: f32| f + (f - c) / 3.0;
+    Rgba {
+        rgb: [0, 1, 2].map(|c| r(fine.rgb[c], coarse.rgb[c]).max(0.0)),
+        alpha: r(fine.alpha, coarse.alpha).clamp(0.0, 1.0),
+    }
+}
+
+/// One second-order step: trapezoidal optical depth, extinction-weighted colour.
+#[inline]
+fn step(a: State, b: State, h: f32) -> Rgba {
+    let k = a.kappa + b.kappa;
+    let alpha = -(-0.5 * k * h).exp_m1();
+    let rgb = if k > 0.0 { [0, 1, 2].map(|c| (a.rgb[c] * a.kappa + b.rgb[c] * b.kappa) / k * alpha) } else { [0.0; 3] };
+    Rgba { rgb, alpha }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tf(points: &[[f32; 5]]) -> TransferFunction {
+        TransferFunction::new(points).unwrap()
+    }
+
+    /// A constant slab: closed-form colour and opacity, both integrators.
+    #[test]
+    fn constant_slab_is_exact() {
+        let t = tf(&[[0.0, 0.2, 0.4, 0.8, 0.3], [1.0, 0.2, 0.4, 0.8, 0.3]]);
+        for integ in [Integrator::Paper, Integrator::Accurate] {
+            let o = Optics::new(t.clone(), integ, None);
+            let r = o.integrate(&Patch::constant(0.5), 7.5, Vec3::Z, 1.0);
+            let alpha = 1.0 - (1.0f64 - 0.3).powf(7.5);
+            assert!((r.alpha as f64 - alpha).abs() < 1e-6, "{integ:?}: {} vs {alpha}", r.alpha);
+            for (c, want) in r.rgb.iter().zip([0.2, 0.4, 0.8]) {
+                assert!((*c as f64 - want * alpha).abs() < 1e-6);
+            }
+        }
+    }
+
+    /// A linear ramp s = τ through a linear transfer function, against the exact integral (computed
+    /// by fine f64 quadrature of the emission–absorption equation).
+    #[test]
+    fn linear_ramp_matches_the_exact_integral() {
+        let t = tf(&[[0.0, 1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 1.0, 0.5]]);
+        let o = Optics::new(t, Integrator::Accurate, None);
+        let corners = [0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0];
+        let p = Patch::new(corners, Vec3::new(0.0, 0.5, 0.5), Vec3::X, Vec3::ONE);
+        let length = 4.0;
+        let got = o.integrate(&p, length, Vec3::Z, 1.0);
+        // Exact: κ(s) = −ln(1 − s/2), c(s) = (1 − s, 0, s), s = x / L.
+        let n = 200_000;
+        let (mut tr, mut r, mut b) = (1.0f64, 0.0f64, 0.0f64);
+        for i in 0..n {
+            let s = (i as f64 + 0.5) / n as f64;
+            let k = -(1.0 - 0.5 * s).ln();
+            let dt = length as f64 / n as f64;
+            let a = 1.0 - (-k * dt).exp();
+            r += tr * a * (1.0 - s);
+            b += tr * a * s;
+            tr *= 1.0 - a;
+        }
+        assert!((got.alpha as f64 - (1.0 - tr)).abs() < 1e-5, "alpha {} vs {}", got.alpha, 1.0 - tr);
+        assert!((got.rgb[0] as f64 - r).abs() < 1e-5, "red {} vs {r}", got.rgb[0]);
+        assert!((got.rgb[2] as f64 - b).abs() < 1e-5, "blue {} vs {b}", got.rgb[2]);
+    }
+
+    /// The paper's Figure 3: a transfer function stepping inside one cell whose field is linear.
+    /// `accurate` resolves the step exactly (it splits there); `paper` averages it away.
+    #[test]
+    fn step_inside_a_cell() {
+        let t = tf(&[
+            [0.0, 1.0, 0.0, 0.0, 0.0],
+            [0.8, 1.0, 0.0, 0.0, 0.0],
+            [0.8, 1.0, 0.0, 0.0, 0.9],
+            [1.0, 1.0, 0.0, 0.0, 0.9],
+        ]);
+        let corners = [0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0];
+        let p = Patch::new(corners, Vec3::new(0.0, 0.5, 0.5), Vec3::X, Vec3::ONE);
+        let exact = 1.0 - (0.1f64).powf(0.2); // opaque part: the last 20 % of a unit cell
+        let acc = Optics::new(t.clone(), Integrator::Accurate, None).integrate(&p, 1.0, Vec3::Z, 1.0);
+        assert!((acc.alpha as f64 - exact).abs() < 1e-4, "accurate {} vs {exact}", acc.alpha);
+        let pap = Optics::new(t, Integrator::Paper, None).integrate(&p, 1.0, Vec3::Z, 1.0);
+        assert!((pap.alpha as f64 - exact).abs() > 0.05, "paper {} should miss {exact}", pap.alpha);
+    }
+
+    #[test]
+    fn over_is_associative() {
+        let (a, b, c) = (
+            Rgba { rgb: [0.1, 0.2, 0.05], alpha: 0.3 },
+            Rgba { rgb: [0.3, 0.0, 0.1], alpha: 0.5 },
+            Rgba { rgb: [0.0, 0.4, 0.2], alpha: 0.6 },
+        );
+        let l = a.over(b).over(c);
+        let r = a.over(b.over(c));
+        assert!(l.max_diff(&r) < 1e-7);
+    }
+}

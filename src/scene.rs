@@ -1,0 +1,475 @@
+//! Scenes: everything that fixes an image, read from TOML (`scenes/*.toml`, or built-in presets by
+//! name) and overridden from the command line, then prepared once — volume loaded, tree built,
+//! selection made, camera placed — into a [`Prepared`] scene that every renderer takes unchanged.
+//!
+//! Datasets are named by folder name and found on the data path ([`crate::io::data_search_path`]),
+//! so one scene file works on any machine that has the data. Every table rejects unknown keys: a typo
+//! must not silently render another image. Lengths are in voxel units (see [`crate::transfer`]).
+
+use crate::camera::{Camera, CameraParams, Projection};
+use crate::io;
+use crate::optics::{GradientSource, Integrator, Optics, Shading, DEFAULT_TOLERANCE};
+use crate::piecewise::PiecewiseLinear;
+use crate::selection::{ClipBox, Selection, SelectionParams};
+use crate::transfer::TransferFunction;
+use crate::tree::BonTree;
+use crate::volume::synthetic::Synthetic;
+use crate::volume::Volume;
+use glam::Vec3;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use thiserror::Error;
+
+/// Built-in scenes, by name (the files under `scenes/`).
+pub const PRESETS: [(&str, &str); 5] = [
+    ("default", include_str!("../scenes/default.toml")),
+    ("hipip", include_str!("../scenes/hipip.toml")),
+    ("neghip", include_str!("../scenes/neghip.toml")),
+    ("cthead", include_str!("../scenes/cthead.toml")),
+    ("cthead-bone", include_str!("../scenes/cthead-bone.toml")),
+];
+
+/// A scene that could not be read or prepared.
+#[derive(Debug, Error)]
+pub enum SceneError {
+    #[error("{path}: {msg}")]
+    Parse { path: String, msg: String },
+    #[error("scene: {0}")]
+    Invalid(String),
+    #[error(transparent)]
+    Load(#[from] io::LoadError),
+    #[error(transparent)]
+    Synthetic(#[from] crate::volume::synthetic::SyntheticError),
+    #[error(transparent)]
+    Volume(#[from] crate::volume::VolumeError),
+    #[error(transparent)]
+    Transfer(#[from] crate::transfer::TransferError),
+    #[error("importance function: {0}")]
+    Importance(#[from] crate::piecewise::PiecewiseError),
+}
+
+/// A scene as written.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scene {
+    pub data: DataSpec,
+    pub transfer: Option<TransferSpec>,
+    pub importance: Option<ImportanceSpec>,
+    pub selection: SelectionSpec,
+    pub camera: CameraSpec,
+    pub image: ImageSpec,
+    pub render: RenderSpec,
+    pub shading: ShadingSpec,
+}
+
+/// Which volume: a dataset (folder name or path) or a synthetic one.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DataSpec {
+    pub dataset: Option<String>,
+    pub synthetic: Option<String>,
+    pub time_step: usize,
+    /// Average 2×2 in-plane (x, y) before use, as the paper made its 128×128×113 CT head.
+    pub downsample_xy: bool,
+}
+
+/// Transfer-function control points `[value, r, g, b, opacity per voxel unit]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransferSpec {
+    pub points: Vec<[f32; 5]>,
+    /// Values are fractions of the data range rather than data units.
+    #[serde(default)]
+    pub normalized: bool,
+}
+
+/// Importance control points `[value, weight]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImportanceSpec {
+    pub points: Vec<[f32; 2]>,
+    #[serde(default)]
+    pub normalized: bool,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SelectionSpec {
+    /// Fraction of σ.
+    pub tolerance: f32,
+    /// Use the importance function (when the scene has one).
+    pub use_importance: bool,
+    /// Clip box in sample-index coordinates `[x0, y0, z0, x1, y1, z1]`.
+    pub clip: Option<[f32; 6]>,
+}
+
+impl Default for SelectionSpec {
+    fn default() -> Self {
+        SelectionSpec { tolerance: 0.0, use_importance: true, clip: None }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraSpec {
+    pub projection: Projection,
+    pub azimuth: f32,
+    pub elevation: f32,
+    pub zoom: f32,
+    pub fov: f32,
+    pub roll: f32,
+    pub distance: Option<f32>,
+}
+
+impl Default for CameraSpec {
+    fn default() -> Self {
+        let d = CameraParams::default();
+        CameraSpec {
+            projection: d.projection,
+            azimuth: d.azimuth_deg,
+            elevation: d.elevation_deg,
+            zoom: d.zoom,
+            fov: d.fov_y_deg,
+            roll: d.roll_deg,
+            distance: d.distance,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImageSpec {
+    pub width: u32,
+    pub height: u32,
+    pub background: [f32; 3],
+}
+
+impl Default for ImageSpec {
+    fn default() -> Self {
+        ImageSpec { width: 256, height: 256, background: [0.0; 3] }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RenderSpec {
+    pub integrator: Integrator,
+    /// Accurate integrator tolerance (RGBA per voxel unit).
+    pub tolerance: f32,
+    /// Early ray termination at this accumulated opacity.
+    pub termination: f32,
+    /// Depth attenuation: emitted colour × (1 − depth_cue · relative depth in the bounding sphere).
+    pub depth_cue: f32,
+}
+
+impl Default for RenderSpec {
+    fn default() -> Self {
+        RenderSpec {
+            integrator: Integrator::Accurate,
+            tolerance: DEFAULT_TOLERANCE,
+            termination: 0.999,
+            depth_cue: 0.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ShadingSpec {
+    pub enabled: bool,
+    pub ambient: f32,
+    pub diffuse: f32,
+    pub specular: f32,
+    pub shininess: f32,
+    pub opacity: f32,
+    /// Shaded data range; `None` = everything.
+    pub range: Option<[f32; 2]>,
+    pub min_gradient: f32,
+    pub gradient: GradientSource,
+    /// Toward the light in camera space (x right, y up, z toward the viewer).
+    pub light: [f32; 3],
+    pub light_colour: [f32; 3],
+}
+
+impl Default for ShadingSpec {
+    fn default() -> Self {
+        ShadingSpec {
+            enabled: false,
+            ambient: 0.3,
+            diffuse: 0.7,
+            specular: 0.3,
+            shininess: 24.0,
+            opacity: 1.0,
+            range: None,
+            min_gradient: 0.0,
+            gradient: GradientSource::Trilinear,
+            light: [0.3, 0.5, 1.0],
+            light_colour: [1.0; 3],
+        }
+    }
+}
+
+impl Scene {
+    /// Parses scene TOML; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Scene, SceneError> {
+        toml::from_str(text)
+            .map_err(|e| SceneError::Parse { path: origin.to_string(), msg: e.message().replace('\n', " ") })
+    }
+
+    /// A preset by name, or a scene file by path.
+    pub fn load(spec: &str) -> Result<Scene, SceneError> {
+        if let Some((name, text)) = PRESETS.iter().find(|p| p.0 == spec) {
+            return Scene::parse(text, &format!("preset {name}"));
+        }
+        let path = Path::new(spec);
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Parse {
+            path: spec.to_string(),
+            msg: format!("{e} (not a file, nor a preset: {})", PRESETS.map(|p| p.0).join(", ")),
+        })?;
+        Scene::parse(&text, spec)
+    }
+
+    /// Loads the volume, builds the tree and selection, places the camera.
+    pub fn prepare(&self) -> Result<Prepared, SceneError> {
+        let (volume, label) = self.load_volume()?;
+        Prepared::new(self.clone(), volume, label)
+    }
+
+    fn load_volume(&self) -> Result<(Volume, String), SceneError> {
+        let (v, label) = match (&self.data.dataset, &self.data.synthetic) {
+            (Some(_), Some(_)) => return Err(SceneError::Invalid("[data] has both dataset and synthetic".into())),
+            (Some(d), None) => {
+                let path: PathBuf = io::resolve(d)?;
+                (io::load(&path)?, d.clone())
+            }
+            (None, s) => {
+                let syn = Synthetic::parse(s.as_deref().unwrap_or("hipip-like"))?;
+                (syn.generate()?, syn.to_string())
+            }
+        };
+        if self.data.downsample_xy {
+            return Ok((downsample_xy(&v)?, format!("{label} (2×2 in-plane average)")));
+        }
+        Ok((v, label))
+    }
+}
+
+/// 2×2 averaging in x and y (the paper's 128×128×113 CT head from the 256×256×113 one).
+pub fn downsample_xy(v: &Volume) -> Result<Volume, crate::volume::VolumeError> {
+    let [nx, ny, nz] = v.dims();
+    let (mx, my) = (nx / 2, ny / 2);
+    let mut data = Vec::with_capacity(mx * my * nz * v.time_steps());
+    for t in 0..v.time_steps() {
+        let f = v.frame(t)?;
+        for z in 0..nz {
+            for y in 0..my {
+                for x in 0..mx {
+                    let at = |dx, dy| f[v.index(2 * x + dx, 2 * y + dy, z)];
+                    data.push(0.25 * (at(0, 0) + at(1, 0) + at(0, 1) + at(1, 1)));
+                }
+            }
+        }
+    }
+    let sp = v.spacing();
+    Volume::new([mx, my, nz], v.time_steps(), [sp[0] * 2.0, sp[1] * 2.0, sp[2]], crate::volume::VoxelType::F32, data)
+}
+
+/// Maps between sample indices and world space (see [`crate::camera`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorldFrame {
+    /// Spacing ÷ the smallest spacing: world units per index step.
+    pub scale: Vec3,
+    /// World position of sample index 0.
+    pub origin: Vec3,
+}
+
+impl WorldFrame {
+    pub fn of(v: &Volume) -> WorldFrame {
+        let sp = Vec3::from(v.spacing());
+        let scale = sp / sp.min_element();
+        let extent = Vec3::from(v.cells().map(|c| c as f32)) * scale;
+        WorldFrame { scale, origin: -0.5 * extent }
+    }
+
+    pub fn to_index(&self, w: Vec3) -> Vec3 {
+        (w - self.origin) / self.scale
+    }
+
+    pub fn to_world(&self, i: Vec3) -> Vec3 {
+        self.origin + i * self.scale
+    }
+
+    /// Half the world diagonal of the volume.
+    pub fn radius(&self) -> f32 {
+        self.origin.length()
+    }
+}
+
+/// A scene ready to render: the same inputs for every method.
+#[derive(Debug)]
+pub struct Prepared {
+    pub scene: Scene,
+    pub label: String,
+    pub volume: Volume,
+    pub tree: BonTree,
+    pub selection: Selection,
+    pub camera: Camera,
+    pub optics: Optics,
+    pub world: WorldFrame,
+    pub time_step: usize,
+    pub background: [f32; 3],
+    /// Seconds to build the tree and the selection.
+    pub tree_seconds: f64,
+}
+
+impl Prepared {
+    pub fn new(scene: Scene, volume: Volume, label: String) -> Result<Prepared, SceneError> {
+        let step = scene.data.time_step;
+        let frame = volume.frame(step)?;
+        let stats = crate::volume::stats_of(frame);
+        let tf = match &scene.transfer {
+            None => TransferFunction::default_for(&volume, step),
+            Some(t) => {
+                let tf = TransferFunction::new(&t.points)?;
+                if t.normalized {
+                    tf.rescaled(stats.min, stats.max)
+                } else {
+                    tf
+                }
+            }
+        };
+        let importance = match &scene.importance {
+            None => None,
+            Some(i) => {
+                let f = PiecewiseLinear::non_negative(i.points.clone())?;
+                Some(if i.normalized {
+                    let span = (stats.max - stats.min).max(f32::MIN_POSITIVE);
+                    PiecewiseLinear::non_negative(f.points().iter().map(|p| [stats.min + p[0] * span, p[1]]).collect())?
+                } else {
+                    f
+                })
+            }
+        };
+        validate(&scene)?;
+        let start = Instant::now();
+        let tree = BonTree::build(&volume, step, importance.as_ref())?;
+        let clip = scene.selection.clip.map(|c| ClipBox { lo: [c[0], c[1], c[2]], hi: [c[3], c[4], c[5]] });
+        let params = SelectionParams {
+            tolerance: scene.selection.tolerance,
+            use_importance: scene.selection.use_importance && importance.is_some(),
+            clip,
+            opacity: Some(tf.opacity()),
+        };
+        let selection = Selection::new(&tree, frame, volume.dims(), params);
+        let tree_seconds = start.elapsed().as_secs_f64();
+        let world = WorldFrame::of(&volume);
+        let c = &scene.camera;
+        let params = CameraParams {
+            projection: c.projection,
+            azimuth_deg: c.azimuth,
+            elevation_deg: c.elevation,
+            zoom: c.zoom,
+            fov_y_deg: c.fov,
+            roll_deg: c.roll,
+            distance: c.distance,
+        };
+        let camera = Camera::orbit(&params, world.radius(), scene.image.width, scene.image.height);
+        let sh = &scene.shading;
+        let shading = sh.enabled.then(|| {
+            let l = Vec3::from(sh.light).normalize_or(Vec3::Z);
+            Shading {
+                ambient: sh.ambient,
+                diffuse: sh.diffuse,
+                specular: sh.specular,
+                shininess: sh.shininess,
+                opacity: sh.opacity,
+                range: sh.range.unwrap_or([f32::NEG_INFINITY, f32::INFINITY]),
+                min_gradient: sh.min_gradient,
+                gradient: sh.gradient,
+                light_dir: (camera.right * l.x + camera.up * l.y - camera.forward * l.z).normalize(),
+                light_colour: sh.light_colour,
+            }
+        });
+        let mut optics = Optics::new(tf, scene.render.integrator, shading);
+        optics.tolerance = scene.render.tolerance;
+        optics.termination = scene.render.termination;
+        Ok(Prepared {
+            background: scene.image.background,
+            scene,
+            label,
+            volume,
+            tree,
+            selection,
+            camera,
+            optics,
+            world,
+            time_step: step,
+            tree_seconds,
+        })
+    }
+
+    /// The samples of the rendered time step.
+    pub fn samples(&self) -> &[f32] {
+        self.volume.frame(self.time_step).expect("time step validated in Prepared::new")
+    }
+}
+
+/// Range checks the TOML types cannot express.
+fn validate(s: &Scene) -> Result<(), SceneError> {
+    let bad = |m: String| Err(SceneError::Invalid(m));
+    let finite = |v: f32| v.is_finite();
+    if !(finite(s.selection.tolerance) && s.selection.tolerance >= 0.0) {
+        return bad(format!("selection.tolerance {} must be ≥ 0", s.selection.tolerance));
+    }
+    let im = &s.image;
+    if im.width == 0 || im.height == 0 || im.width > 16384 || im.height > 16384 {
+        return bad(format!("image size {}x{} must be 1..=16384 per side", im.width, im.height));
+    }
+    if !im.background.iter().all(|c| (0.0..=1.0).contains(c)) {
+        return bad(format!("image.background {:?} must be in [0, 1]", im.background));
+    }
+    let c = &s.camera;
+    if !(finite(c.zoom) && c.zoom > 0.0) {
+        return bad(format!("camera.zoom {} must be > 0", c.zoom));
+    }
+    if !(finite(c.fov) && c.fov > 0.0 && c.fov < 179.0) {
+        return bad(format!("camera.fov {} must be in (0, 179) degrees", c.fov));
+    }
+    if !(finite(c.azimuth) && finite(c.elevation) && finite(c.roll)) {
+        return bad("camera angles must be finite".into());
+    }
+    if let Some(d) = c.distance {
+        if !(finite(d) && d > 0.0) {
+            return bad(format!("camera.distance {d} must be > 0"));
+        }
+    }
+    let r = &s.render;
+    if !(finite(r.tolerance) && r.tolerance > 0.0) {
+        return bad(format!("render.tolerance {} must be > 0", r.tolerance));
+    }
+    if !(r.termination > 0.0 && r.termination <= 1.0) {
+        return bad(format!("render.termination {} must be in (0, 1]", r.termination));
+    }
+    if !(finite(r.depth_cue) && (0.0..=1.0).contains(&r.depth_cue)) {
+        return bad(format!("render.depth_cue {} must be in [0, 1]", r.depth_cue));
+    }
+    if let Some(clip) = s.selection.clip {
+        if !clip.iter().all(|v| v.is_finite()) || (0..3).any(|a| clip[a] > clip[a + 3]) {
+            return bad(format!("selection.clip {clip:?} must be finite with lo ≤ hi"));
+        }
+    }
+    let sh = &s.shading;
+    let unit = [sh.ambient, sh.diffuse, sh.specular, sh.opacity];
+    let ok = unit.iter().all(|v| finite(*v) && *v >= 0.0)
+        && finite(sh.shininess)
+        && sh.shininess >= 0.0
+        && finite(sh.min_gradient);
+    if !ok {
+        return bad("shading coefficients must be finite and ≥ 0".into());
+    }
+    if !sh.light.iter().all(|v| v.is_finite()) || Vec3::from(sh.light).length() == 0.0 {
+        return bad(format!("shading.light {:?} must be a non-zero direction", sh.light));
+    }
+    Ok(())
+}

@@ -1,0 +1,228 @@
+//! The transfer function: data value → colour and opacity per unit length.
+//!
+//! Piecewise linear over RGBA control points `[value, r, g, b, a]` in the data's own units (jumps are
+//! two points at one value). **Unit of length**: one voxel of the volume's finest spacing — `a` is the
+//! opacity of a slab that thick ("voxel units"; world space is sample index × spacing ÷ the smallest
+//! spacing). Every renderer uses this one unit. The opacity channel is handed to the selection as a
+//! [`PiecewiseLinear`] so fully transparent regions are skipped.
+//!
+//! [`TransferFunction::default_for`] derives a transfer function from the data's range and histogram,
+//! as ParaView does for a new volume: a cool-to-warm colour map over the range, opacity zero at the
+//! most common value (the background: air, solvent, zero potential) rising linearly towards the far end
+//! of the range (both ends when the background is in the middle), scaled so that a ray across the
+//! volume's diagonal gathers an optical depth of about 2 on average.
+
+use crate::piecewise::{locate, validate_xs, PiecewiseError, PiecewiseLinear};
+use crate::volume::Volume;
+use thiserror::Error;
+
+/// A piecewise-linear RGBA transfer function.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TransferFunction {
+    xs: Vec<f32>,
+    rgba: Vec<[f32; 4]>,
+}
+
+/// Why control points do not make a transfer function.
+#[derive(Debug, Error, PartialEq)]
+pub enum TransferError {
+    #[error("transfer function: {0}")]
+    Points(#[from] PiecewiseError),
+    #[error("transfer function point {index}: {what} {value} is outside [0, 1]")]
+    OutOfRange { index: usize, what: &'static str, value: f32 },
+}
+
+impl TransferFunction {
+    /// Validates points `[value, r, g, b, a]`: finite, values non-decreasing, colour and opacity in [0, 1].
+    pub fn new(points: &[[f32; 5]]) -> Result<Self, TransferError> {
+        if points.is_empty() {
+            return Err(PiecewiseError::Empty.into());
+        }
+        for (index, p) in points.iter().enumerate() {
+            if let Some(v) = p.iter().find(|v| !v.is_finite()) {
+                return Err(PiecewiseError::NotFinite { index, x: p[0], y: *v }.into());
+            }
+            for (k, what) in [(1, "red"), (2, "green"), (3, "blue"), (4, "opacity")] {
+                if !(0.0..=1.0).contains(&p[k]) {
+                    return Err(TransferError::OutOfRange { index, what, value: p[k] });
+                }
+            }
+        }
+        let xs: Vec<f32> = points.iter().map(|p| p[0]).collect();
+        validate_xs(&xs)?;
+        Ok(TransferFunction { xs, rgba: points.iter().map(|p| [p[1], p[2], p[3], p[4]]).collect() })
+    }
+
+    /// Colour and opacity per unit length at data value `s`.
+    #[inline]
+    pub fn eval(&self, s: f32) -> [f32; 4] {
+        let (i, t) = locate(self.xs.len(), |k| self.xs[k], s);
+        let a = self.rgba[i];
+        if t == 0.0 {
+            return a;
+        }
+        let b = self.rgba[i + 1];
+        [0, 1, 2, 3].map(|c| a[c] + t * (b[c] - a[c]))
+    }
+
+    /// The linear segment `s` falls in: `j` = number of breakpoints `≤ s` (0 = below the first,
+    /// `n` = at or above the last; otherwise between breakpoints `j−1` and `j`).
+    #[inline]
+    pub fn segment_of(&self, s: f32) -> usize {
+        self.xs.partition_point(|&x| x <= s)
+    }
+
+    /// Evaluates segment `j`'s linear formula at `s` (clamped to the segment): the value a piece of
+    /// ray lying in that segment sees, including the left limit at a jump.
+    #[inline]
+    pub fn eval_segment(&self, j: usize, s: f32) -> [f32; 4] {
+        let n = self.xs.len();
+        if j == 0 {
+            return self.rgba[0];
+        }
+        if j >= n {
+            return self.rgba[n - 1];
+        }
+        let (x0, x1) = (self.xs[j - 1], self.xs[j]);
+        if x1 <= x0 {
+            return self.rgba[j];
+        }
+        let t = ((s - x0) / (x1 - x0)).clamp(0.0, 1.0);
+        let (a, b) = (self.rgba[j - 1], self.rgba[j]);
+        [0, 1, 2, 3].map(|c| a[c] + t * (b[c] - a[c]))
+    }
+
+    /// True when segment `j` has the same colour and opacity at both ends.
+    pub fn segment_is_flat(&self, j: usize) -> bool {
+        j == 0 || j >= self.xs.len() || self.rgba[j - 1] == self.rgba[j]
+    }
+
+    /// The control-point values, where the function's slope may change (the accurate integrator
+    /// splits segments there).
+    pub fn breakpoints(&self) -> &[f32] {
+        &self.xs
+    }
+
+    /// The control points as `[value, r, g, b, a]`.
+    pub fn points(&self) -> Vec<[f32; 5]> {
+        self.xs.iter().zip(&self.rgba).map(|(&x, c)| [x, c[0], c[1], c[2], c[3]]).collect()
+    }
+
+    /// The opacity channel alone.
+    pub fn opacity(&self) -> PiecewiseLinear {
+        PiecewiseLinear::non_negative(self.xs.iter().zip(&self.rgba).map(|(&x, c)| [x, c[3]]).collect())
+            .expect("validated points")
+    }
+
+    /// Maps control points given on [0, 1] onto the data range `[lo, hi]`.
+    pub fn rescaled(&self, lo: f32, hi: f32) -> Self {
+        let span = if hi > lo { hi - lo } else { 1.0 };
+        TransferFunction { xs: self.xs.iter().map(|x| lo + x * span).collect(), rgba: self.rgba.clone() }
+    }
+
+    /// A transfer function that shows any dataset sensibly (see the module docs).
+    pub fn default_for(volume: &Volume, step: usize) -> Self {
+        let frame = volume.frame(step).unwrap_or(volume.data());
+        let s = crate::volume::stats_of(frame);
+        let (lo, hi) = (s.min, s.max);
+        if hi <= lo {
+            return TransferFunction::new(&[[lo, 1.0, 1.0, 1.0, 0.05]]).expect("valid constant function");
+        }
+        // Histogram mode = background.
+        const BINS: usize = 256;
+        let mut hist = [0u64; BINS];
+        let bin = |v: f32| (((v - lo) / (hi - lo)) * BINS as f32).clamp(0.0, BINS as f32 - 1.0) as usize;
+        for &v in frame {
+            hist[bin(v)] += 1;
+        }
+        let mode = (0..BINS).max_by_key(|&b| hist[b]).unwrap_or(0);
+        let width = (hi - lo) / BINS as f32;
+        let (b_lo, b_hi) = (lo + mode as f32 * width, lo + (mode + 1) as f32 * width);
+        let ramp = |v: f32| -> f32 {
+            if v >= b_hi && hi > b_hi {
+                (v - b_hi) / (hi - b_hi)
+            } else if v <= b_lo && b_lo > lo {
+                (b_lo - v) / (b_lo - lo)
+            } else {
+                0.0
+            }
+        };
+        // Scale so the mean optical depth across the diagonal is about 2.
+        let mean_ramp = frame.iter().map(|&v| ramp(v) as f64).sum::<f64>() / frame.len() as f64;
+        let diag = {
+            let sp = volume.spacing();
+            let m = sp.iter().cloned().fold(f32::INFINITY, f32::min);
+            let e: Vec<f64> = (0..3).map(|a| (volume.dims()[a] - 1) as f64 * (sp[a] / m) as f64).collect();
+            (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()
+        };
+        let kappa = 2.0 / (diag * mean_ramp.max(1e-6));
+        let top = (1.0 - (-kappa).exp()).clamp(0.002, 0.9) as f32;
+        let cool_warm = |v: f32| -> [f32; 3] {
+            // Moreland's cool-to-warm end points and white middle, linear in RGB.
+            let t = (v - lo) / (hi - lo);
+            let (a, m, b) = ([0.23, 0.299, 0.754], [0.865, 0.865, 0.865], [0.706, 0.016, 0.150]);
+            if t < 0.5 {
+                [0, 1, 2].map(|c| a[c] + (m[c] - a[c]) * t * 2.0)
+            } else {
+                [0, 1, 2].map(|c| m[c] + (b[c] - m[c]) * (t - 0.5) * 2.0)
+            }
+        };
+        let mut xs: Vec<f32> = vec![lo, b_lo, b_hi, hi];
+        xs.dedup();
+        let points: Vec<[f32; 5]> = xs
+            .iter()
+            .map(|&x| {
+                let c = cool_warm(x);
+                [x, c[0], c[1], c[2], ramp(x) * top]
+            })
+            .collect();
+        TransferFunction::new(&points).expect("default points are valid")
+    }
+}
+
+/// Extinction coefficient from opacity per unit length: `κ = −ln(1 − α₁)`. Opacity 1 is clamped to
+/// [`ALPHA_MAX`] so κ stays finite.
+#[inline]
+pub fn extinction(alpha: f32) -> f32 {
+    -(-alpha.clamp(0.0, ALPHA_MAX)).ln_1p()
+}
+
+/// The largest opacity per unit length used (1 − 2⁻²⁰): κ ≤ 13.86.
+pub const ALPHA_MAX: f32 = 1.0 - 1.0 / 1_048_576.0;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::volume::synthetic::Synthetic;
+
+    #[test]
+    fn evaluates_rgba_with_jumps() {
+        let tf =
+            TransferFunction::new(&[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.0, 0.2], [1.0, 0.0, 0.0, 1.0, 1.0]])
+                .unwrap();
+        assert_eq!(tf.eval(0.5), [0.5, 0.25, 0.0, 0.1]);
+        assert_eq!(tf.eval(1.0), [0.0, 0.0, 1.0, 1.0]);
+        assert_eq!(tf.eval(7.0), [0.0, 0.0, 1.0, 1.0]);
+        assert!(TransferFunction::new(&[[0.0, 1.5, 0.0, 0.0, 0.0]]).is_err());
+        assert!(TransferFunction::new(&[[0.0, 0.0, 0.0, 0.0, -0.1]]).is_err());
+        assert!(TransferFunction::new(&[[f32::NAN, 0.0, 0.0, 0.0, 0.0]]).is_err());
+    }
+
+    #[test]
+    fn extinction_is_finite_and_inverts_opacity() {
+        assert_eq!(extinction(0.0), 0.0);
+        assert!(extinction(1.0).is_finite() && extinction(1.0) > 13.0);
+        let k = extinction(0.3);
+        assert!((1.0 - (-k).exp() - 0.3).abs() < 1e-6);
+    }
+
+    #[test]
+    fn default_is_transparent_at_the_background() {
+        let v = Synthetic::parse("sphere:24").unwrap().generate().unwrap();
+        let tf = TransferFunction::default_for(&v, 0);
+        assert_eq!(tf.eval(0.0)[3], 0.0, "the most common value (0 outside the ball) is transparent");
+        assert!(tf.eval(1.0)[3] > 0.0);
+        let c = Synthetic::parse("constant:4").unwrap().generate().unwrap();
+        assert!(TransferFunction::default_for(&c, 0).eval(0.5)[3] > 0.0);
+    }
+}

@@ -1,0 +1,195 @@
+//! The CPU reference ray caster: closed-form cases, the chord invariant, `cpu` against `cpu-grid`,
+//! error control, convergence of the accurate integrator, and determinism.
+
+mod common;
+
+use bonvol::camera::{Projection, Ray};
+use bonvol::compare::compare;
+use bonvol::cpu::{render, segment_lengths, CpuMethod};
+use bonvol::framebuffer::Framebuffer;
+use bonvol::optics::Integrator;
+use bonvol::scene::{Prepared, Scene, TransferSpec};
+use glam::Vec3;
+
+fn scene(data: &str, size: u32) -> Scene {
+    let mut s = Scene::default();
+    if data.contains(':') || bonvol::volume::synthetic::Synthetic::parse(data).is_ok() {
+        s.data.synthetic = Some(data.into());
+    } else {
+        s.data.dataset = Some(common::dataset(data).display().to_string());
+    }
+    s.image.width = size;
+    s.image.height = size;
+    s
+}
+
+fn preset(name: &str, size: u32) -> Scene {
+    let mut s = Scene::load(name).unwrap();
+    s.data.dataset = s.data.dataset.map(|d| common::dataset(&d).display().to_string());
+    s.image.width = size;
+    s.image.height = size;
+    s
+}
+
+fn draw(s: &Scene, method: CpuMethod) -> Framebuffer {
+    let p = s.prepare().unwrap();
+    let (fb, counts, _) = render(&p, method, None).unwrap();
+    assert!(fb.all_finite(), "NaN or Inf in the framebuffer");
+    assert_eq!(counts.rays, (fb.width * fb.height) as u64);
+    fb
+}
+
+/// A constant volume seen along an axis: every ray through it crosses the same slab.
+#[test]
+fn constant_slab_closed_form() {
+    let mut s = scene("constant:9x9x9", 32);
+    s.transfer =
+        Some(TransferSpec { points: vec![[0.0, 0.2, 0.6, 0.4, 0.25], [1.0, 0.2, 0.6, 0.4, 0.25]], normalized: false });
+    s.camera.azimuth = 0.0;
+    s.camera.elevation = 0.0;
+    s.image.background = [0.1, 0.1, 0.1];
+    for integrator in [Integrator::Accurate, Integrator::Paper] {
+        s.render.integrator = integrator;
+        let fb = draw(&s, CpuMethod::Tree);
+        let alpha = 1.0 - 0.75f64.powi(8); // 8 cells of unit spacing
+        let p = fb.get(16, 16);
+        assert!((p[3] as f64 - alpha).abs() < 1e-6, "{integrator:?}: alpha {} vs {alpha}", p[3]);
+        for (c, k) in [0.2, 0.6, 0.4].iter().enumerate() {
+            let want = k * alpha + (1.0 - alpha) * 0.1;
+            assert!((p[c] as f64 - want).abs() < 1e-6, "channel {c}: {} vs {want}", p[c]);
+        }
+        assert_eq!(fb.get(0, 0)[3], 0.0, "outside the volume: background only");
+    }
+}
+
+/// The sum of segment lengths along a ray equals its chord through the box.
+#[test]
+fn segments_tile_the_chord() {
+    for spec in ["odd:17x5x129", "sphere:33", "slab:12x9x2", "hipip-like:20x21x22"] {
+        let mut s = scene(spec, 8);
+        s.selection.tolerance = 0.05;
+        let p = s.prepare().unwrap();
+        let lo = p.world.to_world(Vec3::ZERO);
+        let hi = p.world.to_world(Vec3::from(p.tree.cells().map(|c| c as f32)));
+        let mid = 0.5 * (lo + hi);
+        let v = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+        let rays = [
+            // Axis-parallel, through cell vertices and edges.
+            Ray { origin: v(lo.x + 1.0, lo.y - 5.0, lo.z + (hi.z - lo.z).min(2.0) * 0.5), dir: Vec3::Y },
+            Ray { origin: v(lo.x - 3.0, mid.y, mid.z), dir: Vec3::X },
+            Ray { origin: v(lo.x + 2.0, lo.y + 1.0, hi.z + 4.0), dir: -Vec3::Z },
+            // Diagonal through vertices.
+            Ray { origin: lo - Vec3::ONE, dir: Vec3::ONE.normalize() },
+            Ray { origin: hi + Vec3::ONE, dir: -Vec3::ONE.normalize() },
+            // Grazing a face, and along a face.
+            Ray { origin: v(lo.x - 1.0, lo.y, mid.z), dir: v(1.0, 0.0, 0.3).normalize() },
+            Ray { origin: v(mid.x, lo.y, lo.z - 1.0), dir: v(0.2, 0.0, 1.0).normalize() },
+            // Starting exactly on a face, ±0.0 components.
+            Ray { origin: v(lo.x, mid.y + 0.3, mid.z + 0.1), dir: v(1.0, -0.0, 0.0) },
+            Ray { origin: v(mid.x + 0.25, hi.y, mid.z), dir: v(-0.0, -1.0, 0.0) },
+            // From inside the volume (a perspective camera inside).
+            Ray { origin: mid + v(0.3, 0.1, 0.2), dir: v(0.3, -0.5, 0.8).normalize() },
+            Ray { origin: mid, dir: v(-0.7, 0.1, -0.2).normalize() },
+        ];
+        for (k, r) in rays.iter().enumerate() {
+            for m in [CpuMethod::Tree, CpuMethod::Grid] {
+                let (sum, chord) = segment_lengths(&p, m, r);
+                assert!(sum.is_finite() && chord.is_finite());
+                assert!(
+                    (sum - chord).abs() <= 1e-5 * chord.max(1.0),
+                    "{spec} ray {k} {m:?}: segments {sum} vs chord {chord}"
+                );
+                assert!(chord > 0.0, "{spec} ray {k} misses the volume");
+            }
+        }
+    }
+}
+
+/// At τ = 0 only exact fits replace cells, so the hierarchy draws what the grid draws.
+#[test]
+fn tree_equals_grid_at_zero_tolerance() {
+    for (name, size) in [("neghip", 96), ("hipip", 96), ("cthead", 64)] {
+        for projection in [Projection::Ortho, Projection::Persp] {
+            let mut s = preset(name, size);
+            s.camera.projection = projection;
+            let a = draw(&s, CpuMethod::Tree);
+            let b = draw(&s, CpuMethod::Grid);
+            let m = compare(&a, &b).unwrap();
+            assert!(m.rms < 1e-4, "{name} {projection:?}: rms {}", m.rms);
+            assert!(a.pixels.iter().any(|p| p[3] > 0.1), "{name}: an empty image proves nothing");
+        }
+    }
+}
+
+/// Image error against τ = 0 does not decrease as τ rises.
+#[test]
+fn error_grows_with_tolerance() {
+    for name in ["neghip", "cthead"] {
+        let mut s = preset(name, 64);
+        let reference = draw(&s, CpuMethod::Tree);
+        let mut last = 0.0;
+        for t in [0.01, 0.1, 0.3, 0.7] {
+            s.selection.tolerance = t;
+            let rms = compare(&reference, &draw(&s, CpuMethod::Tree)).unwrap().rms;
+            assert!(rms >= last - 1e-7, "{name}: rms {rms} at τ = {t} below {last}");
+            last = rms;
+        }
+        assert!(last > 1e-4, "{name}: τ = 0.7 should change the image (rms {last})");
+    }
+}
+
+/// Halving the accurate integrator's tolerance changes a neghip image by < 1e−4 RMS.
+#[test]
+fn accurate_integrator_converges() {
+    let mut s = preset("neghip", 96);
+    let a = draw(&s, CpuMethod::Tree);
+    s.render.tolerance *= 0.5;
+    let b = draw(&s, CpuMethod::Tree);
+    let m = compare(&a, &b).unwrap();
+    assert!(m.rms < 1e-4, "rms {} when halving the tolerance", m.rms);
+    // And the paper's integrator is measurably different from the reference.
+    s.render.integrator = Integrator::Paper;
+    assert!(compare(&a, &draw(&s, CpuMethod::Tree)).unwrap().rms > 1e-3);
+}
+
+/// Odd dims and one-cell slabs, orthographic and perspective, shaded and unshaded.
+#[test]
+fn odd_dims_slabs_shading_and_perspective() {
+    for spec in ["odd:17x5x129", "slab:40x33x2"] {
+        for projection in [Projection::Ortho, Projection::Persp] {
+            for shaded in [false, true] {
+                let mut s = scene(spec, 48);
+                s.camera.projection = projection;
+                s.camera.elevation = 35.0;
+                s.shading.enabled = shaded;
+                let a = draw(&s, CpuMethod::Tree);
+                let b = draw(&s, CpuMethod::Grid);
+                let m = compare(&a, &b).unwrap();
+                assert!(m.rms < 1e-4, "{spec} {projection:?} shaded {shaded}: rms {}", m.rms);
+                assert!(a.pixels.iter().filter(|p| p[3] > 0.02).count() > 100, "{spec}: nearly empty image");
+            }
+        }
+    }
+}
+
+#[test]
+fn shading_changes_the_image() {
+    let mut s = preset("neghip", 48);
+    let plain = draw(&s, CpuMethod::Tree);
+    s.shading.enabled = true;
+    let lit = draw(&s, CpuMethod::Tree);
+    assert!(compare(&plain, &lit).unwrap().rms > 1e-3);
+    // Same opacity: shading changes colour only.
+    let da: f32 = plain.pixels.iter().zip(&lit.pixels).map(|(a, b)| (a[3] - b[3]).abs()).fold(0.0, f32::max);
+    assert!(da < 1e-6, "alpha changed by {da}");
+}
+
+#[test]
+fn same_image_for_any_thread_count() {
+    let p: Prepared = preset("hipip", 40).prepare().unwrap();
+    let one = render(&p, CpuMethod::Tree, Some(1)).unwrap().0;
+    for n in [2, 7] {
+        assert_eq!(render(&p, CpuMethod::Tree, Some(n)).unwrap().0, one, "{n} threads");
+    }
+    assert_eq!(render(&p, CpuMethod::Tree, Some(2)).unwrap().0, one, "run to run");
+}
