@@ -120,7 +120,7 @@ impl Optics {
 
     /// A constant slab: exact.
     fn constant(rgb: [f32; 3], kappa: f32, length: f32) -> Rgba {
-        let alpha = -(-kappa * length).exp_m1();
+        let alpha = segment_opacity(kappa * length);
         Rgba { rgb: rgb.map(|c| c * alpha), alpha }
     }
 
@@ -196,39 +196,60 @@ impl Optics {
         if self.shading.is_none() && self.tf.segment_is_flat(seg) {
             return Self::constant(a.rgb, a.kappa, h);
         }
-        self.adapt(p, seg, ta, tb, a, b, length, view, 0)
+        let ctx = PieceCtx { p, seg, length, view };
+        self.adapt(&ctx, Span { ta, tb, a, b, whole: step(a, b, h) }, 0)
     }
 
-    /// Adaptive bisection: accept two half steps when they agree with one whole step.
-    #[allow(clippy::too_many_arguments)]
-    fn adapt(
-        &self,
-        p: &Patch,
-        seg: usize,
-        ta: f32,
-        tb: f32,
-        a: State,
-        b: State,
-        length: f32,
-        view: Vec3,
-        depth: u32,
-    ) -> Rgba {
-        let tm = 0.5 * (ta + tb);
-        let m = self.state(p, seg, tm, view);
-        let h = (tb - ta) * length;
-        let whole = step(a, b, h);
-        let halves = step(a, m, 0.5 * h).over(step(m, b, 0.5 * h));
-        let err = halves.max_diff(&whole);
-        if depth >= 12 || err <= self.tolerance * h {
+    /// Adaptive bisection: accept two half steps when they agree with the whole step.
+    fn adapt(&self, c: &PieceCtx, s: Span, depth: u32) -> Rgba {
+        let tm = 0.5 * (s.ta + s.tb);
+        let m = self.state(c.p, c.seg, tm, c.view);
+        let h = (s.tb - s.ta) * c.length;
+        let (left, right) = (step(s.a, m, 0.5 * h), step(m, s.b, 0.5 * h));
+        let halves = left.over(right);
+        if depth >= MAX_DEPTH || halves.max_diff(&s.whole) <= self.tolerance * h {
             // Richardson: the step is second order, so (4·halves − whole)/3 cancels the leading error.
-            return richardson(halves, whole);
+            return richardson(halves, s.whole);
         }
-        let front = self.adapt(p, seg, ta, tm, a, m, length, view, depth + 1);
+        let front = self.adapt(c, Span { ta: s.ta, tb: tm, a: s.a, b: m, whole: left }, depth + 1);
         if front.alpha >= self.termination {
             return front;
         }
-        front.over(self.adapt(p, seg, tm, tb, m, b, length, view, depth + 1))
+        front.over(self.adapt(c, Span { ta: tm, tb: s.tb, a: m, b: s.b, whole: right }, depth + 1))
     }
+}
+
+/// Opacity `1 − e^{−τ}` of optical depth `τ`, as `−expm1(−τ)` so thin segments keep their precision;
+/// below 1/64 a 5-term series (relative error < 1e−12) replaces the library call, which dominates the
+/// accurate integrator's time otherwise.
+#[inline]
+pub fn segment_opacity(tau: f32) -> f32 {
+    if tau < 1.0 / 64.0 {
+        tau * (1.0 - tau * 0.5 * (1.0 - tau / 3.0 * (1.0 - tau * 0.25 * (1.0 - tau * 0.2))))
+    } else {
+        -(-tau).exp_m1()
+    }
+}
+
+/// Deepest bisection of one piece (2¹² sub-steps).
+const MAX_DEPTH: u32 = 12;
+
+/// What stays fixed while one piece is bisected.
+struct PieceCtx<'a> {
+    p: &'a Patch,
+    seg: usize,
+    length: f32,
+    view: Vec3,
+}
+
+/// A sub-interval of a piece: its end states and its one-step estimate.
+#[derive(Clone, Copy)]
+struct Span {
+    ta: f32,
+    tb: f32,
+    a: State,
+    b: State,
+    whole: Rgba,
 }
 
 #[inline]
@@ -244,7 +265,7 @@ fn richardson(fine: Rgba, coarse: Rgba) -> Rgba {
 #[inline]
 fn step(a: State, b: State, h: f32) -> Rgba {
     let k = a.kappa + b.kappa;
-    let alpha = -(-0.5 * k * h).exp_m1();
+    let alpha = segment_opacity(0.5 * k * h);
     let rgb = if k > 0.0 { [0, 1, 2].map(|c| (a.rgb[c] * a.kappa + b.rgb[c] * b.kappa) / k * alpha) } else { [0.0; 3] };
     Rgba { rgb, alpha }
 }
