@@ -11,6 +11,7 @@ pub mod camera;
 pub mod compare;
 pub mod cpu;
 pub mod framebuffer;
+pub mod gpu;
 pub mod io;
 pub mod optics;
 pub mod piecewise;

@@ -29,6 +29,11 @@ enum Command {
     Render(render::RenderArgs),
     /// Compare two framebuffers: RMS, max, PSNR (and a difference image).
     Compare(compare::CompareArgs),
+    /// List the Vulkan devices (BONVOL_DEVICE=<index|name> picks one).
+    Devices {
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// Where the volume comes from: a file or dataset, or a generated one.
@@ -89,12 +94,35 @@ fn exit_code(err: &anyhow::Error) -> u8 {
 #[error("{0}")]
 pub struct InputError(pub String);
 
+fn devices(json: bool) -> Result<()> {
+    let list = bonvol::gpu::Context::list()?;
+    if json {
+        println!("{}", serde_json::to_string(&list)?);
+    } else if list.is_empty() {
+        println!("no Vulkan devices: install mesa-vulkan-drivers (lavapipe) or a GPU driver");
+    } else {
+        for d in &list {
+            println!(
+                "{}: {} ({}, Vulkan {}, 3-D images up to {}){}",
+                d.index,
+                d.name,
+                d.kind,
+                d.api,
+                d.max_image_dimension_3d,
+                if d.has_compute { "" } else { ", no compute queue" }
+            );
+        }
+    }
+    Ok(())
+}
+
 pub fn run() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Info(a) => info::run(&a),
         Command::Render(a) => render::run(&a),
         Command::Compare(a) => compare::run(&a),
+        Command::Devices { json } => devices(json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

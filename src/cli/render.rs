@@ -17,6 +17,8 @@ pub enum Method {
     Cpu,
     /// CPU ray caster over every cell of the regular grid, no tree.
     CpuGrid,
+    /// Vulkan compute ray caster over the same selection.
+    Gpu,
 }
 
 impl Method {
@@ -24,6 +26,7 @@ impl Method {
         match self {
             Method::Cpu => "cpu",
             Method::CpuGrid => "cpu-grid",
+            Method::Gpu => "gpu",
         }
     }
 }
@@ -187,11 +190,29 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     }
     let scene = a.scene.scene()?;
     let prepared = scene.prepare()?;
-    let method = match a.method {
-        Method::Cpu => CpuMethod::Tree,
-        Method::CpuGrid => CpuMethod::Grid,
+    let (fb, counts, seconds, setup) = match a.method {
+        Method::Cpu | Method::CpuGrid => {
+            let m = if a.method == Method::Cpu { CpuMethod::Tree } else { CpuMethod::Grid };
+            let (fb, counts, seconds) = cpu::render(&prepared, m, a.threads)?;
+            (fb, counts, seconds, 0.0)
+        }
+        Method::Gpu => {
+            let ctx = bonvol::gpu::Context::new(&bonvol::gpu::ContextOptions::from_env())?;
+            let messages = ctx.messages();
+            let result = {
+                let caster = bonvol::gpu::raycast::GpuRaycaster::new(&ctx)?;
+                let (fb, seconds) = caster.render(&prepared)?;
+                (fb, seconds, caster.setup_seconds)
+            };
+            drop(ctx);
+            for m in messages.texts() {
+                eprintln!("bonvol: validation: {m}");
+            }
+            let (fb, seconds, setup) = result;
+            let rays = fb.width as u64 * fb.height as u64;
+            (fb, cpu::Counts { rays, ..Default::default() }, seconds, setup)
+        }
     };
-    let (fb, counts, seconds) = cpu::render(&prepared, method, a.threads)?;
     fb.save(&a.out)?;
     let sel = prepared.selection.counts();
     let out = json!({
@@ -207,6 +228,7 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         "regions_visited": counts.regions,
         "rays": counts.rays,
         "seconds": seconds,
+        "setup_seconds": setup,
         "tree_seconds": prepared.tree_seconds,
         "out": a.out.display().to_string(),
         "data": prepared.label,

@@ -85,7 +85,7 @@ pub struct Optics {
 pub const DEFAULT_TOLERANCE: f32 = 1e-4;
 
 /// State of the optical model at one point of a piece.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Default)]
 struct State {
     rgb: [f32; 3],
     kappa: f32,
@@ -196,32 +196,42 @@ impl Optics {
         if self.shading.is_none() && self.tf.segment_is_flat(seg) {
             return Self::constant(a.rgb, a.kappa, h);
         }
-        let ctx = PieceCtx { p, seg, length, view };
-        self.adapt(&ctx, Span { ta, tb, a, b, whole: step(a, b, h) }, 0)
+        self.bisect(p, seg, Span { ta, tb, a, b, whole: step(a, b, h) }, length, view)
     }
 
-    /// Adaptive bisection: accept two half steps when they agree with the whole step.
-    fn adapt(&self, c: &PieceCtx, s: Span, depth: u32) -> Rgba {
-        let tm = 0.5 * (s.ta + s.tb);
-        let m = self.state(c.p, c.seg, tm, c.view);
-        let h = (s.tb - s.ta) * c.length;
-        let (left, right) = (step(s.a, m, 0.5 * h), step(m, s.b, 0.5 * h));
-        let halves = left.over(right);
-        if depth >= MAX_DEPTH || halves.max_diff(&s.whole) <= self.tolerance * h {
-            // Richardson: the step is second order, so (4·halves − whole)/3 cancels the leading error.
-            return richardson(halves, s.whole);
+    /// Adaptive bisection of one piece, depth first with an explicit stack (the GLSL does the same):
+    /// a span is accepted, Richardson-extrapolated, when its two half steps agree with its whole step
+    /// to `tolerance × length`; otherwise its halves are pushed, the nearer on top.
+    fn bisect(&self, p: &Patch, seg: usize, piece: Span, length: f32, view: Vec3) -> Rgba {
+        let mut out = Rgba::default();
+        let mut stack = [(Span::default(), 0u32); MAX_DEPTH as usize + 2];
+        stack[0] = (piece, 0);
+        let mut sp = 1;
+        while sp > 0 {
+            sp -= 1;
+            let (s, depth) = stack[sp];
+            let tm = 0.5 * (s.ta + s.tb);
+            let m = self.state(p, seg, tm, view);
+            let h = (s.tb - s.ta) * length;
+            let (left, right) = (step(s.a, m, 0.5 * h), step(m, s.b, 0.5 * h));
+            let halves = left.over(right);
+            if depth >= MAX_DEPTH || halves.max_diff(&s.whole) <= self.tolerance * h {
+                out = out.over(richardson(halves, s.whole));
+                if out.alpha >= self.termination {
+                    break;
+                }
+            } else {
+                stack[sp] = (Span { ta: tm, tb: s.tb, a: m, b: s.b, whole: right }, depth + 1);
+                stack[sp + 1] = (Span { ta: s.ta, tb: tm, a: s.a, b: m, whole: left }, depth + 1);
+                sp += 2;
+            }
         }
-        let front = self.adapt(c, Span { ta: s.ta, tb: tm, a: s.a, b: m, whole: left }, depth + 1);
-        if front.alpha >= self.termination {
-            return front;
-        }
-        front.over(self.adapt(c, Span { ta: tm, tb: s.tb, a: m, b: s.b, whole: right }, depth + 1))
+        out
     }
 }
 
 /// Opacity `1 − e^{−τ}` of optical depth `τ`, as `−expm1(−τ)` so thin segments keep their precision;
-/// below 1/64 a 5-term series (relative error < 1e−12) replaces the library call, which dominates the
-/// accurate integrator's time otherwise.
+/// below 1/64 a 5-term series (relative error < 1e−12) replaces the library call.
 #[inline]
 pub fn segment_opacity(tau: f32) -> f32 {
     if tau < 1.0 / 64.0 {
@@ -234,16 +244,8 @@ pub fn segment_opacity(tau: f32) -> f32 {
 /// Deepest bisection of one piece (2¹² sub-steps).
 const MAX_DEPTH: u32 = 12;
 
-/// What stays fixed while one piece is bisected.
-struct PieceCtx<'a> {
-    p: &'a Patch,
-    seg: usize,
-    length: f32,
-    view: Vec3,
-}
-
 /// A sub-interval of a piece: its end states and its one-step estimate.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Default)]
 struct Span {
     ta: f32,
     tb: f32,

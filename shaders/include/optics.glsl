@@ -1,0 +1,334 @@
+// The optical model, mirrored line for line from src/optics/{mod,patch,shading}.rs and
+// src/transfer.rs (extinction). tests/gpu.rs pins the two together: change both or neither.
+//
+// Expects, before inclusion: buffers `tf_x[]` (breakpoints), `tf_rgba[]` (colour, opacity per voxel
+// unit), `splits[]` (breakpoints plus shading-range ends, sorted), and the `P` uniform block (see
+// raycast.comp) with counts.x = #tf points, counts.y = #splits.
+
+const float ALPHA_MAX = 1.0 - 1.0 / 1048576.0;
+const uint MAX_DEPTH = 12u;
+
+float extinction(float alpha) {
+    float a = clamp(alpha, 0.0, ALPHA_MAX);
+    if (a < 1.0 / 64.0) {
+        return a * (1.0 + a * (0.5 + a * (1.0 / 3.0 + a * (0.25 + a * 0.2))));
+    }
+    return -log(1.0 - a);
+}
+
+float segment_opacity(float tau) {
+    if (tau < 1.0 / 64.0) {
+        return tau * (1.0 - tau * 0.5 * (1.0 - tau / 3.0 * (1.0 - tau * 0.25 * (1.0 - tau * 0.2))));
+    }
+    return 1.0 - exp(-tau);
+}
+
+// ---- transfer function (src/transfer.rs) ----
+
+// Number of breakpoints <= s.
+uint tf_segment_of(float s) {
+    uint lo = 0u, hi = P.counts.x;
+    while (lo < hi) {
+        uint mid = (lo + hi) / 2u;
+        if (tf_x[mid] <= s) lo = mid + 1u; else hi = mid;
+    }
+    return lo;
+}
+
+vec4 tf_eval_segment(uint j, float s) {
+    uint n = P.counts.x;
+    if (j == 0u) return tf_rgba[0];
+    if (j >= n) return tf_rgba[n - 1u];
+    float x0 = tf_x[j - 1u], x1 = tf_x[j];
+    if (x1 <= x0) return tf_rgba[j];
+    float t = clamp((s - x0) / (x1 - x0), 0.0, 1.0);
+    vec4 a = tf_rgba[j - 1u], b = tf_rgba[j];
+    return a + t * (b - a);
+}
+
+vec4 tf_eval(float s) {
+    return tf_eval_segment(tf_segment_of(s), s);
+}
+
+bool tf_segment_is_flat(uint j) {
+    return j == 0u || j >= P.counts.x || tf_rgba[j - 1u] == tf_rgba[j];
+}
+
+// First split index with splits[i] > x (strict = false) or >= x (strict = true).
+uint splits_partition(float x, bool strict) {
+    uint lo = 0u, hi = P.counts.y;
+    while (lo < hi) {
+        uint mid = (lo + hi) / 2u;
+        bool below = strict ? (splits[mid] < x) : (splits[mid] <= x);
+        if (below) lo = mid + 1u; else hi = mid;
+    }
+    return lo;
+}
+
+// ---- the cubic along a ray (src/optics/patch.rs) ----
+
+struct Patch {
+    float c[8];
+    vec3 u0;
+    vec3 du;
+    vec3 inv_extent;
+    vec4 cubic;
+    bool has_grad;
+    vec3 g[8];
+};
+
+// The patch being integrated. A global, not a parameter: GLSL copies structs passed to functions,
+// and this one is large (the Rust passes `&Patch`).
+Patch PT;
+
+float cubic_eval(vec4 c, float t) { return c.x + t * (c.y + t * (c.z + t * c.w)); }
+float cubic_deriv(vec4 c, float t) { return c.y + t * (2.0 * c.z + t * 3.0 * c.w); }
+
+// Turning points strictly inside (0, 1), ascending; returns their number.
+uint cubic_extrema(vec4 cu, out float r0, out float r1) {
+    float qa = 3.0 * cu.w, qb = 2.0 * cu.z, qc = cu.y;
+    uint n = 0u;
+    r0 = 0.0; r1 = 0.0;
+    float scale = max(abs(qa), max(abs(qb), abs(qc)));
+    if (scale == 0.0) return 0u;
+    float roots[2];
+    uint m = 0u;
+    if (abs(qa) <= 1e-7 * scale) {
+        if (qb != 0.0) { roots[0] = -qc / qb; m = 1u; }
+    } else {
+        float disc = qb * qb - 4.0 * qa * qc;
+        if (disc > 0.0) {
+            float q = -0.5 * (qb + sign(qb) * sqrt(disc));
+            if (qb == 0.0) q = -0.5 * sqrt(disc); // Rust's signum(0.0) is 1
+            float x1 = q / qa;
+            float x2 = (q != 0.0) ? qc / q : -qb / qa;
+            roots[0] = min(x1, x2); roots[1] = max(x1, x2); m = 2u;
+        }
+    }
+    float out_r[2] = float[2](0.0, 0.0);
+    for (uint k = 0u; k < m; k++) {
+        if (roots[k] > 0.0 && roots[k] < 1.0) { out_r[n] = roots[k]; n++; }
+    }
+    if (n == 2u && out_r[0] > out_r[1]) { float t = out_r[0]; out_r[0] = out_r[1]; out_r[1] = t; }
+    r0 = out_r[0]; r1 = out_r[1];
+    return n;
+}
+
+float cubic_solve_monotone(vec4 cu, float v, float a, float b) {
+    bool increasing = cubic_eval(cu, b) >= cubic_eval(cu, a);
+    float t = 0.5 * (a + b);
+    for (int it = 0; it < 40; it++) {
+        float f = cubic_eval(cu, t) - v;
+        if (f == 0.0) return t;
+        if ((f > 0.0) == increasing) b = t; else a = t;
+        float d = cubic_deriv(cu, t);
+        float newton = t - f / d;
+        t = (d != 0.0 && newton > a && newton < b) ? newton : 0.5 * (a + b);
+        if (b - a <= 1e-7) break;
+    }
+    return clamp(t, a, b);
+}
+
+// Patch::new, into PT (gradients are left as they are: the caller sets has_grad and g).
+void patch_new(float c[8], vec3 u0, vec3 du, vec3 inv_extent) {
+    PT.c = c; PT.u0 = u0; PT.du = du; PT.inv_extent = inv_extent;
+    vec2 e[4];
+    for (int k = 0; k < 4; k++) {
+        float a = c[2 * k], b = c[2 * k + 1];
+        e[k] = vec2(a + (b - a) * u0.x, (b - a) * du.x);
+    }
+    vec3 f[2];
+    for (int k = 0; k < 2; k++) {
+        vec2 a = e[2 * k], b = e[2 * k + 1];
+        vec2 d = b - a;
+        f[k] = vec3(a.x + d.x * u0.y, a.y + d.x * du.y + d.y * u0.y, d.y * du.y);
+    }
+    vec3 d = f[1] - f[0];
+    float pz = u0.z, qz = du.z;
+    PT.cubic = vec4(f[0].x + d.x * pz, f[0].y + d.x * qz + d.y * pz, f[0].z + d.y * qz + d.z * pz, d.z * qz);
+}
+
+void patch_constant(float v) {
+    for (int k = 0; k < 8; k++) PT.c[k] = v;
+    PT.u0 = vec3(0.0); PT.du = vec3(0.0); PT.inv_extent = vec3(0.0);
+    PT.cubic = vec4(v, 0.0, 0.0, 0.0);
+    PT.has_grad = false;
+}
+
+float trilinear8(float c[8], vec3 u) {
+    float x00 = mix(c[0], c[1], u.x), x10 = mix(c[2], c[3], u.x);
+    float x01 = mix(c[4], c[5], u.x), x11 = mix(c[6], c[7], u.x);
+    return mix(mix(x00, x10, u.y), mix(x01, x11, u.y), u.z);
+}
+
+vec3 patch_gradient(float t) {
+    vec3 u = clamp(PT.u0 + PT.du * t, vec3(0.0), vec3(1.0));
+    if (PT.has_grad) {
+        float gx[8], gy[8], gz[8];
+        for (int k = 0; k < 8; k++) { gx[k] = PT.g[k].x; gy[k] = PT.g[k].y; gz[k] = PT.g[k].z; }
+        return vec3(trilinear8(gx, u), trilinear8(gy, u), trilinear8(gz, u));
+    }
+    float c[8] = PT.c;
+    float dx = mix(mix(c[1] - c[0], c[3] - c[2], u.y), mix(c[5] - c[4], c[7] - c[6], u.y), u.z);
+    float dy = mix(mix(c[2] - c[0], c[3] - c[1], u.x), mix(c[6] - c[4], c[7] - c[5], u.x), u.z);
+    float dz = mix(mix(c[4] - c[0], c[5] - c[1], u.x), mix(c[6] - c[2], c[7] - c[3], u.x), u.y);
+    return vec3(dx, dy, dz) * PT.inv_extent;
+}
+
+// ---- shading (src/optics/shading.rs) ----
+
+bool shading_on() { return (P.counts.w & 4u) != 0u; }
+
+bool in_shade_range(float s) { return s >= P.shade2.y && s <= P.shade2.z; }
+
+vec3 light(vec3 rgb, vec3 g, vec3 view) {
+    float len = length(g);
+    vec3 n = len > 0.0 ? g / len : vec3(0.0);
+    if (dot(n, view) < 0.0) n = -n;
+    vec3 l = P.light_dir.xyz;
+    float diff = max(dot(n, l), 0.0);
+    vec3 hv = l + view;
+    float hl = length(hv);
+    vec3 h = hl > 0.0 ? hv / hl : vec3(0.0);
+    float spec = diff > 0.0 ? pow(max(dot(n, h), 0.0), P.shade.w) : 0.0;
+    vec3 lc = P.light_colour.rgb;
+    vec3 lit = rgb * (P.shade.x + P.shade.y * diff) * lc + P.shade.z * spec * lc;
+    return (1.0 - P.shade2.x) * rgb + P.shade2.x * lit;
+}
+
+vec3 shade_point(vec3 rgb, float s, vec3 g, vec3 view) {
+    if (in_shade_range(s) && length(g) >= P.shade2.w) return light(rgb, g, view);
+    return rgb;
+}
+
+// ---- integrators (src/optics/mod.rs) ----
+
+vec4 over(vec4 front, vec4 back) {
+    float w = 1.0 - front.a;
+    return vec4(front.rgb + w * back.rgb, front.a + w * back.a);
+}
+
+float max_diff(vec4 a, vec4 b) {
+    vec4 d = abs(a - b);
+    return max(max(d.r, d.g), max(d.b, d.a));
+}
+
+vec4 constant_slab(vec3 rgb, float kappa, float len) {
+    float alpha = segment_opacity(kappa * len);
+    return vec4(rgb * alpha, alpha);
+}
+
+vec4 paper(float len, vec3 view) {
+    float s0 = cubic_eval(PT.cubic, 0.0), s1 = cubic_eval(PT.cubic, 1.0);
+    vec4 c0 = tf_eval(s0), c1 = tf_eval(s1);
+    float alpha = 0.5 * (c0.a + c1.a);
+    vec3 rgb = 0.5 * (c0.rgb + c1.rgb);
+    if (shading_on() && (in_shade_range(s0) || in_shade_range(s1))) {
+        vec3 g0 = patch_gradient(0.0), g1 = patch_gradient(1.0);
+        bool ok0 = length(g0) >= P.shade2.w, ok1 = length(g1) >= P.shade2.w;
+        if (ok0 || ok1) {
+            vec3 g = (ok0 && ok1) ? 0.5 * (g0 + g1) : (ok0 ? g0 : g1);
+            rgb = light(tf_eval(0.5 * (s0 + s1)).rgb, g, view);
+        }
+    }
+    return constant_slab(rgb, extinction(alpha), len);
+}
+
+// State: rgb + kappa.
+vec4 state(uint seg, float t, vec3 view) {
+    float s = cubic_eval(PT.cubic, t);
+    vec4 c = tf_eval_segment(seg, s);
+    vec3 rgb = c.rgb;
+    if (shading_on()) rgb = shade_point(rgb, s, patch_gradient(t), view);
+    return vec4(rgb, extinction(c.a));
+}
+
+vec4 step2(vec4 a, vec4 b, float h) {
+    float k = a.w + b.w;
+    float alpha = segment_opacity(0.5 * k * h);
+    vec3 rgb = k > 0.0 ? (a.rgb * a.w + b.rgb * b.w) / k * alpha : vec3(0.0);
+    return vec4(rgb, alpha);
+}
+
+vec4 richardson(vec4 fine, vec4 coarse) {
+    vec4 r = fine + (fine - coarse) / 3.0;
+    return vec4(max(r.rgb, vec3(0.0)), clamp(r.a, 0.0, 1.0));
+}
+
+struct Span { float ta; float tb; vec4 a; vec4 b; vec4 whole; uint depth; };
+
+vec4 bisect(uint seg, Span piece, float len, vec3 view) {
+    vec4 outc = vec4(0.0);
+    Span stack[MAX_DEPTH + 2u];
+    stack[0] = piece;
+    uint sp = 1u;
+    while (sp > 0u) {
+        sp--;
+        Span s = stack[sp];
+        float tm = 0.5 * (s.ta + s.tb);
+        vec4 m = state(seg, tm, view);
+        float h = (s.tb - s.ta) * len;
+        vec4 left = step2(s.a, m, 0.5 * h), right = step2(m, s.b, 0.5 * h);
+        vec4 halves = over(left, right);
+        if (s.depth >= MAX_DEPTH || max_diff(halves, s.whole) <= P.optics.x * h) {
+            outc = over(outc, richardson(halves, s.whole));
+            if (outc.a >= P.optics.y) break;
+        } else {
+            stack[sp] = Span(tm, s.tb, m, s.b, right, s.depth + 1u);
+            stack[sp + 1u] = Span(s.ta, tm, s.a, m, left, s.depth + 1u);
+            sp += 2u;
+        }
+    }
+    return outc;
+}
+
+vec4 piece(float ta, float tb, float len, vec3 view) {
+    uint seg = tf_segment_of(cubic_eval(PT.cubic, 0.5 * (ta + tb)));
+    vec4 a = state(seg, ta, view);
+    vec4 b = state(seg, tb, view);
+    float h = (tb - ta) * len;
+    if (a.w == 0.0 && b.w == 0.0) return vec4(0.0);
+    if (!shading_on() && tf_segment_is_flat(seg)) return constant_slab(a.rgb, a.w, h);
+    return bisect(seg, Span(ta, tb, a, b, step2(a, b, h), 0u), len, view);
+}
+
+vec4 accurate(float len, vec3 view) {
+    float e0, e1;
+    uint n_ext = cubic_extrema(PT.cubic, e0, e1);
+    float cuts[4] = float[4](0.0, 0.0, 0.0, 1.0);
+    if (n_ext >= 1u) cuts[1] = e0;
+    if (n_ext >= 2u) cuts[2] = e1;
+    cuts[1u + n_ext] = 1.0;
+    vec4 acc = vec4(0.0);
+    for (uint w = 0u; w <= n_ext; w++) {
+        float ta = cuts[w], tb = cuts[w + 1u];
+        float sa = cubic_eval(PT.cubic, ta), sb = cubic_eval(PT.cubic, tb);
+        float lo = min(sa, sb), hi = max(sa, sb);
+        uint first = splits_partition(lo, false);
+        uint last = splits_partition(hi, true);
+        uint count = last > first ? last - first : 0u;
+        float t_prev = ta;
+        for (uint k = 0u; k <= count; k++) {
+            float t_next;
+            if (k == count) {
+                t_next = tb;
+            } else {
+                float x = sb >= sa ? splits[first + k] : splits[last - 1u - k];
+                t_next = cubic_solve_monotone(PT.cubic, x, t_prev, tb);
+            }
+            if (t_next > t_prev) {
+                acc = over(acc, piece(t_prev, t_next, len, view));
+                if (acc.a >= P.optics.y) return acc;
+            }
+            t_prev = t_next;
+        }
+    }
+    return acc;
+}
+
+vec4 integrate_segment(float len, vec3 view, float depth) {
+    if (len <= 0.0) return vec4(0.0);
+    vec4 r = ((P.counts.w & 2u) != 0u) ? accurate(len, view) : paper(len, view);
+    if (depth != 1.0) r.rgb *= depth;
+    return r;
+}

@@ -1,0 +1,89 @@
+//! A buffer with its memory: host-visible for uploads and readback (lavapipe and integrated GPUs
+//! share memory; on discrete GPUs the driver places `CpuToGpu` memory in BAR or system memory).
+
+use super::Device;
+use crate::gpu::{GpuError, VkContext};
+use ash::vk;
+use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
+use gpu_allocator::MemoryLocation;
+use std::sync::Arc;
+
+pub struct Buffer {
+    device: Arc<Device>,
+    pub raw: vk::Buffer,
+    allocation: Option<Allocation>,
+    pub size: u64,
+}
+
+impl Buffer {
+    pub fn new(
+        device: &Arc<Device>,
+        size: u64,
+        usage: vk::BufferUsageFlags,
+        location: MemoryLocation,
+        name: &str,
+    ) -> Result<Buffer, GpuError> {
+        let size = size.max(16);
+        let info = vk::BufferCreateInfo::default().size(size).usage(usage).sharing_mode(vk::SharingMode::EXCLUSIVE);
+        let raw = unsafe { device.raw.create_buffer(&info, None) }.vk("vkCreateBuffer")?;
+        let requirements = unsafe { device.raw.get_buffer_memory_requirements(raw) };
+        let desc = AllocationCreateDesc {
+            name,
+            requirements,
+            location,
+            linear: true,
+            allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+        };
+        let allocation = match device.with_allocator(|a| a.allocate(&desc)) {
+            Ok(a) => a,
+            Err(e) => {
+                unsafe { device.raw.destroy_buffer(raw, None) };
+                return Err(e.into());
+            }
+        };
+        let mut b = Buffer { device: device.clone(), raw, allocation: None, size };
+        unsafe { device.raw.bind_buffer_memory(raw, allocation.memory(), allocation.offset()) }
+            .vk("vkBindBufferMemory")?;
+        b.allocation = Some(allocation);
+        device.name(raw, name);
+        Ok(b)
+    }
+
+    /// A host-visible storage buffer holding `data`.
+    pub fn storage<T: Copy>(device: &Arc<Device>, data: &[T], name: &str) -> Result<Buffer, GpuError> {
+        let bytes = std::mem::size_of_val(data);
+        let mut b =
+            Buffer::new(device, bytes as u64, vk::BufferUsageFlags::STORAGE_BUFFER, MemoryLocation::CpuToGpu, name)?;
+        // SAFETY: `T: Copy` plain data viewed as bytes.
+        b.write(unsafe { std::slice::from_raw_parts(data.as_ptr() as *const u8, bytes) })?;
+        Ok(b)
+    }
+
+    /// Copies bytes into the mapped memory.
+    pub fn write(&mut self, bytes: &[u8]) -> Result<(), GpuError> {
+        let slice = self
+            .allocation
+            .as_mut()
+            .and_then(|a| a.mapped_slice_mut())
+            .ok_or_else(|| GpuError::Unsupported("buffer memory is not host-visible".into()))?;
+        slice[..bytes.len()].copy_from_slice(bytes);
+        Ok(())
+    }
+
+    /// The mapped memory.
+    pub fn read(&self) -> Result<&[u8], GpuError> {
+        self.allocation
+            .as_ref()
+            .and_then(|a| a.mapped_slice())
+            .ok_or_else(|| GpuError::Unsupported("buffer memory is not host-visible".into()))
+    }
+}
+
+impl Drop for Buffer {
+    fn drop(&mut self) {
+        if let Some(a) = self.allocation.take() {
+            let _ = self.device.with_allocator(|al| al.free(a));
+        }
+        unsafe { self.device.raw.destroy_buffer(self.raw, None) };
+    }
+}

@@ -1,0 +1,169 @@
+//! Physical-device choice and the logical device with its one compute queue and memory allocator.
+//!
+//! Preference: discrete GPU, then integrated, then virtual, then CPU (lavapipe); `BONVOL_DEVICE` (an
+//! index into the listed devices or a name substring) overrides. The allocator lives in the device and
+//! is dropped before `vkDestroyDevice`; every resource holds an `Arc<Device>`, so it cannot outlive it.
+
+use super::Instance;
+use crate::gpu::{GpuError, VkContext};
+use ash::vk;
+use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
+use std::mem::ManuallyDrop;
+use std::sync::{Arc, Mutex};
+
+/// What `bonvol devices` shows of one device.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct DeviceInfo {
+    pub index: usize,
+    pub name: String,
+    pub kind: String,
+    pub api: String,
+    pub max_image_dimension_3d: u32,
+    pub has_compute: bool,
+}
+
+/// The logical device, its compute queue and its allocator.
+pub struct Device {
+    instance: Arc<Instance>,
+    pub physical: vk::PhysicalDevice,
+    pub raw: ash::Device,
+    pub queue: Mutex<vk::Queue>,
+    pub queue_family: u32,
+    pub info: DeviceInfo,
+    pub limits: vk::PhysicalDeviceLimits,
+    allocator: ManuallyDrop<Mutex<Allocator>>,
+    debug: Option<ash::ext::debug_utils::Device>,
+}
+
+fn kind_rank(t: vk::PhysicalDeviceType) -> (u32, &'static str) {
+    match t {
+        vk::PhysicalDeviceType::DISCRETE_GPU => (0, "discrete"),
+        vk::PhysicalDeviceType::INTEGRATED_GPU => (1, "integrated"),
+        vk::PhysicalDeviceType::VIRTUAL_GPU => (2, "virtual"),
+        vk::PhysicalDeviceType::CPU => (3, "cpu"),
+        _ => (4, "other"),
+    }
+}
+
+fn compute_family(instance: &Instance, pd: vk::PhysicalDevice) -> Option<u32> {
+    let families = unsafe { instance.raw.get_physical_device_queue_family_properties(pd) };
+    families.iter().position(|f| f.queue_flags.contains(vk::QueueFlags::COMPUTE)).map(|i| i as u32)
+}
+
+/// Every physical device, in the loader's order.
+pub(crate) fn list(instance: &Instance) -> Result<Vec<DeviceInfo>, GpuError> {
+    let pds = unsafe { instance.raw.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")?;
+    Ok(pds.iter().enumerate().map(|(index, &pd)| describe(instance, pd, index)).collect())
+}
+
+fn describe(instance: &Instance, pd: vk::PhysicalDevice, index: usize) -> DeviceInfo {
+    let p = unsafe { instance.raw.get_physical_device_properties(pd) };
+    let name = p.device_name_as_c_str().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let v = p.api_version;
+    DeviceInfo {
+        index,
+        name,
+        kind: kind_rank(p.device_type).1.to_string(),
+        api: format!("{}.{}.{}", vk::api_version_major(v), vk::api_version_minor(v), vk::api_version_patch(v)),
+        max_image_dimension_3d: p.limits.max_image_dimension3_d,
+        has_compute: compute_family(instance, pd).is_some(),
+    }
+}
+
+impl Device {
+    pub fn new(instance: Arc<Instance>, choice: Option<&str>) -> Result<Device, GpuError> {
+        let pds = unsafe { instance.raw.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")?;
+        let infos: Vec<DeviceInfo> = pds.iter().enumerate().map(|(i, &pd)| describe(&instance, pd, i)).collect();
+        let usable: Vec<usize> = (0..pds.len()).filter(|&i| infos[i].has_compute).collect();
+        if usable.is_empty() {
+            return Err(GpuError::NoDevice);
+        }
+        let index = match choice.filter(|c| !c.is_empty()) {
+            Some(c) => {
+                let by_index = c.parse::<usize>().ok().filter(|i| usable.contains(i));
+                let by_name =
+                    usable.iter().copied().find(|&i| infos[i].name.to_lowercase().contains(&c.to_lowercase()));
+                by_index.or(by_name).ok_or_else(|| {
+                    let names: Vec<String> =
+                        infos.iter().map(|d| format!("{}: {} ({})", d.index, d.name, d.kind)).collect();
+                    GpuError::NoSuchDevice(c.to_string(), names.join(", "))
+                })?
+            }
+            None => *usable
+                .iter()
+                .min_by_key(|&&i| {
+                    kind_rank(unsafe { instance.raw.get_physical_device_properties(pds[i]) }.device_type).0
+                })
+                .expect("usable is not empty"),
+        };
+        let physical = pds[index];
+        let queue_family = compute_family(&instance, physical).ok_or(GpuError::NoDevice)?;
+        let limits = unsafe { instance.raw.get_physical_device_properties(physical) }.limits;
+        let priorities = [1.0f32];
+        let queues =
+            [vk::DeviceQueueCreateInfo::default().queue_family_index(queue_family).queue_priorities(&priorities)];
+        let info = vk::DeviceCreateInfo::default().queue_create_infos(&queues);
+        let raw = unsafe { instance.raw.create_device(physical, &info, None) }.vk("vkCreateDevice")?;
+        let queue = unsafe { raw.get_device_queue(queue_family, 0) };
+        let allocator = Allocator::new(&AllocatorCreateDesc {
+            instance: instance.raw.clone(),
+            device: raw.clone(),
+            physical_device: physical,
+            debug_settings: Default::default(),
+            buffer_device_address: false,
+            allocation_sizes: Default::default(),
+        });
+        let allocator = match allocator {
+            Ok(a) => a,
+            Err(e) => {
+                unsafe { raw.destroy_device(None) };
+                return Err(e.into());
+            }
+        };
+        let debug = instance.validating().then(|| ash::ext::debug_utils::Device::new(&instance.raw, &raw));
+        Ok(Device {
+            info: infos[index].clone(),
+            instance,
+            physical,
+            raw,
+            queue: Mutex::new(queue),
+            queue_family,
+            limits,
+            allocator: ManuallyDrop::new(Mutex::new(allocator)),
+            debug,
+        })
+    }
+
+    pub fn instance(&self) -> &Instance {
+        &self.instance
+    }
+
+    /// Runs `f` with the allocator locked.
+    pub fn with_allocator<T>(&self, f: impl FnOnce(&mut Allocator) -> T) -> T {
+        let mut a = self.allocator.lock().unwrap_or_else(|p| p.into_inner());
+        f(&mut a)
+    }
+
+    /// Names an object for validation messages and debuggers (no-op without debug utils).
+    pub fn name<H: vk::Handle>(&self, handle: H, name: &str) {
+        if let Some(d) = &self.debug {
+            if let Ok(c) = std::ffi::CString::new(name) {
+                let info = vk::DebugUtilsObjectNameInfoEXT::default().object_handle(handle).object_name(&c);
+                // Naming is best effort.
+                let _ = unsafe { d.set_debug_utils_object_name(&info) };
+            }
+        }
+    }
+}
+
+impl Drop for Device {
+    fn drop(&mut self) {
+        // SAFETY: every resource holds an Arc<Device>, so all are gone; the allocator's memory blocks
+        // are freed before the device is destroyed.
+        unsafe {
+            let _ = self.raw.device_wait_idle();
+            ManuallyDrop::drop(&mut self.allocator);
+            self.raw.destroy_device(None);
+        }
+    }
+}

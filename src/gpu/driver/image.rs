@@ -1,0 +1,85 @@
+//! An image (1-D, 2-D or 3-D) with its memory and one view.
+
+use super::Device;
+use crate::gpu::{GpuError, VkContext};
+use ash::vk;
+use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
+use gpu_allocator::MemoryLocation;
+use std::sync::Arc;
+
+pub struct Image {
+    device: Arc<Device>,
+    pub raw: vk::Image,
+    pub view: vk::ImageView,
+    allocation: Option<Allocation>,
+    pub extent: vk::Extent3D,
+    pub format: vk::Format,
+}
+
+impl Image {
+    /// A device-local image; `extent.depth > 1` makes it 3-D, `height == 1 && depth == 1` 1-D.
+    pub fn new(
+        device: &Arc<Device>,
+        extent: vk::Extent3D,
+        format: vk::Format,
+        usage: vk::ImageUsageFlags,
+        name: &str,
+    ) -> Result<Image, GpuError> {
+        let (ty, view_ty) = if extent.depth > 1 {
+            (vk::ImageType::TYPE_3D, vk::ImageViewType::TYPE_3D)
+        } else if extent.height > 1 {
+            (vk::ImageType::TYPE_2D, vk::ImageViewType::TYPE_2D)
+        } else {
+            (vk::ImageType::TYPE_1D, vk::ImageViewType::TYPE_1D)
+        };
+        let info = vk::ImageCreateInfo::default()
+            .image_type(ty)
+            .format(format)
+            .extent(extent)
+            .mip_levels(1)
+            .array_layers(1)
+            .samples(vk::SampleCountFlags::TYPE_1)
+            .tiling(vk::ImageTiling::OPTIMAL)
+            .usage(usage)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE)
+            .initial_layout(vk::ImageLayout::UNDEFINED);
+        let raw = unsafe { device.raw.create_image(&info, None) }.vk("vkCreateImage")?;
+        let requirements = unsafe { device.raw.get_image_memory_requirements(raw) };
+        let desc = AllocationCreateDesc {
+            name,
+            requirements,
+            location: MemoryLocation::GpuOnly,
+            linear: false,
+            allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+        };
+        let allocation = match device.with_allocator(|a| a.allocate(&desc)) {
+            Ok(a) => a,
+            Err(e) => {
+                unsafe { device.raw.destroy_image(raw, None) };
+                return Err(e.into());
+            }
+        };
+        let mut img =
+            Image { device: device.clone(), raw, view: vk::ImageView::null(), allocation: None, extent, format };
+        unsafe { device.raw.bind_image_memory(raw, allocation.memory(), allocation.offset()) }
+            .vk("vkBindImageMemory")?;
+        img.allocation = Some(allocation);
+        let range =
+            vk::ImageSubresourceRange::default().aspect_mask(vk::ImageAspectFlags::COLOR).level_count(1).layer_count(1);
+        let vinfo =
+            vk::ImageViewCreateInfo::default().image(raw).view_type(view_ty).format(format).subresource_range(range);
+        img.view = unsafe { device.raw.create_image_view(&vinfo, None) }.vk("vkCreateImageView")?;
+        device.name(raw, name);
+        Ok(img)
+    }
+}
+
+impl Drop for Image {
+    fn drop(&mut self) {
+        unsafe { self.device.raw.destroy_image_view(self.view, None) };
+        if let Some(a) = self.allocation.take() {
+            let _ = self.device.with_allocator(|al| al.free(a));
+        }
+        unsafe { self.device.raw.destroy_image(self.raw, None) };
+    }
+}

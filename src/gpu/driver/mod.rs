@@ -1,0 +1,68 @@
+//! The Vulkan driver layer, after screen-13: one file per object kind, each an RAII wrapper that owns
+//! an `Arc<Device>` and frees its memory, then its handle, in `Drop`. [`Context`] is the entry point: an
+//! instance (with the validation messenger when asked), a device, its queue and a `gpu-allocator`.
+//! Destruction order is guaranteed by the `Arc`s: resources before the device, the allocator before
+//! `vkDestroyDevice`, the device before the instance.
+
+mod buffer;
+mod descriptor;
+mod device;
+mod image;
+mod instance;
+mod pipeline;
+mod shader;
+mod submit;
+
+pub use buffer::Buffer;
+pub use descriptor::{Binding, DescriptorSet};
+pub use device::{Device, DeviceInfo};
+pub use image::Image;
+pub use instance::{Instance, Messages};
+pub use pipeline::ComputePipeline;
+pub use shader::ShaderModule;
+pub use submit::Commands;
+
+use super::GpuError;
+use std::sync::Arc;
+
+/// How to open the GPU.
+#[derive(Debug, Clone, Default)]
+pub struct ContextOptions {
+    /// Enable `VK_LAYER_KHRONOS_validation` and count its messages (an error when the layer is missing).
+    pub validation: bool,
+    /// Device index or name substring; `None` reads `BONVOL_DEVICE`, then picks discrete > integrated >
+    /// CPU (lavapipe).
+    pub device: Option<String>,
+}
+
+impl ContextOptions {
+    /// Validation from `BONVOL_VALIDATION=1` (tests and CI set it) or a debug build.
+    pub fn from_env() -> ContextOptions {
+        let validation = cfg!(debug_assertions) || std::env::var("BONVOL_VALIDATION").is_ok_and(|v| v != "0");
+        ContextOptions { validation, device: std::env::var("BONVOL_DEVICE").ok() }
+    }
+}
+
+/// An open GPU: everything a renderer needs.
+pub struct Context {
+    pub device: Arc<Device>,
+}
+
+impl Context {
+    pub fn new(opts: &ContextOptions) -> Result<Context, GpuError> {
+        let instance = Arc::new(Instance::new(opts.validation)?);
+        let device = Arc::new(Device::new(instance, opts.device.as_deref())?);
+        Ok(Context { device })
+    }
+
+    /// The validation messages counted so far (readable after the context is dropped).
+    pub fn messages(&self) -> Arc<Messages> {
+        self.device.instance().messages()
+    }
+
+    /// The devices the loader sees, for `bonvol devices`.
+    pub fn list() -> Result<Vec<DeviceInfo>, GpuError> {
+        let instance = Instance::new(false)?;
+        device::list(&instance)
+    }
+}

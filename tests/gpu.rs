@@ -1,0 +1,220 @@
+//! The Vulkan compute ray caster against the CPU reference, on lavapipe (or whatever device is
+//! there), with the Khronos validation layer forced on: any warning or error — counted after the device
+//! and instance are destroyed, when leaks are reported — fails the test. A machine without a Vulkan
+//! device or without the layer fails here rather than skipping: CI installs both.
+
+mod common;
+
+use bonvol::camera::Projection;
+use bonvol::compare::compare;
+use bonvol::cpu::{render, CpuMethod};
+use bonvol::gpu::raycast::GpuRaycaster;
+use bonvol::gpu::{Context, ContextOptions};
+use bonvol::optics::Integrator;
+use bonvol::scene::{ImportanceSpec, Scene};
+
+/// Runs `f` with a validated context, then checks that validation stayed silent.
+fn with_gpu(f: impl FnOnce(&GpuRaycaster)) {
+    let ctx = Context::new(&ContextOptions { validation: true, device: None }).unwrap_or_else(|e| panic!("{e}"));
+    let messages = ctx.messages();
+    {
+        let caster = GpuRaycaster::new(&ctx).unwrap();
+        f(&caster);
+    }
+    drop(ctx);
+    assert_eq!(messages.count(), 0, "validation messages: {:#?}", messages.texts());
+}
+
+fn scene(data: &str, size: u32) -> Scene {
+    let mut s = match data {
+        "hipip" | "neghip" | "cthead" => Scene::load(data).unwrap(),
+        _ => Scene::default(),
+    };
+    match data {
+        "hipip" | "neghip" | "cthead" => s.data.dataset = Some(common::dataset(data).display().to_string()),
+        _ => s.data.synthetic = Some(data.to_string()),
+    }
+    if data == "cthead" {
+        s.data.downsample_xy = true; // the paper's 128×128×113 head keeps the suite quick
+    }
+    if s.importance.is_none() {
+        s.importance = Some(ImportanceSpec { points: vec![[0.0, 0.2], [0.5, 1.0], [1.0, 0.4]], normalized: true });
+    }
+    s.image.width = size;
+    s.image.height = size;
+    s
+}
+
+/// GPU and CPU images of one scene agree: RMS ≤ 5e−4 and max ≤ 4/255.
+fn agree(g: &GpuRaycaster, s: &Scene, what: &str) {
+    let p = s.prepare().unwrap();
+    let (cpu, _, _) = render(&p, CpuMethod::Tree, None).unwrap();
+    let (gpu, _) = g.render(&p).unwrap_or_else(|e| panic!("{what}: {e}"));
+    assert!(gpu.all_finite(), "{what}: NaN or Inf from the GPU");
+    let m = compare(&cpu, &gpu).unwrap();
+    assert!(m.rms <= 5e-4 && m.max <= 4.0 / 255.0, "{what}: rms {} max {}", m.rms, m.max);
+}
+
+#[test]
+fn gpu_matches_cpu_across_datasets_tolerances_and_options() {
+    with_gpu(|g| {
+        for data in ["neghip", "hipip", "cthead", "odd:17x5x129", "slab:40x33x2", "step:16", "marschner-lobb"] {
+            for tol in [0.0, 0.1, 0.3] {
+                for imp in [false, true] {
+                    let mut s = scene(data, 32);
+                    s.selection.tolerance = tol;
+                    s.selection.use_importance = imp;
+                    agree(g, &s, &format!("{data} τ={tol} importance={imp}"));
+                }
+            }
+            for (projection, shaded, integrator) in [
+                (Projection::Persp, false, Integrator::Accurate),
+                (Projection::Ortho, true, Integrator::Accurate),
+                (Projection::Persp, true, Integrator::Accurate),
+                (Projection::Ortho, false, Integrator::Paper),
+                (Projection::Persp, true, Integrator::Paper),
+            ] {
+                let mut s = scene(data, 32);
+                s.selection.tolerance = 0.1;
+                s.camera.projection = projection;
+                s.shading.enabled = shaded;
+                s.render.integrator = integrator;
+                agree(g, &s, &format!("{data} {projection:?} shaded={shaded} {integrator:?}"));
+            }
+        }
+    });
+}
+
+#[test]
+fn ray_hard_cases_match_cpu() {
+    with_gpu(|g| {
+        for data in ["odd:17x5x129", "neghip"] {
+            // Axis-parallel, face-diagonal and through-the-vertices views; straight down; inside.
+            for (az, el, persp, distance) in [
+                (0.0, 0.0, false, None),
+                (90.0, 0.0, false, None),
+                (45.0, 0.0, false, None),
+                (45.0, 35.264_39, false, None),
+                (0.0, 90.0, false, None),
+                (0.0, 0.0, true, None),
+                (30.0, 20.0, true, Some(0.3)),
+                (200.0, -40.0, true, Some(0.05)),
+            ] {
+                let mut s = scene(data, 24);
+                s.camera.azimuth = az;
+                s.camera.elevation = el;
+                s.camera.projection = if persp { Projection::Persp } else { Projection::Ortho };
+                s.camera.distance = distance;
+                agree(g, &s, &format!("{data} az {az} el {el} persp {persp} distance {distance:?}"));
+            }
+        }
+    });
+}
+
+/// A known pattern: each pixel (i, j) holds (i, j) — alignment and y orientation match the CPU
+/// framebuffer's (row 0 at the top) exactly.
+#[test]
+fn readback_is_aligned_and_upright() {
+    with_gpu(|g| {
+        let p = scene("sphere:8", 13).prepare().unwrap();
+        let mut s = scene("sphere:8", 13);
+        s.image.height = 7;
+        let p2 = s.prepare().unwrap();
+        for p in [p, p2] {
+            let fb = g.test_pattern(&p).unwrap();
+            for j in 0..fb.height {
+                for i in 0..fb.width {
+                    assert_eq!(fb.get(i, j), [i as f32, j as f32, 0.0, 1.0]);
+                }
+            }
+        }
+        // And a real image is upright and unmirrored: a ramp opaque only where x + 2y + 3z is high
+        // shows at the top right (high z up, high x right).
+        let mut s = scene("linear-ramp:16", 16);
+        s.camera.azimuth = 0.0;
+        s.camera.elevation = 0.0;
+        s.transfer = Some(bonvol::scene::TransferSpec {
+            points: vec![[0.0, 1.0, 1.0, 1.0, 0.0], [0.8, 1.0, 1.0, 1.0, 0.0], [0.8, 1.0, 1.0, 1.0, 0.5]],
+            normalized: true,
+        });
+        let p = s.prepare().unwrap();
+        let (gpu, _) = g.render(&p).unwrap();
+        let (cpu, _, _) = render(&p, CpuMethod::Tree, None).unwrap();
+        assert!(gpu.get(11, 4)[3] > 0.1 && gpu.get(11, 9)[3] == 0.0 && gpu.get(4, 4)[3] == 0.0, "image is flipped");
+        assert!(compare(&cpu, &gpu).unwrap().max <= 4.0 / 255.0);
+    });
+}
+
+/// Many renders in one process, and contexts from several threads at once, stay validation-clean.
+#[test]
+fn many_renders_and_threads_stay_clean() {
+    with_gpu(|g| {
+        let p = scene("hipip-like:20", 16).prepare().unwrap();
+        let first = g.render(&p).unwrap().0;
+        for _ in 0..10 {
+            assert_eq!(g.render(&p).unwrap().0, first, "deterministic run to run");
+        }
+    });
+    let handles: Vec<_> = (0..3)
+        .map(|k| {
+            std::thread::spawn(move || {
+                with_gpu(|g| {
+                    let p = scene(&format!("sphere:{}", 9 + k), 12).prepare().unwrap();
+                    for _ in 0..3 {
+                        g.render(&p).unwrap();
+                    }
+                })
+            })
+        })
+        .collect();
+    for h in handles {
+        h.join().expect("a thread's GPU work failed");
+    }
+}
+
+/// The constants the GLSL mirrors of the optical model hard-code are the Rust ones.
+#[test]
+fn shader_constants_mirror_the_rust() {
+    let glsl = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/include/optics.glsl")).unwrap();
+    assert!(glsl.contains("const float ALPHA_MAX = 1.0 - 1.0 / 1048576.0;"));
+    assert_eq!(bonvol::transfer::ALPHA_MAX, 1.0 - 1.0 / 1_048_576.0);
+    assert!(glsl.contains("const uint MAX_DEPTH = 12u;"));
+    assert!(glsl.contains("if (a < 1.0 / 64.0)") && glsl.contains("if (tau < 1.0 / 64.0)"));
+    // Decision codes used by raycast.comp.
+    let comp = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/raycast.comp")).unwrap();
+    use bonvol::selection::Decision;
+    let codes = format!(
+        "const uint UNREACHED = {}u, DESCEND = {}u, CONSTANT = {}u, TRILINEAR = {}u, CELL = {}u;",
+        Decision::Unreached as u32,
+        Decision::Descend as u32,
+        Decision::Constant as u32,
+        Decision::Trilinear as u32,
+        Decision::Cell as u32
+    );
+    assert!(comp.contains(&codes), "raycast.comp decision codes differ from selection::Decision");
+    assert_eq!(std::mem::size_of::<bonvol::tree::BonNode>(), 32);
+    assert_eq!(std::mem::size_of::<bonvol::tree::NodeFit>(), 64);
+}
+
+/// A device that is not there is a clear error, and the CPU method still renders.
+#[test]
+fn missing_devices_are_clear_errors() {
+    let bin = env!("CARGO_BIN_EXE_bonvol");
+    let run = |envs: &[(&str, &str)], method: &str| {
+        let mut c = std::process::Command::new(bin);
+        c.args(["render", "--size", "8x8", "--method", method, "--out"])
+            .arg(std::env::temp_dir().join(format!("bonvol-dev-{method}.png")));
+        for (k, v) in envs {
+            c.env(k, v);
+        }
+        c.output().unwrap()
+    };
+    let o = run(&[("BONVOL_DEVICE", "no-such-gpu")], "gpu");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("matches none") && err.contains("llvmpipe"), "{err}");
+    let o = run(&[("VK_DRIVER_FILES", "/nonexistent/icd.json"), ("VK_ICD_FILENAMES", "/nonexistent/icd.json")], "gpu");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("mesa-vulkan-drivers") && err.contains("--method cpu"), "{err}");
+    let o = run(&[("VK_DRIVER_FILES", "/nonexistent/icd.json"), ("VK_ICD_FILENAMES", "/nonexistent/icd.json")], "cpu");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
