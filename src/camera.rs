@@ -89,39 +89,26 @@ impl Camera {
         let (sr, cr) = p.roll_deg.to_radians().sin_cos();
         let (right, up) = (right0 * cr + up0 * sr, up0 * cr - right0 * sr);
         let zoom = p.zoom.max(1e-6);
-        match p.projection {
-            Projection::Ortho => {
-                let d = 2.0 * radius;
-                Camera {
-                    projection: p.projection,
-                    width,
-                    height,
-                    eye: to_eye * d,
-                    forward,
-                    right,
-                    up,
-                    half_height: radius / zoom,
-                    near: d - radius,
-                    far: d + radius,
-                }
-            }
+        // Eye distance, view half height (world units or tan of the half field) and near plane.
+        let (d, half_height, near) = match p.projection {
+            Projection::Ortho => (2.0 * radius, radius / zoom, radius),
             Projection::Persp => {
                 let half = (0.5 * p.fov_y_deg.to_radians()).clamp(1e-3, 1.55);
                 let d = radius * p.distance.unwrap_or(1.0 / half.sin());
-                let near = (d - radius).max(1e-3 * radius);
-                Camera {
-                    projection: p.projection,
-                    width,
-                    height,
-                    eye: to_eye * d,
-                    forward,
-                    right,
-                    up,
-                    half_height: half.tan() / zoom,
-                    near,
-                    far: d + radius,
-                }
+                (d, half.tan() / zoom, (d - radius).max(1e-3 * radius))
             }
+        };
+        Camera {
+            projection: p.projection,
+            width,
+            height,
+            eye: to_eye * d,
+            forward,
+            right,
+            up,
+            half_height,
+            near,
+            far: d + radius,
         }
     }
 

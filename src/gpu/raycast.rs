@@ -174,27 +174,14 @@ impl<'a> GpuRaycaster<'a> {
 
         let cmds = Commands::new(dev)?;
         let d = &dev.raw;
-        let range =
-            vk::ImageSubresourceRange::default().aspect_mask(vk::ImageAspectFlags::COLOR).level_count(1).layer_count(1);
+        use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+        image.barrier(
+            cmds.cmd,
+            (L::UNDEFINED, L::GENERAL),
+            (A::empty(), A::SHADER_WRITE),
+            (S::TOP_OF_PIPE, S::COMPUTE_SHADER),
+        );
         unsafe {
-            let to_general = vk::ImageMemoryBarrier::default()
-                .src_access_mask(vk::AccessFlags::empty())
-                .dst_access_mask(vk::AccessFlags::SHADER_WRITE)
-                .old_layout(vk::ImageLayout::UNDEFINED)
-                .new_layout(vk::ImageLayout::GENERAL)
-                .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                .image(image.raw)
-                .subresource_range(range);
-            d.cmd_pipeline_barrier(
-                cmds.cmd,
-                vk::PipelineStageFlags::TOP_OF_PIPE,
-                vk::PipelineStageFlags::COMPUTE_SHADER,
-                vk::DependencyFlags::empty(),
-                &[],
-                &[],
-                &[to_general],
-            );
             d.cmd_bind_pipeline(cmds.cmd, vk::PipelineBindPoint::COMPUTE, self.pipeline.raw);
             d.cmd_bind_descriptor_sets(
                 cmds.cmd,
@@ -205,24 +192,14 @@ impl<'a> GpuRaycaster<'a> {
                 &[],
             );
             d.cmd_dispatch(cmds.cmd, w.div_ceil(8), h.div_ceil(8), 1);
-            let to_src = vk::ImageMemoryBarrier::default()
-                .src_access_mask(vk::AccessFlags::SHADER_WRITE)
-                .dst_access_mask(vk::AccessFlags::TRANSFER_READ)
-                .old_layout(vk::ImageLayout::GENERAL)
-                .new_layout(vk::ImageLayout::TRANSFER_SRC_OPTIMAL)
-                .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                .image(image.raw)
-                .subresource_range(range);
-            d.cmd_pipeline_barrier(
-                cmds.cmd,
-                vk::PipelineStageFlags::COMPUTE_SHADER,
-                vk::PipelineStageFlags::TRANSFER,
-                vk::DependencyFlags::empty(),
-                &[],
-                &[],
-                &[to_src],
-            );
+        }
+        image.barrier(
+            cmds.cmd,
+            (L::GENERAL, L::TRANSFER_SRC_OPTIMAL),
+            (A::SHADER_WRITE, A::TRANSFER_READ),
+            (S::COMPUTE_SHADER, S::TRANSFER),
+        );
+        unsafe {
             let region = vk::BufferImageCopy::default()
                 .image_subresource(
                     vk::ImageSubresourceLayers::default().aspect_mask(vk::ImageAspectFlags::COLOR).layer_count(1),

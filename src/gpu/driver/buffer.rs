@@ -4,7 +4,7 @@
 use super::Device;
 use crate::gpu::{GpuError, VkContext};
 use ash::vk;
-use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
+use gpu_allocator::vulkan::Allocation;
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
@@ -27,20 +27,8 @@ impl Buffer {
         let info = vk::BufferCreateInfo::default().size(size).usage(usage).sharing_mode(vk::SharingMode::EXCLUSIVE);
         let raw = unsafe { device.raw.create_buffer(&info, None) }.vk("vkCreateBuffer")?;
         let requirements = unsafe { device.raw.get_buffer_memory_requirements(raw) };
-        let desc = AllocationCreateDesc {
-            name,
-            requirements,
-            location,
-            linear: true,
-            allocation_scheme: AllocationScheme::GpuAllocatorManaged,
-        };
-        let allocation = match device.with_allocator(|a| a.allocate(&desc)) {
-            Ok(a) => a,
-            Err(e) => {
-                unsafe { device.raw.destroy_buffer(raw, None) };
-                return Err(e.into());
-            }
-        };
+        let allocation =
+            device.allocate(requirements, location, true, name, || unsafe { device.raw.destroy_buffer(raw, None) })?;
         let mut b = Buffer { device: device.clone(), raw, allocation: None, size };
         unsafe { device.raw.bind_buffer_memory(raw, allocation.memory(), allocation.offset()) }
             .vk("vkBindBufferMemory")?;

@@ -144,6 +144,30 @@ impl Device {
         f(&mut a)
     }
 
+    /// Allocates memory for `requirements`; on failure runs `cleanup` (destroying the handle that
+    /// wanted it) before returning the error.
+    pub fn allocate(
+        &self,
+        requirements: vk::MemoryRequirements,
+        location: gpu_allocator::MemoryLocation,
+        linear: bool,
+        name: &str,
+        cleanup: impl FnOnce(),
+    ) -> Result<gpu_allocator::vulkan::Allocation, GpuError> {
+        use gpu_allocator::vulkan::{AllocationCreateDesc, AllocationScheme};
+        let desc = AllocationCreateDesc {
+            name,
+            requirements,
+            location,
+            linear,
+            allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+        };
+        self.with_allocator(|a| a.allocate(&desc)).map_err(|e| {
+            cleanup();
+            e.into()
+        })
+    }
+
     /// Names an object for validation messages and debuggers (no-op without debug utils).
     pub fn name<H: vk::Handle>(&self, handle: H, name: &str) {
         if let Some(d) = &self.debug {

@@ -3,7 +3,7 @@
 use super::Device;
 use crate::gpu::{GpuError, VkContext};
 use ash::vk;
-use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
+use gpu_allocator::vulkan::Allocation;
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
@@ -45,20 +45,9 @@ impl Image {
             .initial_layout(vk::ImageLayout::UNDEFINED);
         let raw = unsafe { device.raw.create_image(&info, None) }.vk("vkCreateImage")?;
         let requirements = unsafe { device.raw.get_image_memory_requirements(raw) };
-        let desc = AllocationCreateDesc {
-            name,
-            requirements,
-            location: MemoryLocation::GpuOnly,
-            linear: false,
-            allocation_scheme: AllocationScheme::GpuAllocatorManaged,
-        };
-        let allocation = match device.with_allocator(|a| a.allocate(&desc)) {
-            Ok(a) => a,
-            Err(e) => {
-                unsafe { device.raw.destroy_image(raw, None) };
-                return Err(e.into());
-            }
-        };
+        let allocation = device.allocate(requirements, MemoryLocation::GpuOnly, false, name, || unsafe {
+            device.raw.destroy_image(raw, None)
+        })?;
         let mut img =
             Image { device: device.clone(), raw, view: vk::ImageView::null(), allocation: None, extent, format };
         unsafe { device.raw.bind_image_memory(raw, allocation.memory(), allocation.offset()) }
@@ -71,6 +60,41 @@ impl Image {
         img.view = unsafe { device.raw.create_image_view(&vinfo, None) }.vk("vkCreateImageView")?;
         device.name(raw, name);
         Ok(img)
+    }
+}
+
+impl Image {
+    /// Records a layout transition of the whole image, with the access masks and stages around it.
+    pub fn barrier(
+        &self,
+        cmd: vk::CommandBuffer,
+        (old, new): (vk::ImageLayout, vk::ImageLayout),
+        (src_access, dst_access): (vk::AccessFlags, vk::AccessFlags),
+        (src_stage, dst_stage): (vk::PipelineStageFlags, vk::PipelineStageFlags),
+    ) {
+        let range =
+            vk::ImageSubresourceRange::default().aspect_mask(vk::ImageAspectFlags::COLOR).level_count(1).layer_count(1);
+        let b = vk::ImageMemoryBarrier::default()
+            .src_access_mask(src_access)
+            .dst_access_mask(dst_access)
+            .old_layout(old)
+            .new_layout(new)
+            .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .image(self.raw)
+            .subresource_range(range);
+        // SAFETY: `cmd` is recording and the image is alive for as long as it runs.
+        unsafe {
+            self.device.raw.cmd_pipeline_barrier(
+                cmd,
+                src_stage,
+                dst_stage,
+                vk::DependencyFlags::empty(),
+                &[],
+                &[],
+                &[b],
+            )
+        };
     }
 }
 
