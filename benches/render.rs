@@ -1,12 +1,14 @@
-//! One frame of each CPU method on neghip and the CT head (bone preset) at 256², τ = 0, accurate
-//! integrator. Reads the shared data folder (`BONVOL_DATA`, else `../shared/data`).
+//! One frame of each method on neghip and the CT head (bone preset), τ = 0 and 0.15, accurate
+//! integrator, at 256² (`BONVOL_BENCH_SIZE` changes it). Reads the shared data folder (`BONVOL_DATA`,
+//! else `../shared/data`). The GPU method runs on whatever `BONVOL_DEVICE` picks (lavapipe here); its
+//! pipeline is created once, outside the timing, and its first frame is printed apart.
 
 use bonvol::cpu::{render, CpuMethod};
 use bonvol::scene::Scene;
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::path::PathBuf;
 
-fn prepared(preset: &str, size: u32) -> bonvol::scene::Prepared {
+fn prepared(preset: &str, size: u32, tolerance: f32) -> bonvol::scene::Prepared {
     let root = std::env::var_os("BONVOL_DATA")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
@@ -17,16 +19,33 @@ fn prepared(preset: &str, size: u32) -> bonvol::scene::Prepared {
     s.data.dataset = Some(dir.display().to_string());
     s.image.width = size;
     s.image.height = size;
+    s.selection.tolerance = tolerance;
     s.prepare().unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn frames(c: &mut Criterion) {
-    let mut g = c.benchmark_group("frame_256");
+    let size: u32 = std::env::var("BONVOL_BENCH_SIZE").ok().and_then(|s| s.parse().ok()).unwrap_or(256);
+    let mut g = c.benchmark_group(format!("frame_{size}"));
     g.sample_size(10);
+    let gpu = bonvol::gpu::Context::new(&bonvol::gpu::ContextOptions::from_env());
+    if let Err(e) = &gpu {
+        eprintln!("no GPU method in this run: {e}");
+    }
+    let caster = gpu.as_ref().ok().map(|ctx| bonvol::gpu::raycast::GpuRaycaster::new(ctx).unwrap());
     for preset in ["neghip", "cthead-bone"] {
-        let p = prepared(preset, 256);
-        for (name, m) in [("cpu", CpuMethod::Tree), ("cpu-grid", CpuMethod::Grid)] {
-            g.bench_function(format!("{name}/{preset}"), |b| b.iter(|| render(&p, m, None).unwrap()));
+        for tol in [0.0, 0.15] {
+            let p = prepared(preset, size, tol);
+            for (name, m) in [("cpu", CpuMethod::Tree), ("cpu-grid", CpuMethod::Grid)] {
+                if m == CpuMethod::Grid && tol > 0.0 {
+                    continue; // the grid has no tolerance
+                }
+                g.bench_function(format!("{name}/{preset}/tol{tol}"), |b| b.iter(|| render(&p, m, None).unwrap()));
+            }
+            if let Some(caster) = &caster {
+                let first = caster.render(&p).unwrap().1;
+                eprintln!("gpu/{preset}/tol{tol}: first frame {first:.3} s (pipeline {:.3} s)", caster.setup_seconds);
+                g.bench_function(format!("gpu/{preset}/tol{tol}"), |b| b.iter(|| caster.render(&p).unwrap()));
+            }
         }
     }
     g.finish();

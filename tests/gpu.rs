@@ -52,6 +52,7 @@ fn agree(g: &GpuRaycaster, s: &Scene, what: &str) {
     let (gpu, _) = g.render(&p).unwrap_or_else(|e| panic!("{what}: {e}"));
     assert!(gpu.all_finite(), "{what}: NaN or Inf from the GPU");
     let m = compare(&cpu, &gpu).unwrap();
+    eprintln!("gpu vs cpu: {what}: rms {:.2e} max {:.2e}", m.rms, m.max);
     assert!(m.rms <= 5e-4 && m.max <= 4.0 / 255.0, "{what}: rms {} max {}", m.rms, m.max);
 }
 

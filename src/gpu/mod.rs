@@ -6,6 +6,7 @@
 
 pub mod driver;
 pub mod raycast;
+pub mod shaders;
 
 pub use driver::{Context, ContextOptions, DeviceInfo};
 

@@ -6,7 +6,7 @@
 //! shader mirrors the CPU traversal and optical model; the image is an RGBA32F storage image read back
 //! into a [`Framebuffer`].
 
-use super::driver::{Binding, Buffer, Commands, ComputePipeline, Context, DescriptorSet, Image};
+use super::driver::{Binding, Buffer, Commands, ComputePipeline, Context, DescriptorSet, Image, Readback};
 use super::GpuError;
 use crate::framebuffer::Framebuffer;
 use crate::optics::{GradientSource, Integrator};
@@ -17,8 +17,6 @@ use crate::tree::{BonNode, NodeFit};
 use ash::vk;
 use gpu_allocator::MemoryLocation;
 use std::time::Instant;
-
-static SPIRV: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/raycast.comp.spv"));
 
 const BINDINGS: [vk::DescriptorType; 10] = [
     vk::DescriptorType::STORAGE_BUFFER, // nodes
@@ -92,7 +90,7 @@ struct Packed {
 impl<'a> GpuRaycaster<'a> {
     pub fn new(ctx: &'a Context) -> Result<GpuRaycaster<'a>, GpuError> {
         let start = Instant::now();
-        let pipeline = ComputePipeline::new(&ctx.device, SPIRV, &BINDINGS, "raycast.comp")?;
+        let pipeline = ComputePipeline::new(&ctx.device, super::shaders::RAYCAST_COMP, &BINDINGS, "raycast.comp")?;
         Ok(GpuRaycaster { ctx, pipeline, setup_seconds: start.elapsed().as_secs_f64() })
     }
 
@@ -160,13 +158,7 @@ impl<'a> GpuRaycaster<'a> {
             vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC,
             "raycast image",
         )?;
-        let readback = Buffer::new(
-            dev,
-            w as u64 * h as u64 * 16,
-            vk::BufferUsageFlags::TRANSFER_DST,
-            MemoryLocation::GpuToCpu,
-            "readback",
-        )?;
+        let readback = Readback::new(dev, w, h)?;
         let mut bindings: Vec<Binding> = bufs.iter().map(Binding::Storage).collect();
         bindings.push(Binding::Uniform(&ubo));
         bindings.push(Binding::StorageImage(&image));
@@ -199,43 +191,9 @@ impl<'a> GpuRaycaster<'a> {
             (A::SHADER_WRITE, A::TRANSFER_READ),
             (S::COMPUTE_SHADER, S::TRANSFER),
         );
-        unsafe {
-            let region = vk::BufferImageCopy::default()
-                .image_subresource(
-                    vk::ImageSubresourceLayers::default().aspect_mask(vk::ImageAspectFlags::COLOR).layer_count(1),
-                )
-                .image_extent(extent);
-            d.cmd_copy_image_to_buffer(
-                cmds.cmd,
-                image.raw,
-                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-                readback.raw,
-                &[region],
-            );
-            let to_host = vk::BufferMemoryBarrier::default()
-                .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
-                .dst_access_mask(vk::AccessFlags::HOST_READ)
-                .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                .buffer(readback.raw)
-                .size(vk::WHOLE_SIZE);
-            d.cmd_pipeline_barrier(
-                cmds.cmd,
-                vk::PipelineStageFlags::TRANSFER,
-                vk::PipelineStageFlags::HOST,
-                vk::DependencyFlags::empty(),
-                &[],
-                &[to_host],
-                &[],
-            );
-        }
+        readback.record(dev, cmds.cmd, &image);
         cmds.submit_and_wait()?;
-        let bytes = readback.read()?;
-        let pixels = bytes[..(w * h * 16) as usize]
-            .chunks_exact(16)
-            .map(|c| [0, 1, 2, 3].map(|k| f32::from_le_bytes(c[4 * k..4 * k + 4].try_into().expect("4 bytes"))))
-            .collect();
-        Ok((Framebuffer { width: w, height: h, pixels }, start.elapsed().as_secs_f64()))
+        Ok((readback.framebuffer()?, start.elapsed().as_secs_f64()))
     }
 
     #[allow(clippy::too_many_arguments)]

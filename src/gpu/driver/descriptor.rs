@@ -1,6 +1,6 @@
 //! Descriptor set layouts, pools and sets: one pool per set, sized exactly for its bindings.
 
-use super::{Buffer, Device, Image};
+use super::{Buffer, Device, Image, Sampler};
 use crate::gpu::{GpuError, VkContext};
 use ash::vk;
 use std::sync::Arc;
@@ -10,6 +10,8 @@ pub enum Binding<'a> {
     Storage(&'a Buffer),
     Uniform(&'a Buffer),
     StorageImage(&'a Image),
+    /// A combined image sampler; the image must be in `SHADER_READ_ONLY_OPTIMAL`.
+    Sampled(&'a Image, &'a Sampler),
 }
 
 impl Binding<'_> {
@@ -18,6 +20,7 @@ impl Binding<'_> {
             Binding::Storage(_) => vk::DescriptorType::STORAGE_BUFFER,
             Binding::Uniform(_) => vk::DescriptorType::UNIFORM_BUFFER,
             Binding::StorageImage(_) => vk::DescriptorType::STORAGE_IMAGE,
+            Binding::Sampled(..) => vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
         }
     }
 }
@@ -76,7 +79,7 @@ impl DescriptorSet {
                 Binding::Storage(buf) | Binding::Uniform(buf) => {
                     [vk::DescriptorBufferInfo { buffer: buf.raw, offset: 0, range: vk::WHOLE_SIZE }]
                 }
-                Binding::StorageImage(_) => [vk::DescriptorBufferInfo::default()],
+                Binding::StorageImage(_) | Binding::Sampled(..) => [vk::DescriptorBufferInfo::default()],
             })
             .collect();
         let images: Vec<[vk::DescriptorImageInfo; 1]> = bindings
@@ -86,6 +89,11 @@ impl DescriptorSet {
                     sampler: vk::Sampler::null(),
                     image_view: img.view,
                     image_layout: vk::ImageLayout::GENERAL,
+                }],
+                Binding::Sampled(img, s) => [vk::DescriptorImageInfo {
+                    sampler: s.raw,
+                    image_view: img.view,
+                    image_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
                 }],
                 _ => [vk::DescriptorImageInfo::default()],
             })
@@ -97,7 +105,7 @@ impl DescriptorSet {
                 let w =
                     vk::WriteDescriptorSet::default().dst_set(set.raw).dst_binding(i as u32).descriptor_type(b.kind());
                 match b {
-                    Binding::StorageImage(_) => w.image_info(&images[i]),
+                    Binding::StorageImage(_) | Binding::Sampled(..) => w.image_info(&images[i]),
                     _ => w.buffer_info(&buffers[i]),
                 }
             })

@@ -98,6 +98,35 @@ impl Image {
     }
 }
 
+impl Image {
+    /// Records the upload of `staging` (tightly packed texels) into the whole image, leaving it in
+    /// `SHADER_READ_ONLY_OPTIMAL` for sampling.
+    pub fn record_upload(&self, cmd: vk::CommandBuffer, staging: &super::Buffer) {
+        use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+        self.barrier(
+            cmd,
+            (L::UNDEFINED, L::TRANSFER_DST_OPTIMAL),
+            (A::empty(), A::TRANSFER_WRITE),
+            (S::TOP_OF_PIPE, S::TRANSFER),
+        );
+        let region = vk::BufferImageCopy::default()
+            .image_subresource(
+                vk::ImageSubresourceLayers::default().aspect_mask(vk::ImageAspectFlags::COLOR).layer_count(1),
+            )
+            .image_extent(self.extent);
+        // SAFETY: `cmd` is recording; both resources outlive its execution.
+        unsafe {
+            self.device.raw.cmd_copy_buffer_to_image(cmd, staging.raw, self.raw, L::TRANSFER_DST_OPTIMAL, &[region])
+        };
+        self.barrier(
+            cmd,
+            (L::TRANSFER_DST_OPTIMAL, L::SHADER_READ_ONLY_OPTIMAL),
+            (A::TRANSFER_WRITE, A::SHADER_READ),
+            (S::TRANSFER, S::FRAGMENT_SHADER | S::COMPUTE_SHADER),
+        );
+    }
+}
+
 impl Drop for Image {
     fn drop(&mut self) {
         unsafe { self.device.raw.destroy_image_view(self.view, None) };

@@ -1,4 +1,6 @@
-//! The Vulkan driver layer, after screen-13: one file per object kind, each an RAII wrapper that owns
+//! The Vulkan driver layer, after screen-13: one file per object kind (instance and messenger, device,
+//! buffer, image, sampler, shader module, descriptor set, compute and graphics pipelines, offscreen
+//! render target, command submission, readback), each an RAII wrapper that owns
 //! an `Arc<Device>` and frees its memory, then its handle, in `Drop`. [`Context`] is the entry point: an
 //! instance (with the validation messenger when asked), a device, its queue and a `gpu-allocator`.
 //! Destruction order is guaranteed by the `Arc`s: resources before the device, the allocator before
@@ -10,17 +12,23 @@ mod device;
 mod image;
 mod instance;
 mod pipeline;
+mod readback;
+mod sampler;
 mod shader;
 mod submit;
+mod target;
 
 pub use buffer::Buffer;
 pub use descriptor::{Binding, DescriptorSet};
 pub use device::{Device, DeviceInfo};
 pub use image::Image;
 pub use instance::{Instance, Messages};
-pub use pipeline::ComputePipeline;
+pub use pipeline::{Blend, ComputePipeline, GraphicsDesc, GraphicsPipeline};
+pub use readback::Readback;
+pub use sampler::Sampler;
 pub use shader::ShaderModule;
 pub use submit::Commands;
+pub use target::RenderTarget;
 
 use super::GpuError;
 use std::sync::Arc;

@@ -54,3 +54,119 @@ impl Drop for ComputePipeline {
         }
     }
 }
+
+/// How fragments combine with the target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Blend {
+    /// Overwrite.
+    None,
+    /// Premultiplied "over", for back-to-front submission: `dst = src + (1 − src_a)·dst`.
+    Over,
+}
+
+/// A graphics pipeline for one render pass: vertex and fragment stages, no vertex buffers (geometry
+/// comes from storage buffers and the vertex/instance index), dynamic viewport and scissor, one
+/// descriptor set, and push constants for both stages.
+pub struct GraphicsPipeline {
+    device: Arc<Device>,
+    pub set_layout: vk::DescriptorSetLayout,
+    pub layout: vk::PipelineLayout,
+    pub raw: vk::Pipeline,
+}
+
+/// What a graphics pipeline is made of.
+pub struct GraphicsDesc<'a> {
+    pub vert: &'a [u8],
+    pub frag: &'a [u8],
+    pub bindings: &'a [vk::DescriptorType],
+    pub push_constant_bytes: u32,
+    pub topology: vk::PrimitiveTopology,
+    pub blend: Blend,
+    pub render_pass: vk::RenderPass,
+    pub name: &'a str,
+}
+
+impl GraphicsPipeline {
+    pub fn new(device: &Arc<Device>, d: &GraphicsDesc) -> Result<GraphicsPipeline, GpuError> {
+        let vert = ShaderModule::new(device, d.vert, d.name)?;
+        let frag = ShaderModule::new(device, d.frag, d.name)?;
+        let stages = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
+        let set_layout = descriptor::layout(device, d.bindings, stages)?;
+        let mut p = GraphicsPipeline {
+            device: device.clone(),
+            set_layout,
+            layout: vk::PipelineLayout::null(),
+            raw: vk::Pipeline::null(),
+        };
+        let layouts = [set_layout];
+        let push = [vk::PushConstantRange { stage_flags: stages, offset: 0, size: d.push_constant_bytes }];
+        let mut info = vk::PipelineLayoutCreateInfo::default().set_layouts(&layouts);
+        if d.push_constant_bytes > 0 {
+            info = info.push_constant_ranges(&push);
+        }
+        p.layout = unsafe { device.raw.create_pipeline_layout(&info, None) }.vk("vkCreatePipelineLayout")?;
+        let shader_stages = [
+            vk::PipelineShaderStageCreateInfo::default()
+                .stage(vk::ShaderStageFlags::VERTEX)
+                .module(vert.raw)
+                .name(c"main"),
+            vk::PipelineShaderStageCreateInfo::default()
+                .stage(vk::ShaderStageFlags::FRAGMENT)
+                .module(frag.raw)
+                .name(c"main"),
+        ];
+        let vertex_input = vk::PipelineVertexInputStateCreateInfo::default();
+        let assembly = vk::PipelineInputAssemblyStateCreateInfo::default().topology(d.topology);
+        let viewport = vk::PipelineViewportStateCreateInfo::default().viewport_count(1).scissor_count(1);
+        let raster = vk::PipelineRasterizationStateCreateInfo::default()
+            .polygon_mode(vk::PolygonMode::FILL)
+            .cull_mode(vk::CullModeFlags::NONE)
+            .front_face(vk::FrontFace::COUNTER_CLOCKWISE)
+            .line_width(1.0);
+        let multisample =
+            vk::PipelineMultisampleStateCreateInfo::default().rasterization_samples(vk::SampleCountFlags::TYPE_1);
+        let all = vk::ColorComponentFlags::RGBA;
+        let attachment = [match d.blend {
+            Blend::None => vk::PipelineColorBlendAttachmentState::default().color_write_mask(all),
+            Blend::Over => vk::PipelineColorBlendAttachmentState::default()
+                .blend_enable(true)
+                .src_color_blend_factor(vk::BlendFactor::ONE)
+                .dst_color_blend_factor(vk::BlendFactor::ONE_MINUS_SRC_ALPHA)
+                .color_blend_op(vk::BlendOp::ADD)
+                .src_alpha_blend_factor(vk::BlendFactor::ONE)
+                .dst_alpha_blend_factor(vk::BlendFactor::ONE_MINUS_SRC_ALPHA)
+                .alpha_blend_op(vk::BlendOp::ADD)
+                .color_write_mask(all),
+        }];
+        let blend = vk::PipelineColorBlendStateCreateInfo::default().attachments(&attachment);
+        let dynamic_states = [vk::DynamicState::VIEWPORT, vk::DynamicState::SCISSOR];
+        let dynamic = vk::PipelineDynamicStateCreateInfo::default().dynamic_states(&dynamic_states);
+        let info = [vk::GraphicsPipelineCreateInfo::default()
+            .stages(&shader_stages)
+            .vertex_input_state(&vertex_input)
+            .input_assembly_state(&assembly)
+            .viewport_state(&viewport)
+            .rasterization_state(&raster)
+            .multisample_state(&multisample)
+            .color_blend_state(&blend)
+            .dynamic_state(&dynamic)
+            .layout(p.layout)
+            .render_pass(d.render_pass)
+            .subpass(0)];
+        p.raw = unsafe { device.raw.create_graphics_pipelines(vk::PipelineCache::null(), &info, None) }
+            .map_err(|(_, e)| e)
+            .vk("vkCreateGraphicsPipelines")?[0];
+        device.name(p.raw, d.name);
+        Ok(p)
+    }
+}
+
+impl Drop for GraphicsPipeline {
+    fn drop(&mut self) {
+        unsafe {
+            self.device.raw.destroy_pipeline(self.raw, None);
+            self.device.raw.destroy_pipeline_layout(self.layout, None);
+            self.device.raw.destroy_descriptor_set_layout(self.set_layout, None);
+        }
+    }
+}

@@ -1,0 +1,13 @@
+//! The SPIR-V that `build.rs` compiles from `shaders/`, embedded in the binary.
+
+macro_rules! spirv {
+    ($name:literal) => {
+        include_bytes!(concat!(env!("OUT_DIR"), "/", $name, ".spv"))
+    };
+}
+
+/// The compute ray caster.
+pub static RAYCAST_COMP: &[u8] = spirv!("raycast.comp");
+/// Driver self-test: instanced rectangles with premultiplied colour or a texture through a LUT.
+pub static BLEND_TEST_VERT: &[u8] = spirv!("blend_test.vert");
+pub static BLEND_TEST_FRAG: &[u8] = spirv!("blend_test.frag");
