@@ -19,6 +19,8 @@ pub enum Method {
     CpuGrid,
     /// Vulkan compute ray caster over the same selection.
     Gpu,
+    /// Vulkan 3-D texture slicing (no error control, no shading).
+    Slicing,
 }
 
 impl Method {
@@ -27,6 +29,7 @@ impl Method {
             Method::Cpu => "cpu",
             Method::CpuGrid => "cpu-grid",
             Method::Gpu => "gpu",
+            Method::Slicing => "slicing",
         }
     }
 }
@@ -70,6 +73,21 @@ pub struct SceneArgs {
     pub clip: Option<String>,
     #[arg(long, value_enum)]
     pub shading: Option<OnOff>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TextureArg {
+    R8,
+    R12,
+    R16,
+    R32f,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ClassifyArg {
+    Pre,
+    Post,
+    Preint,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -172,6 +190,18 @@ pub struct RenderArgs {
     /// CPU threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Slicing: texture format.
+    #[arg(long, value_enum, default_value = "r12")]
+    pub texture: TextureArg,
+    /// Slicing: classification — pre-classified RGBA, post-classification LUT, or pre-integrated table.
+    #[arg(long, value_enum, default_value = "post")]
+    pub classify: ClassifyArg,
+    /// Slicing: number of slices (default twice the samples along the long diagonal).
+    #[arg(long)]
+    pub slices: Option<u32>,
+    /// Slicing: largest texture per brick, MiB (bricks the volume above it).
+    #[arg(long, value_name = "MiB")]
+    pub texture_budget: Option<f64>,
     /// Output image (.png 8-bit, .exr float).
     #[arg(long, default_value = "bonvol.png")]
     pub out: PathBuf,
@@ -211,6 +241,36 @@ pub fn run(a: &RenderArgs) -> Result<()> {
             let (fb, seconds, setup) = result;
             let rays = fb.width as u64 * fb.height as u64;
             (fb, cpu::Counts { rays, ..Default::default() }, seconds, setup)
+        }
+        Method::Slicing => {
+            use bonvol::gpu::slicing::{Classify, SliceOptions, TextureFormat};
+            if a.slices == Some(0) || a.texture_budget.is_some_and(|b| b.is_nan() || b <= 0.0) {
+                return Err(InputError("--slices and --texture-budget must be positive".into()).into());
+            }
+            let opts = SliceOptions {
+                texture: match a.texture {
+                    TextureArg::R8 => TextureFormat::R8,
+                    TextureArg::R12 => TextureFormat::R12,
+                    TextureArg::R16 => TextureFormat::R16,
+                    TextureArg::R32f => TextureFormat::R32F,
+                },
+                classify: match a.classify {
+                    ClassifyArg::Pre => Classify::Pre,
+                    ClassifyArg::Post => Classify::Post,
+                    ClassifyArg::Preint => Classify::Preint,
+                },
+                slices: a.slices,
+                budget_mib: a.texture_budget,
+            };
+            let ctx = bonvol::gpu::Context::new(&bonvol::gpu::ContextOptions::from_env())?;
+            let messages = ctx.messages();
+            let (fb, t) = bonvol::gpu::slicing::render(&ctx, &prepared, &opts)?;
+            drop(ctx);
+            for m in messages.texts() {
+                eprintln!("bonvol: validation: {m}");
+            }
+            let rays = fb.width as u64 * fb.height as u64;
+            (fb, cpu::Counts { rays, ..Default::default() }, t.draw_seconds, t.upload_seconds + t.table_seconds)
         }
     };
     fb.save(&a.out)?;

@@ -7,6 +7,7 @@
 pub mod driver;
 pub mod raycast;
 pub mod shaders;
+pub mod slicing;
 
 pub use driver::{Context, ContextOptions, DeviceInfo};
 

@@ -11,3 +11,6 @@ pub static RAYCAST_COMP: &[u8] = spirv!("raycast.comp");
 /// Driver self-test: instanced rectangles with premultiplied colour or a texture through a LUT.
 pub static BLEND_TEST_VERT: &[u8] = spirv!("blend_test.vert");
 pub static BLEND_TEST_FRAG: &[u8] = spirv!("blend_test.frag");
+/// 3-D texture slicing.
+pub static SLICE_VERT: &[u8] = spirv!("slice.vert");
+pub static SLICE_FRAG: &[u8] = spirv!("slice.frag");

@@ -1,0 +1,79 @@
+#version 450
+// 3-D texture slicing: classify the sample (pre-classified RGBA, post-classification through a 1-D
+// table, or a pre-integrated 2-D table of front/back values), correct the opacity for the slab the
+// ray crosses (the same voxel unit as every other method), and emit premultiplied colour for
+// back-to-front "over" blending. The opacity correction mirrors src/optics (extinction, segment_opacity).
+layout(std140, binding = 1) uniform Params {
+    mat4 view_proj;
+    vec4 origin;
+    vec4 scale;
+    vec4 eye;
+    vec4 forward;
+    vec4 slab;
+    uvec4 mode;
+    vec4 box_lo;   // the volume's box (world, clipped), to cut the first and last slab of each ray
+    vec4 box_hi;
+} P;
+layout(push_constant) uniform Brick { vec4 lo; vec4 size; } B; // first sample of the brick's texture, its samples
+layout(binding = 2) uniform sampler3D volume;
+layout(binding = 3) uniform sampler1D lut;
+layout(binding = 4) uniform sampler2D preint;
+layout(location = 0) in vec3 v_index;
+layout(location = 1) in vec3 v_world;
+layout(location = 0) out vec4 o_colour;
+
+const float ALPHA_MAX = 1.0 - 1.0 / 1048576.0;
+float extinction(float alpha) {
+    float a = clamp(alpha, 0.0, ALPHA_MAX);
+    if (a < 1.0 / 64.0) return a * (1.0 + a * (0.5 + a * (1.0 / 3.0 + a * (0.25 + a * 0.2))));
+    return -log(1.0 - a);
+}
+float segment_opacity(float tau) {
+    if (tau < 1.0 / 64.0) return tau * (1.0 - tau * 0.5 * (1.0 - tau / 3.0 * (1.0 - tau * 0.25 * (1.0 - tau * 0.2))));
+    return 1.0 - exp(-tau);
+}
+
+vec3 texcoord(vec3 index) { return (index - B.lo.xyz + 0.5) / B.size.xyz; }
+
+// The part of this fragment's slab that lies inside the volume, as a length along the ray: a full
+// slab inside, less where the ray enters or leaves the box, so that a homogeneous slab integrates to
+// the same opacity whatever the slice count. `front` is the slab's start in depth, `depth` its depth.
+float slab_length(vec3 dir, float front) {
+    float cosv = max(dot(dir, P.forward.xyz), 1e-3);
+    vec3 origin = P.mode.y != 0u ? P.eye.xyz : v_world - dir * dot(v_world - P.eye.xyz, P.forward.xyz);
+    vec3 inv = 1.0 / dir;
+    vec3 ta = (P.box_lo.xyz - origin) * inv, tb = (P.box_hi.xyz - origin) * inv;
+    vec3 tmin = min(ta, tb), tmax = max(ta, tb);
+    float t_in = max(max(tmin.x, tmin.y), tmin.z), t_out = min(min(tmax.x, tmax.y), tmax.z);
+    float s0 = front / cosv, s1 = (front + P.slab.x) / cosv;
+    return max(min(s1, t_out) - max(s0, t_in), 0.0);
+}
+
+void main() {
+    vec3 dir = P.mode.y != 0u ? normalize(v_world - P.eye.xyz) : P.forward.xyz;
+    float depth = dot(v_world - P.eye.xyz, P.forward.xyz);
+    // Post/pre: the slab is centred on the slice; preint: it starts at the slice.
+    float front = P.mode.x == 2u ? depth : depth - 0.5 * P.slab.x;
+    float full = P.slab.x / max(dot(dir, P.forward.xyz), 1e-3);
+    float len = slab_length(dir, front);
+    if (P.mode.x == 2u) {
+        float n = P.slab.z;
+        float sf = texture(volume, texcoord(v_index)).r;
+        float sb = texture(volume, texcoord(v_index + dir / P.scale.xyz * full)).r;
+        vec4 c = texture(preint, (vec2(sf, sb) * (n - 1.0) + 0.5) / n); // premultiplied, thickness = spacing
+        float ratio = len / P.slab.x;  // the table is for one spacing along the ray
+        float a = ratio == 1.0 ? c.a : segment_opacity(extinction(c.a) * ratio);
+        o_colour = vec4(c.a > 0.0 ? c.rgb * (a / c.a) : vec3(0.0), a);
+        return;
+    }
+    vec4 c;
+    if (P.mode.x == 1u) {
+        float s = texture(volume, texcoord(v_index)).r;
+        float m = float(textureSize(lut, 0));
+        c = texture(lut, (s * (m - 1.0) + 0.5) / m);
+    } else {
+        c = texture(volume, texcoord(v_index));
+    }
+    float a = segment_opacity(extinction(c.a) * len);
+    o_colour = vec4(c.rgb * a, a);
+}

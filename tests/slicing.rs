@@ -1,0 +1,181 @@
+//! 3-D texture slicing against the CPU reference, with validation on.
+//!
+//! Bounds: slicing integrates the same optical model as the ray caster but samples it on slabs
+//! about half a voxel thick (twice the samples along the long diagonal), so post-classification
+//! carries the midpoint rule's O(Δ²) error plus 12-bit quantisation, and pre-integration the error
+//! of treating the field as linear across one slab; both stay within a few 1e−3 RMS of the
+//! reference on these datasets. Pre-classification interpolates colour, the error the paper's §7.1
+//! blames, and is an order of magnitude worse.
+
+mod common;
+
+use bonvol::camera::Projection;
+use bonvol::compare::{compare, Metrics};
+use bonvol::cpu::{render, CpuMethod};
+use bonvol::framebuffer::Framebuffer;
+use bonvol::gpu::slicing::{self, Classify, SliceOptions, TextureFormat};
+use bonvol::gpu::{Context, ContextOptions};
+use bonvol::scene::{Prepared, Scene, TransferSpec};
+
+fn with_gpu(f: impl FnOnce(&Context)) {
+    let ctx = Context::new(&ContextOptions { validation: true, device: None }).unwrap_or_else(|e| panic!("{e}"));
+    let messages = ctx.messages();
+    f(&ctx);
+    drop(ctx);
+    assert_eq!(messages.count(), 0, "validation messages: {:#?}", messages.texts());
+}
+
+fn preset(name: &str, size: u32) -> Scene {
+    let mut s = Scene::load(name).unwrap();
+    s.data.dataset = s.data.dataset.map(|d| common::dataset(&d).display().to_string());
+    s.image.width = size;
+    s.image.height = size;
+    s
+}
+
+fn slice(ctx: &Context, p: &Prepared, texture: TextureFormat, classify: Classify) -> Framebuffer {
+    let (fb, _) = slicing::render(ctx, p, &SliceOptions { texture, classify, ..Default::default() }).unwrap();
+    assert!(fb.all_finite());
+    fb
+}
+
+fn against_cpu(ctx: &Context, p: &Prepared, texture: TextureFormat, classify: Classify) -> Metrics {
+    let (cpu, _, _) = render(p, CpuMethod::Tree, None).unwrap();
+    compare(&cpu, &slice(ctx, p, texture, classify)).unwrap()
+}
+
+#[test]
+fn post_and_preint_track_the_reference() {
+    with_gpu(|ctx| {
+        for name in ["neghip", "hipip", "cthead-bone"] {
+            for projection in [Projection::Ortho, Projection::Persp] {
+                let mut s = preset(name, 128);
+                s.camera.projection = projection;
+                let p = s.prepare().unwrap();
+                for classify in [Classify::Post, Classify::Preint] {
+                    let m = against_cpu(ctx, &p, TextureFormat::R12, classify);
+                    eprintln!("slicing {name} {projection:?} {classify:?}: rms {:.2e} max {:.2e}", m.rms, m.max);
+                    assert!(m.rms < 5e-3, "{name} {projection:?} {classify:?}: rms {}", m.rms);
+                }
+            }
+        }
+    });
+}
+
+#[test]
+fn preint_beats_post_beats_pre_on_hipip() {
+    with_gpu(|ctx| {
+        let p = preset("hipip", 128).prepare().unwrap();
+        let rms = |c| against_cpu(ctx, &p, TextureFormat::R12, c).rms;
+        let (pre, post, preint) = (rms(Classify::Pre), rms(Classify::Post), rms(Classify::Preint));
+        eprintln!("hipip rms: pre {pre:.2e} post {post:.2e} preint {preint:.2e}");
+        assert!(preint <= post && post <= pre, "pre {pre} post {post} preint {preint}");
+    });
+}
+
+#[test]
+fn eight_bits_band_where_twelve_do_not() {
+    with_gpu(|ctx| {
+        let p = preset("cthead-bone", 96).prepare().unwrap();
+        let r8 = against_cpu(ctx, &p, TextureFormat::R8, Classify::Post).rms;
+        let r12 = against_cpu(ctx, &p, TextureFormat::R12, Classify::Post).rms;
+        let r32 = against_cpu(ctx, &p, TextureFormat::R32F, Classify::Post).rms;
+        eprintln!("cthead rms: r8 {r8:.2e} r12 {r12:.2e} r32f {r32:.2e}");
+        assert!(r8 > r12, "r8 {r8} should be worse than r12 {r12}");
+        assert!((r12 - r32).abs() < 0.5 * r12.max(r32), "12 bits are as good as float here: r12 {r12} r32f {r32}");
+    });
+}
+
+#[test]
+fn opacity_correction_is_independent_of_slice_count() {
+    with_gpu(|ctx| {
+        let mut s = Scene::default();
+        s.data.synthetic = Some("constant:20x20x20".into());
+        s.transfer = Some(TransferSpec {
+            points: vec![[0.0, 0.3, 0.6, 0.9, 0.08], [1.0, 0.3, 0.6, 0.9, 0.08]],
+            normalized: false,
+        });
+        s.image.width = 64;
+        s.image.height = 64;
+        let p = s.prepare().unwrap();
+        let draw = |n| slicing::render(ctx, &p, &SliceOptions { slices: Some(n), ..Default::default() }).unwrap().0;
+        let m = compare(&draw(100), &draw(200)).unwrap();
+        assert!(m.rms < 1e-3, "doubling the slices changed a homogeneous slab by rms {}", m.rms);
+        let (cpu, _, _) = render(&p, CpuMethod::Tree, None).unwrap();
+        assert!(compare(&cpu, &draw(200)).unwrap().rms < 5e-3);
+    });
+}
+
+#[test]
+fn bricks_leave_no_seams() {
+    with_gpu(|ctx| {
+        for classify in [Classify::Post, Classify::Preint] {
+            let p = preset("neghip", 64).prepare().unwrap();
+            let whole = slicing::render(ctx, &p, &SliceOptions { classify, ..Default::default() }).unwrap();
+            let bricked =
+                slicing::render(ctx, &p, &SliceOptions { classify, budget_mib: Some(0.02), ..Default::default() })
+                    .unwrap();
+            assert_eq!(whole.1.bricks, 1);
+            assert!(
+                bricked.1.bricks + bricked.1.bricks_skipped >= 8,
+                "the budget should force bricks: {:?}",
+                bricked.1
+            );
+            let m = compare(&whole.0, &bricked.0).unwrap();
+            assert!(m.rms < 1e-4, "{classify:?}: seams, rms {}", m.rms);
+        }
+        // Transparent bricks are skipped.
+        let p = preset("cthead-bone", 32).prepare().unwrap();
+        let t = slicing::render(ctx, &p, &SliceOptions { budget_mib: Some(0.5), ..Default::default() }).unwrap().1;
+        assert!(t.bricks_skipped > 0, "{t:?}");
+    });
+}
+
+/// One bright voxel lands on the same pixels as in the ray caster: centroids within half a pixel.
+#[test]
+fn aligned_with_the_cpu_framebuffer() {
+    with_gpu(|ctx| {
+        let dir = tempfile::tempdir().unwrap();
+        let mut raw = vec![0u8; 9 * 9 * 9];
+        raw[3 + 9 * (5 + 9 * 4)] = 255; // off centre, so a flip or shift would show
+        std::fs::write(dir.path().join("dot_9x9x9_uint8.raw"), &raw).unwrap();
+        for projection in [Projection::Ortho, Projection::Persp] {
+            let mut s = Scene::default();
+            s.data.dataset = Some(dir.path().join("dot_9x9x9_uint8.raw").display().to_string());
+            s.transfer = Some(TransferSpec {
+                points: vec![[0.0, 1.0, 1.0, 1.0, 0.0], [255.0, 1.0, 1.0, 1.0, 0.9]],
+                normalized: false,
+            });
+            s.camera.projection = projection;
+            s.image.width = 64;
+            s.image.height = 64;
+            let p = s.prepare().unwrap();
+            let (cpu, _, _) = render(&p, CpuMethod::Tree, None).unwrap();
+            let gpu = slice(ctx, &p, TextureFormat::R32F, Classify::Post);
+            let centroid = |fb: &Framebuffer| {
+                let (mut sx, mut sy, mut sw) = (0.0f64, 0.0f64, 0.0f64);
+                for j in 0..fb.height {
+                    for i in 0..fb.width {
+                        let a = fb.get(i, j)[3] as f64;
+                        sx += a * (i as f64 + 0.5);
+                        sy += a * (j as f64 + 0.5);
+                        sw += a;
+                    }
+                }
+                (sx / sw, sy / sw)
+            };
+            let (a, b) = (centroid(&cpu), centroid(&gpu));
+            assert!((a.0 - b.0).abs() < 0.5 && (a.1 - b.1).abs() < 0.5, "{projection:?}: cpu {a:?} slicing {b:?}");
+        }
+    });
+}
+
+#[test]
+fn shading_is_refused_clearly() {
+    with_gpu(|ctx| {
+        let mut s = preset("neghip", 16);
+        s.shading.enabled = true;
+        let e = slicing::render(ctx, &s.prepare().unwrap(), &SliceOptions::default()).unwrap_err().to_string();
+        assert!(e.contains("does not shade"), "{e}");
+    });
+}
