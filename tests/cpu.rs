@@ -193,3 +193,26 @@ fn same_image_for_any_thread_count() {
     }
     assert_eq!(render(&p, CpuMethod::Tree, Some(2)).unwrap().0, one, "run to run");
 }
+
+/// Central-difference gradients equal the model's on linear data (both are the exact gradient), and
+/// depth attenuation darkens colour without touching opacity.
+#[test]
+fn gradient_sources_and_depth_cue() {
+    use bonvol::optics::GradientSource;
+    let mut s = scene("linear-ramp:12x10x9", 32);
+    s.shading.enabled = true;
+    let model = draw(&s, CpuMethod::Tree);
+    s.shading.gradient = GradientSource::CentralDifference;
+    let cd = draw(&s, CpuMethod::Tree);
+    assert!(compare(&model, &cd).unwrap().max < 1e-5, "rms {}", compare(&model, &cd).unwrap().rms);
+    s.shading.enabled = false;
+    let plain = draw(&s, CpuMethod::Tree);
+    s.render.depth_cue = 0.8;
+    let cued = draw(&s, CpuMethod::Tree);
+    let lit: Vec<usize> = (0..plain.pixels.len()).filter(|&k| plain.pixels[k][3] > 0.05).collect();
+    assert!(!lit.is_empty());
+    for &k in &lit {
+        let (a, b) = (plain.pixels[k], cued.pixels[k]);
+        assert!((a[3] - b[3]).abs() < 1e-6 && b[0] < a[0] && b[1] <= a[1], "pixel {k}: {a:?} vs {b:?}");
+    }
+}

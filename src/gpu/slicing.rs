@@ -69,7 +69,10 @@ impl Default for SliceOptions {
 pub struct SliceTimes {
     pub upload_seconds: f64,
     pub table_seconds: f64,
+    /// Slice geometry, pipeline, drawing and readback (includes `pipeline_seconds`).
     pub draw_seconds: f64,
+    /// Creating the graphics pipeline (the first-frame cost).
+    pub pipeline_seconds: f64,
     pub bricks: usize,
     pub bricks_skipped: usize,
     pub slices: u32,
@@ -278,6 +281,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
         vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
         vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
     ];
+    let t_pipe = Instant::now();
     let pipeline = GraphicsPipeline::new(
         dev,
         &GraphicsDesc {
@@ -291,6 +295,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
             name: "slicing",
         },
     )?;
+    times.pipeline_seconds = t_pipe.elapsed().as_secs_f64();
     if verts.is_empty() {
         verts.push([0.0; 4]);
     }
