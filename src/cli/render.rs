@@ -274,7 +274,12 @@ pub fn run(a: &RenderArgs) -> Result<()> {
                 "slicing: {} slices, {} bricks ({} skipped), upload {:.3} s, tables {:.3} s, pipeline {:.3} s, draw {:.3} s",
                 t.slices, t.bricks, t.bricks_skipped, t.upload_seconds, t.table_seconds, t.pipeline_seconds, t.draw_seconds
             );
-            (fb, cpu::Counts { rays, ..Default::default() }, t.draw_seconds - t.pipeline_seconds, t.upload_seconds + t.table_seconds + t.pipeline_seconds)
+            (
+                fb,
+                cpu::Counts { rays, ..Default::default() },
+                t.draw_seconds - t.pipeline_seconds,
+                t.upload_seconds + t.table_seconds + t.pipeline_seconds,
+            )
         }
     };
     fb.save(&a.out)?;

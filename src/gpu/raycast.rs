@@ -153,6 +153,7 @@ impl<'a> GpuRaycaster<'a> {
         let extent = vk::Extent3D { width: w, height: h, depth: 1 };
         let image = Image::new(
             dev,
+            vk::ImageType::TYPE_2D,
             extent,
             vk::Format::R32G32B32A32_SFLOAT,
             vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC,

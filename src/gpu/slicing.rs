@@ -165,7 +165,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
         s.write(&bytes)?;
         // Every axis has at least two samples, so this is a 3-D image.
         let extent = vk::Extent3D { width: b.tex_dims[0], height: b.tex_dims[1], depth: b.tex_dims[2] };
-        resident.push((*b, Image::new(dev, extent, format, usage, "brick")?));
+        resident.push((*b, Image::new(dev, vk::ImageType::TYPE_3D, extent, format, usage, "brick")?));
         staging.push(s);
     }
     times.bricks = resident.len();
@@ -183,6 +183,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
     times.table_seconds = t0.elapsed().as_secs_f64();
     let lut_img = Image::new(
         dev,
+        vk::ImageType::TYPE_1D,
         vk::Extent3D { width: lut.len() as u32, height: 1, depth: 1 },
         vk::Format::R32G32B32A32_SFLOAT,
         usage,
@@ -190,12 +191,12 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
     )?;
     let table_img = Image::new(
         dev,
-        vk::Extent3D { width: n_table, height: n_table.max(2), depth: 1 },
+        vk::ImageType::TYPE_2D,
+        vk::Extent3D { width: n_table, height: n_table, depth: 1 },
         vk::Format::R32G32B32A32_SFLOAT,
         usage,
         "preint",
     )?;
-    let table = if n_table == 1 { vec![[0.0f32; 4]; 2] } else { table };
     let mut lut_staging = Buffer::new(
         dev,
         (lut.len() * 16) as u64,

@@ -17,20 +17,19 @@ pub struct Image {
 }
 
 impl Image {
-    /// A device-local image; `extent.depth > 1` makes it 3-D, `height == 1 && depth == 1` 1-D.
+    /// A device-local image of the given type (1-D, 2-D or 3-D), with a view of the same type.
     pub fn new(
         device: &Arc<Device>,
+        ty: vk::ImageType,
         extent: vk::Extent3D,
         format: vk::Format,
         usage: vk::ImageUsageFlags,
         name: &str,
     ) -> Result<Image, GpuError> {
-        let (ty, view_ty) = if extent.depth > 1 {
-            (vk::ImageType::TYPE_3D, vk::ImageViewType::TYPE_3D)
-        } else if extent.height > 1 {
-            (vk::ImageType::TYPE_2D, vk::ImageViewType::TYPE_2D)
-        } else {
-            (vk::ImageType::TYPE_1D, vk::ImageViewType::TYPE_1D)
+        let view_ty = match ty {
+            vk::ImageType::TYPE_1D => vk::ImageViewType::TYPE_1D,
+            vk::ImageType::TYPE_2D => vk::ImageViewType::TYPE_2D,
+            _ => vk::ImageViewType::TYPE_3D,
         };
         let info = vk::ImageCreateInfo::default()
             .image_type(ty)

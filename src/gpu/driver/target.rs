@@ -23,7 +23,8 @@ impl RenderTarget {
         name: &str,
     ) -> Result<RenderTarget, GpuError> {
         let usage = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC;
-        let image = Image::new(device, vk::Extent3D { width, height, depth: 1 }, format, usage, name)?;
+        let image =
+            Image::new(device, vk::ImageType::TYPE_2D, vk::Extent3D { width, height, depth: 1 }, format, usage, name)?;
         let attachment = [vk::AttachmentDescription::default()
             .format(format)
             .samples(vk::SampleCountFlags::TYPE_1)
