@@ -213,8 +213,18 @@ impl Default for ShadingSpec {
 impl Scene {
     /// Parses scene TOML; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Scene, SceneError> {
-        toml::from_str(text)
-            .map_err(|e| SceneError::Parse { path: origin.to_string(), msg: e.message().replace('\n', " ") })
+        let scene: Scene = toml::from_str(text)
+            .map_err(|e| SceneError::Parse { path: origin.to_string(), msg: e.message().replace('\n', " ") })?;
+        // Check what can be checked without the data now, so errors name the file.
+        let named = |e: SceneError| SceneError::Parse { path: origin.to_string(), msg: e.to_string() };
+        validate(&scene).map_err(named)?;
+        if let Some(t) = &scene.transfer {
+            TransferFunction::new(&t.points).map_err(|e| named(e.into()))?;
+        }
+        if let Some(i) = &scene.importance {
+            PiecewiseLinear::non_negative(i.points.clone()).map_err(|e| named(e.into()))?;
+        }
+        Ok(scene)
     }
 
     /// A preset by name, or a scene file by path.

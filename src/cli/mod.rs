@@ -89,6 +89,21 @@ fn exit_code(err: &anyhow::Error) -> u8 {
     }
 }
 
+/// The error and its causes on one line, leaving out a cause whose text the message already holds.
+fn one_line(err: &anyhow::Error) -> String {
+    let mut msg = String::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if !msg.contains(&text) {
+            if !msg.is_empty() {
+                msg.push_str(": ");
+            }
+            msg.push_str(&text);
+        }
+    }
+    msg.replace('\n', " ")
+}
+
 /// A problem with flags or their combination.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -127,7 +142,7 @@ pub fn run() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("bonvol: error: {e:#}");
+            eprintln!("bonvol: error: {}", one_line(&e));
             ExitCode::from(exit_code(&e))
         }
     }

@@ -142,6 +142,8 @@ impl SceneArgs {
             let text = std::fs::read_to_string(file).map_err(|e| InputError(format!("{}: {e}", file.display())))?;
             let spec: TransferSpec =
                 toml::from_str(&text).map_err(|e| InputError(format!("{}: {}", file.display(), e.message())))?;
+            bonvol::transfer::TransferFunction::new(&spec.points)
+                .map_err(|e| InputError(format!("{}: {e}", file.display())))?;
             s.transfer = Some(spec);
         }
         if let Some(i) = self.integrator {

@@ -1,0 +1,93 @@
+#!/usr/bin/env python3
+"""Writes the hostile-input corpus next to this script. tests/bad_input.rs runs bonvol on every file
+listed in expected.toml (kept by hand: file, how it is passed, the fragment its error must contain).
+The files are committed, so the tests need no Python; re-run this after changing a case."""
+import base64, gzip, os, struct, zlib
+
+here = os.path.dirname(os.path.abspath(__file__))
+def w(name, data):
+    path = os.path.join(here, name)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, 'wb') as f:
+        f.write(data if isinstance(data, bytes) else data.encode())
+
+nrrd = lambda fields, data=b'': ('NRRD0004\n' + ''.join(f'{k}: {v}\n' for k, v in fields) + '\n').encode() + data
+base = [('type', 'uint8'), ('dimension', '3'), ('sizes', '4 4 4'), ('encoding', 'raw')]
+w('nrrd_truncated.nrrd', nrrd(base, bytes(10)))
+w('nrrd_lying_sizes.nrrd', nrrd([('type', 'uint8'), ('dimension', '3'), ('sizes', '40 40 40'), ('encoding', 'raw')], bytes(64)))
+w('nrrd_zero_size.nrrd', nrrd([('type', 'uint8'), ('dimension', '3'), ('sizes', '4 0 4'), ('encoding', 'raw')]))
+w('nrrd_overflow.nrrd', nrrd([('type', 'double'), ('dimension', '3'), ('sizes', '99999999999 99999999999 99999999999'), ('endian', 'little'), ('encoding', 'raw')]))
+w('nrrd_bad_gzip.nrrd', nrrd([('type', 'uint8'), ('dimension', '3'), ('sizes', '4 4 4'), ('encoding', 'gzip')], b'\x1f\x8b\x08\x00garbage-not-deflate'))
+w('nrrd_non_numeric.nrrd', nrrd([('type', 'uint8'), ('dimension', '3'), ('sizes', 'four 4 4'), ('encoding', 'raw')], bytes(64)))
+w('nrrd_no_magic.nrrd', b'P5\n4 4\n255\n' + bytes(16))
+w('nrrd_unknown_type.nrrd', nrrd([('type', 'quaternion'), ('dimension', '3'), ('sizes', '4 4 4'), ('encoding', 'raw')], bytes(64)))
+w('nrrd_bzip2.nrrd', nrrd([('type', 'uint8'), ('dimension', '3'), ('sizes', '4 4 4'), ('encoding', 'bzip2')], bytes(64)))
+w('nrrd_missing_file.nhdr', ''.join(['NRRD0004\n', 'type: uint8\n', 'dimension: 3\n', 'sizes: 4 4 4\n', 'encoding: raw\n', 'data file: nowhere.raw\n']))
+
+def nifti(dims=(4, 4, 4), datatype=2, bitpix=8, sizeof=348, vox=352.0, data=None, magic=b'n+1\0'):
+    h = bytearray(348)
+    struct.pack_into('<i', h, 0, sizeof)
+    nd = [len(dims)] + list(dims) + [1] * (7 - len(dims))
+    struct.pack_into('<8h', h, 40, *nd)
+    struct.pack_into('<hh', h, 70, datatype, bitpix)
+    struct.pack_into('<8f', h, 76, 1, 1, 1, 1, 1, 1, 1, 1)
+    struct.pack_into('<f', h, 108, vox)
+    h[344:348] = magic
+    n = 1
+    for d in dims:
+        n *= max(d, 0)
+    body = bytes(4) + (data if data is not None else bytes(n * bitpix // 8))
+    return bytes(h) + body
+w('nifti_truncated.nii', nifti()[:100])
+w('nifti_short_data.nii', nifti(data=bytes(10)))
+w('nifti_bad_sizeof.nii', nifti(sizeof=123))
+w('nifti_complex.nii', nifti(datatype=32, bitpix=64))
+w('nifti_zero_dim.nii', nifti(dims=(4, 0, 4)))
+w('nifti_huge_dims.nii', nifti(dims=(32767, 32767, 32767), datatype=64, bitpix=64, data=b''))
+w('nifti_bad_gzip.nii.gz', b'\x1f\x8b\x08\x00' + b'\xff' * 40)
+
+mh = lambda extra, data=b'': (f'ObjectType = Image\nNDims = 3\n{extra}ElementDataFile = LOCAL\n').encode() + data
+w('mha_truncated.mha', mh('DimSize = 4 4 4\nElementType = MET_UCHAR\n', bytes(20)))
+w('mha_unknown_type.mha', mh('DimSize = 4 4 4\nElementType = MET_COMPLEX\n', bytes(64)))
+w('mha_non_numeric.mha', mh('DimSize = 4 x 4\nElementType = MET_UCHAR\n', bytes(64)))
+w('mha_bad_zlib.mha', mh('DimSize = 4 4 4\nElementType = MET_UCHAR\nCompressedData = True\n', b'\x78\x9cnot-zlib-data'))
+w('mhd_missing_raw.mhd', 'ObjectType = Image\nNDims = 3\nDimSize = 4 4 4\nElementType = MET_UCHAR\nElementDataFile = missing.raw\n')
+w('mha_one_sample.mha', mh('DimSize = 1 4 4\nElementType = MET_UCHAR\n', bytes(16)))
+
+vtk = lambda dims, n, ty, body: f'# vtk DataFile Version 3.0\nbad\nASCII\nDATASET STRUCTURED_POINTS\nDIMENSIONS {dims}\nPOINT_DATA {n}\nSCALARS s {ty}\nLOOKUP_TABLE default\n{body}\n'
+w('vtk_truncated.vtk', vtk('4 4 4', 64, 'float', ' '.join(['1'] * 10)))
+w('vtk_lying_points.vtk', vtk('4 4 4', 99, 'float', ' '.join(['1'] * 64)))
+w('vtk_polydata.vtk', '# vtk DataFile Version 3.0\nbad\nASCII\nDATASET POLYDATA\nPOINTS 0 float\n')
+w('vtk_non_numeric.vtk', vtk('2 2 2', 8, 'float', '1 2 three 4 5 6 7 8'))
+w('vtk_nan.vtk', vtk('2 2 2', 8, 'float', '1 2 nan 4 5 6 7 8'))
+
+vti = lambda extent, fmt, body, extra='': f'<?xml version="1.0"?><VTKFile type="ImageData" byte_order="LittleEndian" header_type="UInt32"{extra}><ImageData WholeExtent="{extent}" Spacing="1 1 1"><Piece Extent="{extent}"><PointData Scalars="s"><DataArray type="UInt8" Name="s" format="{fmt}">{body}</DataArray></PointData></Piece></ImageData></VTKFile>'
+w('vti_bad_base64.vti', vti('0 1 0 1 0 1', 'binary', '@@@@not base64@@@@'))
+hdr = base64.b64encode(struct.pack('<4I', 1, 8, 8, 12)).decode()
+w('vti_bad_zlib.vti', vti('0 1 0 1 0 1', 'binary', hdr + base64.b64encode(b'not-zlib-at').decode(), ' compressor="vtkZLibDataCompressor"'))
+w('vti_not_xml.vti', '<VTKFile type="ImageData"><ImageData')
+w('vti_huge_extent.vti', vti('0 4000000000 0 4000000000 0 4000000000', 'ascii', '0'))
+
+slc_head = lambda dims, bits, comp: f'11111\n{dims} {bits}\n1 1 1\n1 6 0 {comp}\n1 1 X'.encode() + b'\x01\x02\x03'
+w('slc_truncated.slc', slc_head('4 4 4', 8, 0) + bytes(20))
+w('slc_bad_magic.slc', b'12345\n4 4 4 8\n')
+w('slc_overlong_run.slc', slc_head('2 2 2', 8, 1) + b'5 X' + bytes([0x7f, 1, 0, 0, 0]) * 1)
+w('slc_sixteen_bits.slc', slc_head('2 2 2', 16, 0) + bytes(16))
+
+w('raw_short_4x4x4_uint8.raw', bytes(10))
+w('raw_nameless.raw', bytes(64))
+
+w('stack/stack.toml', '[volume]\nformat = "slices"\nslices = "s{}.raw"\nfirst = 1\ncount = 3\ndims = [2, 2, 3]\ntype = "u8"\n')
+w('stack/s1.raw', bytes(4))
+w('stack/s3.raw', bytes(4))
+w('descriptor_unknown_key.toml', '[volume]\nformat = "raw"\nfile = "x.raw"\ndims = [2, 2, 2]\ntype = "u8"\nspacingg = [1, 1, 1]\n')
+w('descriptor_wrong_type.toml', '[volume]\nformat = "raw"\nfile = "x.raw"\ndims = "big"\ntype = "u8"\n')
+
+w('scene_unknown_key.toml', '[camera]\nazimth = 30\n')
+w('scene_wrong_type.toml', '[image]\nwidth = "wide"\n')
+w('scene_bad_fov.toml', '[camera]\nprojection = "persp"\nfov = 200\n')
+w('tf_unsorted.toml', 'points = [[1.0, 0, 0, 0, 0.1], [0.5, 0, 0, 0, 0.2]]\n')
+w('tf_nan.toml', 'points = [[0.0, 0, 0, 0, 0.1], [nan, 0, 0, 0, 0.2]]\n')
+w('tf_negative_opacity.toml', 'points = [[0.0, 0, 0, 0, -0.1]]\n')
+w('tf_unknown_key.toml', 'points = [[0.0, 0, 0, 0, 0.1]]\nnormalised = true\n')
+w('importance_negative.toml', 'points = [[0.0, -1.0]]\n')
