@@ -15,7 +15,8 @@ use bonvol::scene::{ImportanceSpec, Scene};
 
 /// Runs `f` with a validated context, then checks that validation stayed silent.
 fn with_gpu(f: impl FnOnce(&GpuRaycaster)) {
-    let ctx = Context::new(&ContextOptions { validation: true, device: None }).unwrap_or_else(|e| panic!("{e}"));
+    let ctx =
+        Context::new(&ContextOptions { validation: true, ..Default::default() }).unwrap_or_else(|e| panic!("{e}"));
     let messages = ctx.messages();
     {
         let caster = GpuRaycaster::new(&ctx).unwrap();
@@ -218,4 +219,25 @@ fn missing_devices_are_clear_errors() {
     assert!(!o.status.success() && err.contains("mesa-vulkan-drivers") && err.contains("--method cpu"), "{err}");
     let o = run(&[("VK_DRIVER_FILES", "/nonexistent/icd.json"), ("VK_ICD_FILENAMES", "/nonexistent/icd.json")], "cpu");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// A full device (forced with a tiny budget) is a clear error that suggests the CPU method, and the
+/// half-built frame is torn down without validation messages or leaks.
+#[test]
+fn exhausted_memory_is_a_clear_error() {
+    let ctx = Context::new(&ContextOptions { validation: true, budget_mib: Some(0.05), ..Default::default() }).unwrap();
+    let messages = ctx.messages();
+    {
+        let p = scene("neghip", 16).prepare().unwrap();
+        let caster = GpuRaycaster::new(&ctx).unwrap();
+        let e = caster.render(&p).unwrap_err().to_string();
+        assert!(e.contains("budget") && e.contains("--method cpu"), "{e}");
+        let e = bonvol::gpu::slicing::render(&ctx, &p, &Default::default()).unwrap_err().to_string();
+        assert!(e.contains("budget") && e.contains("--method cpu"), "{e}");
+        // Small work still fits after the failures: nothing was left allocated.
+        let small = scene("sphere:4", 4).prepare().unwrap();
+        caster.render(&small).unwrap();
+    }
+    drop(ctx);
+    assert_eq!(messages.count(), 0, "{:#?}", messages.texts());
 }

@@ -116,7 +116,7 @@ fn textures(ctx: &Context, texels: &[u16], extent: vk::Extent3D, lut: &[[f32; 4]
 }
 
 fn context() -> Context {
-    Context::new(&ContextOptions { validation: true, device: None }).unwrap_or_else(|e| panic!("{e}"))
+    Context::new(&ContextOptions { validation: true, ..Default::default() }).unwrap_or_else(|e| panic!("{e}"))
 }
 
 #[test]

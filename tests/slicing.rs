@@ -18,7 +18,8 @@ use bonvol::gpu::{Context, ContextOptions};
 use bonvol::scene::{Prepared, Scene, TransferSpec};
 
 fn with_gpu(f: impl FnOnce(&Context)) {
-    let ctx = Context::new(&ContextOptions { validation: true, device: None }).unwrap_or_else(|e| panic!("{e}"));
+    let ctx =
+        Context::new(&ContextOptions { validation: true, ..Default::default() }).unwrap_or_else(|e| panic!("{e}"));
     let messages = ctx.messages();
     f(&ctx);
     drop(ctx);

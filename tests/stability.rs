@@ -24,7 +24,10 @@ struct Gpu {
 
 impl Gpu {
     fn new() -> Gpu {
-        Gpu { ctx: Context::new(&ContextOptions { validation: true, device: None }).unwrap_or_else(|e| panic!("{e}")) }
+        Gpu {
+            ctx: Context::new(&ContextOptions { validation: true, ..Default::default() })
+                .unwrap_or_else(|e| panic!("{e}")),
+        }
     }
 
     /// Renders `p` with every method and checks each against the CPU reference; returns the reference.

@@ -204,12 +204,22 @@ pub struct RenderArgs {
     /// Slicing: largest texture per brick, MiB (bricks the volume above it).
     #[arg(long, value_name = "MiB")]
     pub texture_budget: Option<f64>,
+    /// GPU methods: most device memory to allocate, MiB (for testing how a full device is reported).
+    #[arg(long, value_name = "MiB")]
+    pub gpu_budget: Option<f64>,
     /// Output image (.png 8-bit, .exr float).
     #[arg(long, default_value = "bonvol.png")]
     pub out: PathBuf,
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+fn gpu_options(a: &RenderArgs) -> Result<bonvol::gpu::ContextOptions> {
+    if a.gpu_budget.is_some_and(|b| b.is_nan() || b <= 0.0) {
+        return Err(InputError("--gpu-budget must be positive".into()).into());
+    }
+    Ok(bonvol::gpu::ContextOptions { budget_mib: a.gpu_budget, ..bonvol::gpu::ContextOptions::from_env() })
 }
 
 pub fn run(a: &RenderArgs) -> Result<()> {
@@ -229,7 +239,7 @@ pub fn run(a: &RenderArgs) -> Result<()> {
             (fb, counts, seconds, 0.0)
         }
         Method::Gpu => {
-            let ctx = bonvol::gpu::Context::new(&bonvol::gpu::ContextOptions::from_env())?;
+            let ctx = bonvol::gpu::Context::new(&gpu_options(a)?)?;
             let messages = ctx.messages();
             let result = {
                 let caster = bonvol::gpu::raycast::GpuRaycaster::new(&ctx)?;
@@ -264,7 +274,7 @@ pub fn run(a: &RenderArgs) -> Result<()> {
                 slices: a.slices,
                 budget_mib: a.texture_budget,
             };
-            let ctx = bonvol::gpu::Context::new(&bonvol::gpu::ContextOptions::from_env())?;
+            let ctx = bonvol::gpu::Context::new(&gpu_options(a)?)?;
             let messages = ctx.messages();
             let (fb, t) = bonvol::gpu::slicing::render(&ctx, &prepared, &opts)?;
             drop(ctx);

@@ -29,6 +29,8 @@ pub enum GpuError {
     Vk { call: &'static str, result: vk::Result },
     #[error("GPU memory: {0}; try a smaller image or volume, or --method cpu")]
     Memory(#[from] gpu_allocator::AllocationError),
+    #[error("GPU memory budget exceeded allocating {name}: needs {need} bytes with {used} of {budget} in use; raise --gpu-budget or use --method cpu")]
+    Budget { name: String, need: u64, used: u64, budget: u64 },
     #[error("the device lost its context (VK_ERROR_DEVICE_LOST) during {0}; the GPU may have hung or reset")]
     DeviceLost(&'static str),
     #[error("unsupported on this device: {0}")]

@@ -70,7 +70,7 @@ impl Buffer {
 impl Drop for Buffer {
     fn drop(&mut self) {
         if let Some(a) = self.allocation.take() {
-            let _ = self.device.with_allocator(|al| al.free(a));
+            self.device.free(a);
         }
         unsafe { self.device.raw.destroy_buffer(self.raw, None) };
     }

@@ -9,6 +9,7 @@ use crate::gpu::{GpuError, VkContext};
 use ash::vk;
 use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
 use std::mem::ManuallyDrop;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// What `bonvol devices` shows of one device.
@@ -33,6 +34,9 @@ pub struct Device {
     pub limits: vk::PhysicalDeviceLimits,
     allocator: ManuallyDrop<Mutex<Allocator>>,
     debug: Option<ash::ext::debug_utils::Device>,
+    /// Most bytes of device memory the renderers may hold (`--gpu-budget`), and what they hold.
+    budget: Option<u64>,
+    used: AtomicU64,
 }
 
 fn kind_rank(t: vk::PhysicalDeviceType) -> (u32, &'static str) {
@@ -71,7 +75,7 @@ fn describe(instance: &Instance, pd: vk::PhysicalDevice, index: usize) -> Device
 }
 
 impl Device {
-    pub fn new(instance: Arc<Instance>, choice: Option<&str>) -> Result<Device, GpuError> {
+    pub fn new(instance: Arc<Instance>, choice: Option<&str>, budget: Option<u64>) -> Result<Device, GpuError> {
         let pds = unsafe { instance.raw.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")?;
         let infos: Vec<DeviceInfo> = pds.iter().enumerate().map(|(i, &pd)| describe(&instance, pd, i)).collect();
         let usable: Vec<usize> = (0..pds.len()).filter(|&i| infos[i].has_compute).collect();
@@ -131,6 +135,8 @@ impl Device {
             limits,
             allocator: ManuallyDrop::new(Mutex::new(allocator)),
             debug,
+            budget,
+            used: AtomicU64::new(0),
         })
     }
 
@@ -162,10 +168,25 @@ impl Device {
             linear,
             allocation_scheme: AllocationScheme::GpuAllocatorManaged,
         };
-        self.with_allocator(|a| a.allocate(&desc)).map_err(|e| {
+        if let Some(budget) = self.budget {
+            let used = self.used.load(Ordering::SeqCst);
+            if used + requirements.size > budget {
+                cleanup();
+                return Err(GpuError::Budget { name: name.to_string(), need: requirements.size, used, budget });
+            }
+        }
+        let a = self.with_allocator(|a| a.allocate(&desc)).map_err(|e| {
             cleanup();
-            e.into()
-        })
+            GpuError::from(e)
+        })?;
+        self.used.fetch_add(a.size(), Ordering::SeqCst);
+        Ok(a)
+    }
+
+    /// Returns an allocation to the allocator.
+    pub fn free(&self, a: gpu_allocator::vulkan::Allocation) {
+        self.used.fetch_sub(a.size(), Ordering::SeqCst);
+        let _ = self.with_allocator(|al| al.free(a));
     }
 
     /// Names an object for validation messages and debuggers (no-op without debug utils).

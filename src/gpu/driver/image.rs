@@ -130,7 +130,7 @@ impl Drop for Image {
     fn drop(&mut self) {
         unsafe { self.device.raw.destroy_image_view(self.view, None) };
         if let Some(a) = self.allocation.take() {
-            let _ = self.device.with_allocator(|al| al.free(a));
+            self.device.free(a);
         }
         unsafe { self.device.raw.destroy_image(self.raw, None) };
     }

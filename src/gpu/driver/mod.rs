@@ -41,13 +41,15 @@ pub struct ContextOptions {
     /// Device index or name substring; `None` reads `BONVOL_DEVICE`, then picks discrete > integrated >
     /// CPU (lavapipe).
     pub device: Option<String>,
+    /// Most device memory the renderers may allocate, MiB (`--gpu-budget`).
+    pub budget_mib: Option<f64>,
 }
 
 impl ContextOptions {
     /// Validation from `BONVOL_VALIDATION=1` (tests and CI set it) or a debug build.
     pub fn from_env() -> ContextOptions {
         let validation = cfg!(debug_assertions) || std::env::var("BONVOL_VALIDATION").is_ok_and(|v| v != "0");
-        ContextOptions { validation, device: std::env::var("BONVOL_DEVICE").ok() }
+        ContextOptions { validation, device: std::env::var("BONVOL_DEVICE").ok(), budget_mib: None }
     }
 }
 
@@ -59,7 +61,8 @@ pub struct Context {
 impl Context {
     pub fn new(opts: &ContextOptions) -> Result<Context, GpuError> {
         let instance = Arc::new(Instance::new(opts.validation)?);
-        let device = Arc::new(Device::new(instance, opts.device.as_deref())?);
+        let budget = opts.budget_mib.map(|m| (m * 1024.0 * 1024.0) as u64);
+        let device = Arc::new(Device::new(instance, opts.device.as_deref(), budget)?);
         Ok(Context { device })
     }
 
