@@ -39,17 +39,20 @@ impl Gpu {
         if p.selection.params().tolerance == 0.0 {
             // The grid has no tolerance: it equals the hierarchy only at τ = 0.
             let m = compare(&cpu, &grid).unwrap();
+            eprintln!("stability {what}: cpu-grid rms {:.1e}", m.rms);
             assert!(m.rms <= 1e-4, "{what}: cpu-grid rms {}", m.rms);
         }
         let caster = GpuRaycaster::new(&self.ctx).unwrap();
         let (gpu, _) = caster.render(p).unwrap_or_else(|e| panic!("{what}: gpu: {e}"));
         let m = compare(&cpu, &gpu).unwrap();
+        eprintln!("stability {what}: gpu rms {:.1e} max {:.1e}", m.rms, m.max);
         assert!(gpu.all_finite() && m.rms <= 5e-4 && m.max <= 4.0 / 255.0, "{what}: gpu rms {} max {}", m.rms, m.max);
         // Slicing has neither shading nor a tolerance: it is held to the reference at τ = 0 only.
         if p.optics.shading.is_none() && p.selection.params().tolerance == 0.0 {
             let (sl, _) = slicing::render(&self.ctx, p, &SliceOptions::default())
                 .unwrap_or_else(|e| panic!("{what}: slicing: {e}"));
             let m = compare(&cpu, &sl).unwrap();
+            eprintln!("stability {what}: slicing rms {:.1e}", m.rms);
             assert!(sl.all_finite() && m.rms <= 2e-2, "{what}: slicing rms {}", m.rms);
         }
         cpu

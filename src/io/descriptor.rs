@@ -178,7 +178,8 @@ fn load_slices(path: &Path, v: &VolumeTable) -> Result<Volume, LoadError> {
 
 /// Reads one file per slice, each `header_bytes` + exactly `per` bytes of samples, in order.
 pub(crate) fn concat_slices(files: &[PathBuf], per: usize, header_bytes: u64) -> Result<Vec<u8>, LoadError> {
-    let mut out = Vec::with_capacity(per.saturating_mul(files.len()));
+    // Grown as files are read: the header's sizes are not trusted for an allocation.
+    let mut out = Vec::new();
     for f in files {
         if !f.is_file() {
             return Err(header("slice file missing from the stack").at(f));

@@ -39,16 +39,20 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
         let off = hdr.vox_offset as u64;
         super::raw::skip(&bytes, off, need).map_err(|p| p.at(&img))?.to_vec()
     } else {
+        // `as` saturates: an absurd offset becomes usize::MAX and fails the streaming skip below.
         let off = hdr.vox_offset as usize;
         if off < HEADER_LEN {
             return Err(header(format!("vox_offset {} lies inside the header", hdr.vox_offset)).at(path));
         }
-        // Skip extensions, then read no more than the voxel block (plus one byte to detect excess).
-        let mut skip = vec![0u8; off - HEADER_LEN];
-        reader.read_exact(&mut skip).map_err(|_| {
-            header(format!("file ends before vox_offset {off} (inside the header extensions)")).at(path)
-        })?;
-        let mut data = Vec::with_capacity(need);
+        // Skip the extensions by streaming them away (vox_offset comes from the file: never allocate it).
+        let ext = (off - HEADER_LEN) as u64;
+        let skipped = std::io::copy(&mut reader.by_ref().take(ext), &mut std::io::sink())
+            .map_err(|e| Problem::Corrupt(format!("{e}")).at(path))?;
+        if skipped != ext {
+            return Err(header(format!("file ends before vox_offset {off} (inside the header extensions)")).at(path));
+        }
+        // Grown as the (possibly compressed) stream yields data, never sized from the header alone.
+        let mut data = Vec::new();
         reader.take(need as u64).read_to_end(&mut data).map_err(|e| Problem::Corrupt(format!("{e}")).at(path))?;
         data
     };

@@ -52,7 +52,7 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     if need % files.len() != 0 {
         return Err(header(format!("{} data files do not split {need} bytes evenly", files.len())).at(path));
     }
-    let mut all = Vec::with_capacity(if encoding == Encoding::Ascii { 0 } else { need });
+    let mut all = Vec::new();
     for f in &files {
         if !f.is_file() {
             return Err(header("data file listed in the NRRD header is missing").at(f));

@@ -96,7 +96,8 @@ fn parse(bytes: &[u8]) -> Result<Volume, Problem> {
     c.marker("icon")?;
     let icon = iw.checked_mul(ih).and_then(|p| p.checked_mul(3)).ok_or_else(|| header("icon size overflows"))?;
     c.bytes(icon, "icon")?;
-    let mut out = Vec::with_capacity(n);
+    // RLE expands at most 127 voxels per 2 code bytes: never reserve more than the file can hold.
+    let mut out = Vec::with_capacity(n.min(bytes.len().saturating_mul(64)));
     for z in 0..dims[2] {
         match compression {
             0 => out.extend_from_slice(c.bytes(plane, &format!("slice {z}"))?),

@@ -219,7 +219,7 @@ fn binary_block(src: &Source, word: usize, endian: Endian, compressed: bool, nee
     if total != need as u64 {
         return Err(Problem::SizeMismatch { need: need as u64, have: total });
     }
-    let mut out = Vec::with_capacity(need);
+    let mut out = Vec::new();
     let mut at = 0usize;
     for (i, &cs) in w[3..].iter().enumerate() {
         let end = at
