@@ -9,7 +9,6 @@ use bonvol::gpu::driver::{
 };
 use bonvol::gpu::shaders::{BLEND_TEST_FRAG, BLEND_TEST_VERT};
 use bonvol::gpu::{Context, ContextOptions};
-use gpu_allocator::MemoryLocation;
 
 const BINDINGS: [vk::DescriptorType; 3] = [
     vk::DescriptorType::STORAGE_BUFFER,
@@ -90,24 +89,8 @@ fn textures(ctx: &Context, texels: &[u16], extent: vk::Extent3D, lut: &[[f32; 4]
         "lut",
     )
     .unwrap();
-    let mut s1 = Buffer::new(
-        dev,
-        (texels.len() * 2) as u64,
-        vk::BufferUsageFlags::TRANSFER_SRC,
-        MemoryLocation::CpuToGpu,
-        "staging",
-    )
-    .unwrap();
-    s1.write(&texels.iter().flat_map(|t| t.to_le_bytes()).collect::<Vec<_>>()).unwrap();
-    let mut s2 = Buffer::new(
-        dev,
-        (lut.len() * 16) as u64,
-        vk::BufferUsageFlags::TRANSFER_SRC,
-        MemoryLocation::CpuToGpu,
-        "staging",
-    )
-    .unwrap();
-    s2.write(&lut.iter().flatten().flat_map(|t| t.to_le_bytes()).collect::<Vec<_>>()).unwrap();
+    let s1 = Buffer::staging(dev, texels, "staging").unwrap();
+    let s2 = Buffer::staging(dev, lut, "staging").unwrap();
     let cmds = Commands::new(dev).unwrap();
     vol.record_upload(cmds.cmd, &s1);
     table.record_upload(cmds.cmd, &s2);

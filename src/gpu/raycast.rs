@@ -15,7 +15,6 @@ use crate::scene::Prepared;
 use crate::selection::Decision;
 use crate::tree::{BonNode, NodeFit};
 use ash::vk;
-use gpu_allocator::MemoryLocation;
 use std::time::Instant;
 
 const BINDINGS: [vk::DescriptorType; 10] = [
@@ -139,17 +138,7 @@ impl<'a> GpuRaycaster<'a> {
             Buffer::storage(dev, &splits, "splits")?,
             Buffer::storage(dev, prefix, "zero table")?,
         ];
-        let mut ubo = Buffer::new(
-            dev,
-            std::mem::size_of::<Params>() as u64,
-            vk::BufferUsageFlags::UNIFORM_BUFFER,
-            MemoryLocation::CpuToGpu,
-            "params",
-        )?;
-        // SAFETY: Params is plain #[repr(C)] data.
-        ubo.write(unsafe {
-            std::slice::from_raw_parts(&params as *const Params as *const u8, std::mem::size_of::<Params>())
-        })?;
+        let ubo = Buffer::uniform(dev, &params, "params")?;
         let extent = vk::Extent3D { width: w, height: h, depth: 1 };
         let image = Image::new(
             dev,

@@ -26,7 +26,6 @@ use crate::optics::{Integrator, Optics, Patch};
 use crate::scene::Prepared;
 use ash::vk;
 use glam::Vec3;
-use gpu_allocator::MemoryLocation;
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -155,14 +154,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
             continue;
         }
         let bytes = texels(&values, opts, &p.optics, lo, span);
-        let mut s = Buffer::new(
-            dev,
-            bytes.len() as u64,
-            vk::BufferUsageFlags::TRANSFER_SRC,
-            MemoryLocation::CpuToGpu,
-            "brick staging",
-        )?;
-        s.write(&bytes)?;
+        let s = Buffer::staging(dev, &bytes, "brick staging")?;
         // Every axis has at least two samples, so this is a 3-D image.
         let extent = vk::Extent3D { width: b.tex_dims[0], height: b.tex_dims[1], depth: b.tex_dims[2] };
         resident.push((*b, Image::new(dev, vk::ImageType::TYPE_3D, extent, format, usage, "brick")?));
@@ -197,22 +189,8 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
         usage,
         "preint",
     )?;
-    let mut lut_staging = Buffer::new(
-        dev,
-        (lut.len() * 16) as u64,
-        vk::BufferUsageFlags::TRANSFER_SRC,
-        MemoryLocation::CpuToGpu,
-        "lut staging",
-    )?;
-    lut_staging.write(as_bytes(&lut))?;
-    let mut table_staging = Buffer::new(
-        dev,
-        (table.len() * 16) as u64,
-        vk::BufferUsageFlags::TRANSFER_SRC,
-        MemoryLocation::CpuToGpu,
-        "table staging",
-    )?;
-    table_staging.write(as_bytes(&table))?;
+    let lut_staging = Buffer::staging(dev, &lut, "lut staging")?;
+    let table_staging = Buffer::staging(dev, &table, "table staging")?;
     let cmds = Commands::new(dev)?;
     for ((_, img), s) in resident.iter().zip(&staging) {
         img.record_upload(cmds.cmd, s);
@@ -321,14 +299,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
         box_lo: vbox.0.extend(0.0).to_array(),
         box_hi: vbox.1.extend(0.0).to_array(),
     };
-    let mut ubo = Buffer::new(
-        dev,
-        std::mem::size_of::<Params>() as u64,
-        vk::BufferUsageFlags::UNIFORM_BUFFER,
-        MemoryLocation::CpuToGpu,
-        "slice params",
-    )?;
-    ubo.write(as_bytes(std::slice::from_ref(&params)))?;
+    let ubo = Buffer::uniform(dev, &params, "slice params")?;
     let linear = Sampler::new(dev, vk::Filter::LINEAR, "linear")?;
     let sets: Vec<DescriptorSet> = resident
         .iter()

@@ -82,7 +82,8 @@ impl VoxelType {
                 bytes
                     .chunks_exact($n)
                     .map(|c| {
-                        let a: [u8; $n] = c.try_into().expect("chunks_exact yields $n bytes");
+                        let mut a = [0u8; $n];
+                        a.copy_from_slice(c);
                         (match endian {
                             Endian::Little => <$t>::from_le_bytes(a),
                             Endian::Big => <$t>::from_be_bytes(a),

@@ -37,14 +37,33 @@ impl Buffer {
         Ok(b)
     }
 
-    /// A host-visible storage buffer holding `data`.
-    pub fn storage<T: Copy>(device: &Arc<Device>, data: &[T], name: &str) -> Result<Buffer, GpuError> {
+    /// A host-visible buffer of `usage` holding `data`.
+    pub fn filled<T: Copy>(
+        device: &Arc<Device>,
+        data: &[T],
+        usage: vk::BufferUsageFlags,
+        name: &str,
+    ) -> Result<Buffer, GpuError> {
         let bytes = std::mem::size_of_val(data);
-        let mut b =
-            Buffer::new(device, bytes as u64, vk::BufferUsageFlags::STORAGE_BUFFER, MemoryLocation::CpuToGpu, name)?;
+        let mut b = Buffer::new(device, bytes as u64, usage, MemoryLocation::CpuToGpu, name)?;
         // SAFETY: `T: Copy` plain data viewed as bytes.
         b.write(unsafe { std::slice::from_raw_parts(data.as_ptr() as *const u8, bytes) })?;
         Ok(b)
+    }
+
+    /// A storage buffer holding `data`.
+    pub fn storage<T: Copy>(device: &Arc<Device>, data: &[T], name: &str) -> Result<Buffer, GpuError> {
+        Buffer::filled(device, data, vk::BufferUsageFlags::STORAGE_BUFFER, name)
+    }
+
+    /// A uniform buffer holding one `#[repr(C)]` block.
+    pub fn uniform<T: Copy>(device: &Arc<Device>, value: &T, name: &str) -> Result<Buffer, GpuError> {
+        Buffer::filled(device, std::slice::from_ref(value), vk::BufferUsageFlags::UNIFORM_BUFFER, name)
+    }
+
+    /// A staging buffer (transfer source) holding `data`, for uploads to images.
+    pub fn staging<T: Copy>(device: &Arc<Device>, data: &[T], name: &str) -> Result<Buffer, GpuError> {
+        Buffer::filled(device, data, vk::BufferUsageFlags::TRANSFER_SRC, name)
     }
 
     /// Copies bytes into the mapped memory.

@@ -45,13 +45,19 @@ impl ComputePipeline {
     }
 }
 
+/// Destroys a pipeline, then its layout, then its set layout (both pipeline kinds own the three).
+fn destroy(device: &Device, raw: vk::Pipeline, layout: vk::PipelineLayout, set_layout: vk::DescriptorSetLayout) {
+    // SAFETY: the owner is being dropped; no command buffer using it is pending (submissions wait).
+    unsafe {
+        device.raw.destroy_pipeline(raw, None);
+        device.raw.destroy_pipeline_layout(layout, None);
+        device.raw.destroy_descriptor_set_layout(set_layout, None);
+    }
+}
+
 impl Drop for ComputePipeline {
     fn drop(&mut self) {
-        unsafe {
-            self.device.raw.destroy_pipeline(self.raw, None);
-            self.device.raw.destroy_pipeline_layout(self.layout, None);
-            self.device.raw.destroy_descriptor_set_layout(self.set_layout, None);
-        }
+        destroy(&self.device, self.raw, self.layout, self.set_layout);
     }
 }
 
@@ -163,10 +169,6 @@ impl GraphicsPipeline {
 
 impl Drop for GraphicsPipeline {
     fn drop(&mut self) {
-        unsafe {
-            self.device.raw.destroy_pipeline(self.raw, None);
-            self.device.raw.destroy_pipeline_layout(self.layout, None);
-            self.device.raw.destroy_descriptor_set_layout(self.set_layout, None);
-        }
+        destroy(&self.device, self.raw, self.layout, self.set_layout);
     }
 }
