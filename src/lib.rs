@@ -15,6 +15,7 @@ pub mod gpu;
 pub mod io;
 pub mod optics;
 pub mod piecewise;
+pub mod render;
 pub mod scene;
 pub mod selection;
 pub mod transfer;

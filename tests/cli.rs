@@ -164,3 +164,47 @@ fn render_rejects_bad_flags_with_exit_2() {
         assert!(err.contains(fragment), "{args:?}: expected '{fragment}' in {err}");
     }
 }
+
+/// A tiny sweep writes its report; the zero-error cpu row has zero error and error never falls as
+/// the tolerance rises.
+#[test]
+fn tiny_sweep_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    let o = bonvol(&[
+        "sweep",
+        "--synthetic",
+        "hipip-like:32",
+        "--size",
+        "32x32",
+        "--methods",
+        "cpu,cpu-grid",
+        "--tolerances",
+        "0,0.3",
+        "--repeats",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let rows = j["rows"].as_array().unwrap();
+    for k in ["method", "tolerance", "importance", "seconds", "first_seconds", "regions", "rms", "max"] {
+        assert!(rows.iter().all(|r| !r[k].is_null()), "rows lack {k}");
+    }
+    let rms = |m: &str, t: f64| {
+        rows.iter()
+            .find(|r| r["method"] == m && (r["tolerance"].as_f64().unwrap() - t).abs() < 1e-6)
+            .map(|r| r["rms"].as_f64().unwrap())
+    };
+    assert_eq!(rms("cpu", 0.0), Some(0.0));
+    assert!(rms("cpu", 0.3).unwrap() >= rms("cpu", 0.0).unwrap());
+    assert!(rms("cpu-grid", 0.0).unwrap() < 1e-4);
+    assert_eq!(rms("cpu-grid", 0.3), None, "the grid has no tolerance");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("| 30 % | no |") && md.contains("RMS error"));
+    // Bad lists are input errors.
+    let o = bonvol(&["sweep", "--methods", "cpu,warp", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+}

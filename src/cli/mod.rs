@@ -4,6 +4,7 @@
 mod compare;
 mod info;
 mod render;
+mod sweep;
 
 use anyhow::{Context, Result};
 use bonvol::io::LoadError;
@@ -29,6 +30,8 @@ enum Command {
     Render(render::RenderArgs),
     /// Compare two framebuffers: RMS, max, PSNR (and a difference image).
     Compare(compare::CompareArgs),
+    /// Speed against error: every method × tolerance × importance, as the paper's Tables 2–4.
+    Sweep(sweep::SweepArgs),
     /// List the Vulkan devices (BONVOL_DEVICE=<index|name> picks one).
     Devices {
         #[arg(long)]
@@ -137,6 +140,7 @@ pub fn run() -> ExitCode {
         Command::Info(a) => info::run(&a),
         Command::Render(a) => render::run(&a),
         Command::Compare(a) => compare::run(&a),
+        Command::Sweep(a) => sweep::run(&a),
         Command::Devices { json } => devices(json),
     };
     match result {

@@ -4,8 +4,8 @@
 use super::InputError;
 use anyhow::{Context, Result};
 use bonvol::camera::Projection;
-use bonvol::cpu::{self, CpuMethod};
 use bonvol::optics::Integrator;
+use bonvol::render::{Frame, Renderers};
 use bonvol::scene::{ImportanceSpec, Scene, TransferSpec};
 use clap::{Args, ValueEnum};
 use serde_json::json;
@@ -215,6 +215,39 @@ pub struct RenderArgs {
     pub json: bool,
 }
 
+impl RenderArgs {
+    /// The method with its slicing options.
+    pub fn method(&self) -> Result<bonvol::render::Method> {
+        use bonvol::gpu::slicing::{Classify, SliceOptions, TextureFormat};
+        use bonvol::render::Method as M;
+        Ok(match self.method {
+            Method::Cpu => M::Cpu,
+            Method::CpuGrid => M::CpuGrid,
+            Method::Gpu => M::Gpu,
+            Method::Slicing => {
+                if self.slices == Some(0) || self.texture_budget.is_some_and(|b| b.is_nan() || b <= 0.0) {
+                    return Err(InputError("--slices and --texture-budget must be positive".into()).into());
+                }
+                M::Slicing(SliceOptions {
+                    texture: match self.texture {
+                        TextureArg::R8 => TextureFormat::R8,
+                        TextureArg::R12 => TextureFormat::R12,
+                        TextureArg::R16 => TextureFormat::R16,
+                        TextureArg::R32f => TextureFormat::R32F,
+                    },
+                    classify: match self.classify {
+                        ClassifyArg::Pre => Classify::Pre,
+                        ClassifyArg::Post => Classify::Post,
+                        ClassifyArg::Preint => Classify::Preint,
+                    },
+                    slices: self.slices,
+                    budget_mib: self.texture_budget,
+                })
+            }
+        })
+    }
+}
+
 fn gpu_options(a: &RenderArgs) -> Result<bonvol::gpu::ContextOptions> {
     if a.gpu_budget.is_some_and(|b| b.is_nan() || b <= 0.0) {
         return Err(InputError("--gpu-budget must be positive".into()).into());
@@ -232,68 +265,13 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     }
     let scene = a.scene.scene()?;
     let prepared = scene.prepare()?;
-    let (fb, counts, seconds, setup) = match a.method {
-        Method::Cpu | Method::CpuGrid => {
-            let m = if a.method == Method::Cpu { CpuMethod::Tree } else { CpuMethod::Grid };
-            let (fb, counts, seconds) = cpu::render(&prepared, m, a.threads)?;
-            (fb, counts, seconds, 0.0)
-        }
-        Method::Gpu => {
-            let ctx = bonvol::gpu::Context::new(&gpu_options(a)?)?;
-            let messages = ctx.messages();
-            let result = {
-                let caster = bonvol::gpu::raycast::GpuRaycaster::new(&ctx)?;
-                let (fb, seconds) = caster.render(&prepared)?;
-                (fb, seconds, caster.setup_seconds)
-            };
-            drop(ctx);
-            for m in messages.texts() {
-                eprintln!("bonvol: validation: {m}");
-            }
-            let (fb, seconds, setup) = result;
-            let rays = fb.width as u64 * fb.height as u64;
-            (fb, cpu::Counts { rays, ..Default::default() }, seconds, setup)
-        }
-        Method::Slicing => {
-            use bonvol::gpu::slicing::{Classify, SliceOptions, TextureFormat};
-            if a.slices == Some(0) || a.texture_budget.is_some_and(|b| b.is_nan() || b <= 0.0) {
-                return Err(InputError("--slices and --texture-budget must be positive".into()).into());
-            }
-            let opts = SliceOptions {
-                texture: match a.texture {
-                    TextureArg::R8 => TextureFormat::R8,
-                    TextureArg::R12 => TextureFormat::R12,
-                    TextureArg::R16 => TextureFormat::R16,
-                    TextureArg::R32f => TextureFormat::R32F,
-                },
-                classify: match a.classify {
-                    ClassifyArg::Pre => Classify::Pre,
-                    ClassifyArg::Post => Classify::Post,
-                    ClassifyArg::Preint => Classify::Preint,
-                },
-                slices: a.slices,
-                budget_mib: a.texture_budget,
-            };
-            let ctx = bonvol::gpu::Context::new(&gpu_options(a)?)?;
-            let messages = ctx.messages();
-            let (fb, t) = bonvol::gpu::slicing::render(&ctx, &prepared, &opts)?;
-            drop(ctx);
-            for m in messages.texts() {
-                eprintln!("bonvol: validation: {m}");
-            }
-            let rays = fb.width as u64 * fb.height as u64;
-            eprintln!(
-                "slicing: {} slices, {} bricks ({} skipped), upload {:.3} s, tables {:.3} s, pipeline {:.3} s, draw {:.3} s",
-                t.slices, t.bricks, t.bricks_skipped, t.upload_seconds, t.table_seconds, t.pipeline_seconds, t.draw_seconds
-            );
-            (
-                fb,
-                cpu::Counts { rays, ..Default::default() },
-                t.draw_seconds - t.pipeline_seconds,
-                t.upload_seconds + t.table_seconds + t.pipeline_seconds,
-            )
-        }
-    };
+    let method = a.method()?;
+    let mut renderers = Renderers::new(gpu_options(a)?, a.threads);
+    let frame = renderers.render(&prepared, &method);
+    for m in renderers.validation_messages() {
+        eprintln!("bonvol: validation: {m}");
+    }
+    let Frame { image: fb, seconds, setup_seconds: setup, counts } = frame?;
     fb.save(&a.out)?;
     let sel = prepared.selection.counts();
     let out = json!({

@@ -6,7 +6,7 @@
 //! shader mirrors the CPU traversal and optical model; the image is an RGBA32F storage image read back
 //! into a [`Framebuffer`].
 
-use super::driver::{Binding, Buffer, Commands, ComputePipeline, Context, DescriptorSet, Image, Readback};
+use super::driver::{Binding, Buffer, Commands, ComputePipeline, Context, DescriptorSet, Device, Image, Readback};
 use super::GpuError;
 use crate::framebuffer::Framebuffer;
 use crate::optics::{GradientSource, Integrator};
@@ -15,6 +15,7 @@ use crate::scene::Prepared;
 use crate::selection::Decision;
 use crate::tree::{BonNode, NodeFit};
 use ash::vk;
+use std::sync::Arc;
 use std::time::Instant;
 
 const BINDINGS: [vk::DescriptorType; 10] = [
@@ -69,8 +70,8 @@ fn v4(v: glam::Vec3, w: f32) -> [f32; 4] {
 }
 
 /// The compute ray caster: its pipeline, made once per context.
-pub struct GpuRaycaster<'a> {
-    ctx: &'a Context,
+pub struct GpuRaycaster {
+    device: Arc<Device>,
     pipeline: ComputePipeline,
     /// Seconds spent creating the pipeline (the first-frame cost).
     pub setup_seconds: f64,
@@ -86,11 +87,11 @@ struct Packed {
     sample_dims: [u32; 3],
 }
 
-impl<'a> GpuRaycaster<'a> {
-    pub fn new(ctx: &'a Context) -> Result<GpuRaycaster<'a>, GpuError> {
+impl GpuRaycaster {
+    pub fn new(ctx: &Context) -> Result<GpuRaycaster, GpuError> {
         let start = Instant::now();
         let pipeline = ComputePipeline::new(&ctx.device, super::shaders::RAYCAST_COMP, &BINDINGS, "raycast.comp")?;
-        Ok(GpuRaycaster { ctx, pipeline, setup_seconds: start.elapsed().as_secs_f64() })
+        Ok(GpuRaycaster { device: ctx.device.clone(), pipeline, setup_seconds: start.elapsed().as_secs_f64() })
     }
 
     /// Renders the scene; returns the image and the seconds from upload to readback.
@@ -105,7 +106,7 @@ impl<'a> GpuRaycaster<'a> {
 
     fn run(&self, p: &Prepared, extra_flags: u32) -> Result<(Framebuffer, f64), GpuError> {
         let start = Instant::now();
-        let dev = &self.ctx.device;
+        let dev = &self.device;
         let (w, h) = (p.camera.width, p.camera.height);
         let max2d = dev.limits.max_image_dimension2_d;
         if w > max2d || h > max2d {

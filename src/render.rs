@@ -1,0 +1,130 @@
+//! The one renderer seam: every method takes the same [`Prepared`] scene and returns a
+//! [`Framebuffer`] with its timing, so `render`, `sweep` and the tests compare methods without
+//! extraneous differences. [`Renderers`] opens the GPU only when a GPU method is first asked for and
+//! keeps its context and pipelines for later frames (the first frame's setup is reported apart).
+
+use crate::cpu::{self, Counts, CpuMethod};
+use crate::framebuffer::Framebuffer;
+use crate::gpu::raycast::GpuRaycaster;
+use crate::gpu::slicing::{self, SliceOptions};
+use crate::gpu::{Context, ContextOptions, GpuError};
+use crate::scene::Prepared;
+use thiserror::Error;
+
+/// A rendering method.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Method {
+    /// The hierarchical CPU ray caster (the reference).
+    Cpu,
+    /// The CPU ray caster over every cell.
+    CpuGrid,
+    /// The Vulkan compute ray caster.
+    Gpu,
+    /// Vulkan 3-D texture slicing.
+    Slicing(SliceOptions),
+}
+
+impl Method {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Cpu => "cpu",
+            Method::CpuGrid => "cpu-grid",
+            Method::Gpu => "gpu",
+            Method::Slicing(_) => "slicing",
+        }
+    }
+
+    /// Parses `cpu`, `cpu-grid`, `gpu`, `slicing` (slicing with default options).
+    pub fn parse(name: &str) -> Option<Method> {
+        Some(match name {
+            "cpu" => Method::Cpu,
+            "cpu-grid" => Method::CpuGrid,
+            "gpu" => Method::Gpu,
+            "slicing" => Method::Slicing(SliceOptions::default()),
+            _ => return None,
+        })
+    }
+
+    /// Whether the method draws the selection (and so has error control).
+    pub fn uses_selection(&self) -> bool {
+        matches!(self, Method::Cpu | Method::Gpu)
+    }
+}
+
+/// One rendered frame.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    pub image: Framebuffer,
+    /// Seconds for the frame itself.
+    pub seconds: f64,
+    /// Seconds of one-off work the frame needed first (GPU pipelines, textures, tables).
+    pub setup_seconds: f64,
+    /// CPU work counters (zero for the GPU methods).
+    pub counts: Counts,
+}
+
+#[derive(Debug, Error)]
+pub enum RenderError {
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error("cannot start the CPU thread pool: {0}")]
+    Threads(#[from] rayon::ThreadPoolBuildError),
+}
+
+/// Renders with any method, holding the GPU state between frames.
+pub struct Renderers {
+    gpu_options: ContextOptions,
+    threads: Option<usize>,
+    // Field order is drop order: the pipeline before the context that made it.
+    caster: Option<GpuRaycaster>,
+    context: Option<Context>,
+}
+
+impl Renderers {
+    pub fn new(gpu_options: ContextOptions, threads: Option<usize>) -> Renderers {
+        Renderers { gpu_options, threads, caster: None, context: None }
+    }
+
+    fn context(&mut self) -> Result<&Context, GpuError> {
+        if self.context.is_none() {
+            self.context = Some(Context::new(&self.gpu_options)?);
+        }
+        Ok(self.context.as_ref().expect("just opened"))
+    }
+
+    /// The validation messages seen so far, when a GPU context is open.
+    pub fn validation_messages(&self) -> Vec<String> {
+        self.context.as_ref().map(|c| c.messages().texts()).unwrap_or_default()
+    }
+
+    pub fn render(&mut self, p: &Prepared, method: &Method) -> Result<Frame, RenderError> {
+        let gpu_counts = |fb: &Framebuffer| Counts { rays: fb.width as u64 * fb.height as u64, ..Default::default() };
+        match method {
+            Method::Cpu | Method::CpuGrid => {
+                let m = if *method == Method::Cpu { CpuMethod::Tree } else { CpuMethod::Grid };
+                let (image, counts, seconds) = cpu::render(p, m, self.threads)?;
+                Ok(Frame { image, seconds, setup_seconds: 0.0, counts })
+            }
+            Method::Gpu => {
+                let mut setup_seconds = 0.0;
+                if self.caster.is_none() {
+                    let caster = GpuRaycaster::new(self.context()?)?;
+                    setup_seconds = caster.setup_seconds;
+                    self.caster = Some(caster);
+                }
+                let (image, seconds) = self.caster.as_ref().expect("just made").render(p)?;
+                Ok(Frame { counts: gpu_counts(&image), image, seconds, setup_seconds })
+            }
+            Method::Slicing(opts) => {
+                let (image, t) = slicing::render(self.context()?, p, opts)?;
+                let setup_seconds = t.upload_seconds + t.table_seconds + t.pipeline_seconds;
+                Ok(Frame {
+                    counts: gpu_counts(&image),
+                    image,
+                    seconds: t.draw_seconds - t.pipeline_seconds,
+                    setup_seconds,
+                })
+            }
+        }
+    }
+}
