@@ -80,15 +80,7 @@ fn textures(ctx: &Context, texels: &[u16], extent: vk::Extent3D, lut: &[[f32; 4]
     let dev = &ctx.device;
     let usage = vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST;
     let vol = Image::new(dev, vk::ImageType::TYPE_3D, extent, vk::Format::R16_UNORM, usage, "volume").unwrap();
-    let table = Image::new(
-        dev,
-        vk::ImageType::TYPE_1D,
-        vk::Extent3D { width: lut.len() as u32, height: 1, depth: 1 },
-        vk::Format::R32G32B32A32_SFLOAT,
-        usage,
-        "lut",
-    )
-    .unwrap();
+    let table = Image::table_1d(dev, lut.len() as u32, "lut").unwrap();
     let s1 = Buffer::staging(dev, texels, "staging").unwrap();
     let s2 = Buffer::staging(dev, lut, "staging").unwrap();
     let cmds = Commands::new(dev).unwrap();

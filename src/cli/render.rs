@@ -34,9 +34,9 @@ impl Method {
     }
 }
 
-/// Scene overrides shared by the commands that render.
+/// Which scene and data a rendering command starts from (shared by render and sweep).
 #[derive(Args, Debug, Clone, Default)]
-pub struct SceneArgs {
+pub struct SceneSource {
     /// A scene file, or a preset: default, hipip, neghip, cthead, cthead-bone.
     pub scene: Option<String>,
     /// A dataset (file, folder, descriptor, or folder name on the data path); without a scene it gets
@@ -46,6 +46,13 @@ pub struct SceneArgs {
     /// A generated dataset NAME[:DIMS].
     #[arg(long, value_name = "NAME[:DIMS]")]
     pub synthetic: Option<String>,
+}
+
+/// Scene overrides shared by the commands that render.
+#[derive(Args, Debug, Clone, Default)]
+pub struct SceneArgs {
+    #[command(flatten)]
+    pub source: SceneSource,
     /// Selection tolerance, a fraction of σ.
     #[arg(long, allow_negative_numbers = true)]
     pub tolerance: Option<f32>,
@@ -111,16 +118,17 @@ pub enum OnOff {
 impl SceneArgs {
     /// The scene with every override applied.
     pub fn scene(&self) -> Result<Scene> {
-        let mut s = match (&self.scene, self.data.is_some() || self.synthetic.is_some()) {
+        let src = &self.source;
+        let mut s = match (&src.scene, src.data.is_some() || src.synthetic.is_some()) {
             (Some(spec), _) => Scene::load(spec)?,
             (None, true) => Scene::default(),
             (None, false) => Scene::load("default")?,
         };
-        if let Some(d) = &self.data {
+        if let Some(d) = &src.data {
             s.data.dataset = Some(d.clone());
             s.data.synthetic = None;
         }
-        if let Some(d) = &self.synthetic {
+        if let Some(d) = &src.synthetic {
             s.data.synthetic = Some(d.clone());
             s.data.dataset = None;
         }

@@ -3,7 +3,7 @@
 //! each time so nothing is reused), the first frame and its setup apart, the regions drawn, and the
 //! RMS and max error against the zero-error `cpu` reference (accurate integrator) of the same view.
 
-use super::render::SceneArgs;
+use super::render::{SceneArgs, SceneSource};
 use super::InputError;
 use anyhow::{Context as _, Result};
 use bonvol::camera::{Camera, CameraParams};
@@ -17,12 +17,8 @@ use std::path::PathBuf;
 
 #[derive(Args, Debug)]
 pub struct SweepArgs {
-    /// A scene file or preset (as for render).
-    pub scene: Option<String>,
-    #[arg(long, value_name = "PATH", conflicts_with = "synthetic")]
-    pub data: Option<String>,
-    #[arg(long, value_name = "NAME[:DIMS]")]
-    pub synthetic: Option<String>,
+    #[command(flatten)]
+    pub source: SceneSource,
     /// Methods, comma-separated: cpu, cpu-grid, gpu, slicing.
     #[arg(long, default_value = "cpu,cpu-grid")]
     pub methods: String,
@@ -76,13 +72,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         "on" => Some(true),
         _ => None,
     })?;
-    let args = SceneArgs {
-        scene: a.scene.clone(),
-        data: a.data.clone(),
-        synthetic: a.synthetic.clone(),
-        size: Some(a.size.clone()),
-        ..Default::default()
-    };
+    let args = SceneArgs { source: a.source.clone(), size: Some(a.size.clone()), ..Default::default() };
     let base = args.scene()?;
     if importance.contains(&true) && base.importance.is_none() {
         return Err(InputError("--importance on: the scene has no importance function".into()).into());
@@ -145,7 +135,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
             }
         }
     }
-    let json = serde_json::json!({ "scene": a.scene, "data": base.data.dataset.clone().or(base.data.synthetic.clone()), "size": a.size, "repeats": a.repeats, "rows": rows });
+    let json = serde_json::json!({ "scene": a.source.scene, "data": base.data.dataset.clone().or(base.data.synthetic.clone()), "size": a.size, "repeats": a.repeats, "rows": rows });
     std::fs::write(a.out.join("report.json"), serde_json::to_string_pretty(&json)?)?;
     std::fs::write(a.out.join("report.md"), markdown(&rows, &methods, &a.size))?;
     eprintln!("sweep: wrote {}/report.md and report.json", a.out.display());

@@ -173,14 +173,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
         if opts.classify == Classify::Preint { preintegrate(&p.optics, lo, span, spacing.0) } else { vec![[0.0; 4]] };
     let n_table = if opts.classify == Classify::Preint { PREINT_SIZE as u32 } else { 1 };
     times.table_seconds = t0.elapsed().as_secs_f64();
-    let lut_img = Image::new(
-        dev,
-        vk::ImageType::TYPE_1D,
-        vk::Extent3D { width: lut.len() as u32, height: 1, depth: 1 },
-        vk::Format::R32G32B32A32_SFLOAT,
-        usage,
-        "lut",
-    )?;
+    let lut_img = Image::table_1d(dev, lut.len() as u32, "lut")?;
     let table_img = Image::new(
         dev,
         vk::ImageType::TYPE_2D,

@@ -60,9 +60,7 @@ impl Image {
         device.name(raw, name);
         Ok(img)
     }
-}
 
-impl Image {
     /// Records a layout transition of the whole image, with the access masks and stages around it.
     pub fn barrier(
         &self,
@@ -95,9 +93,14 @@ impl Image {
             )
         };
     }
-}
 
-impl Image {
+    /// A 1-D RGBA32F table of `width` entries to sample (a colour lookup table), filled by upload.
+    pub fn table_1d(device: &Arc<Device>, width: u32, name: &str) -> Result<Image, GpuError> {
+        let usage = vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST;
+        let extent = vk::Extent3D { width, height: 1, depth: 1 };
+        Image::new(device, vk::ImageType::TYPE_1D, extent, vk::Format::R32G32B32A32_SFLOAT, usage, name)
+    }
+
     /// Records the upload of `staging` (tightly packed texels) into the whole image, leaving it in
     /// `SHADER_READ_ONLY_OPTIMAL` for sampling.
     pub fn record_upload(&self, cmd: vk::CommandBuffer, staging: &super::Buffer) {
