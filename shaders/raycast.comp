@@ -17,24 +17,8 @@ layout(std430, binding = 4) readonly buffer TfX { float tf_x[]; };
 layout(std430, binding = 5) readonly buffer TfRgba { vec4 tf_rgba[]; };
 layout(std430, binding = 6) readonly buffer Splits { float splits[]; };
 layout(std430, binding = 7) readonly buffer Zero { uint zero_prefix[]; };
-layout(std140, binding = 8) uniform Params {
-    vec4 eye; vec4 forward; vec4 right; vec4 up;
-    vec4 scale; vec4 origin;
-    vec4 clip_lo; vec4 clip_hi;
-    vec4 background;
-    vec4 light_dir; vec4 light_colour;
-    vec4 cam;     // half height, near, far, aspect
-    vec4 optics;  // tolerance, termination, depth cue
-    vec4 shade;   // ambient, diffuse, specular, shininess
-    vec4 shade2;  // opacity, range lo, range hi, min gradient
-    vec4 zero;    // lo, 1 / bin width
-    uvec4 dims;   // samples of the whole volume
-    uvec4 cells;
-    uvec4 sample_lo;   // first uploaded sample
-    uvec4 sample_dims; // uploaded block
-    uvec4 counts; // tf points, splits, zero bins, flags (1 persp, 2 accurate, 4 shading, 8 central differences, 16 test pattern)
-    uvec4 size;
-} P;
+#define PARAMS_BINDING 8
+#include "params.glsl"
 layout(rgba32f, binding = 9) writeonly uniform image2D out_image;
 
 #include "optics.glsl"

@@ -1,4 +1,5 @@
 #version 450
+#extension GL_GOOGLE_include_directive : require
 // 3-D texture slicing: classify the sample (pre-classified RGBA, post-classification through a 1-D
 // table, or a pre-integrated 2-D table of front/back values), correct the opacity for the slab the
 // ray crosses (the same voxel unit as every other method), and emit premultiplied colour for
@@ -22,16 +23,8 @@ layout(location = 0) in vec3 v_index;
 layout(location = 1) in vec3 v_world;
 layout(location = 0) out vec4 o_colour;
 
-const float ALPHA_MAX = 1.0 - 1.0 / 1048576.0;
-float extinction(float alpha) {
-    float a = clamp(alpha, 0.0, ALPHA_MAX);
-    if (a < 1.0 / 64.0) return a * (1.0 + a * (0.5 + a * (1.0 / 3.0 + a * (0.25 + a * 0.2))));
-    return -log(1.0 - a);
-}
-float segment_opacity(float tau) {
-    if (tau < 1.0 / 64.0) return tau * (1.0 - tau * 0.5 * (1.0 - tau / 3.0 * (1.0 - tau * 0.25 * (1.0 - tau * 0.2))));
-    return 1.0 - exp(-tau);
-}
+#include "opacity.glsl"
+#include "preint.glsl"
 
 vec3 texcoord(vec3 index) { return (index - B.lo.xyz + 0.5) / B.size.xyz; }
 
@@ -57,13 +50,9 @@ void main() {
     float full = P.slab.x / max(dot(dir, P.forward.xyz), 1e-3);
     float len = slab_length(dir, front);
     if (P.mode.x == 2u) {
-        float n = P.slab.z;
         float sf = texture(volume, texcoord(v_index)).r;
         float sb = texture(volume, texcoord(v_index + dir / P.scale.xyz * full)).r;
-        vec4 c = texture(preint, (vec2(sf, sb) * (n - 1.0) + 0.5) / n); // premultiplied, thickness = spacing
-        float ratio = len / P.slab.x;  // the table is for one spacing along the ray
-        float a = ratio == 1.0 ? c.a : segment_opacity(extinction(c.a) * ratio);
-        o_colour = vec4(c.a > 0.0 ? c.rgb * (a / c.a) : vec3(0.0), a);
+        o_colour = preint_lookup(preint, sf, sb, len / P.slab.x); // the table is for one spacing
         return;
     }
     vec4 c;

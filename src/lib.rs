@@ -18,6 +18,7 @@ pub mod piecewise;
 pub mod render;
 pub mod scene;
 pub mod selection;
+pub mod template;
 pub mod transfer;
 pub mod tree;
 pub mod volume;

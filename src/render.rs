@@ -5,6 +5,7 @@
 
 use crate::cpu::{self, Counts, CpuMethod};
 use crate::framebuffer::Framebuffer;
+use crate::gpu::projection;
 use crate::gpu::raycast::GpuRaycaster;
 use crate::gpu::slicing::{self, SliceOptions};
 use crate::gpu::{Context, ContextOptions, GpuError};
@@ -20,6 +21,9 @@ pub enum Method {
     CpuGrid,
     /// The Vulkan compute ray caster.
     Gpu,
+    /// Vulkan coherent projection: colour integrated at template vertices (`preint: false`, the
+    /// paper's method) or looked up per fragment in a pre-integrated table (`projection-preint`).
+    Projection { preint: bool },
     /// Vulkan 3-D texture slicing.
     Slicing(SliceOptions),
 }
@@ -30,16 +34,23 @@ impl Method {
             Method::Cpu => "cpu",
             Method::CpuGrid => "cpu-grid",
             Method::Gpu => "gpu",
+            Method::Projection { preint: false } => "projection",
+            Method::Projection { preint: true } => "projection-preint",
             Method::Slicing(_) => "slicing",
         }
     }
 
-    /// Parses `cpu`, `cpu-grid`, `gpu`, `slicing` (slicing with default options).
+    /// Every method, in the order the viewer's number keys and reports list them.
+    pub const NAMES: [&'static str; 6] = ["cpu", "cpu-grid", "gpu", "projection", "projection-preint", "slicing"];
+
+    /// Parses one of [`Method::NAMES`] (slicing with default options).
     pub fn parse(name: &str) -> Option<Method> {
         Some(match name {
             "cpu" => Method::Cpu,
             "cpu-grid" => Method::CpuGrid,
             "gpu" => Method::Gpu,
+            "projection" => Method::Projection { preint: false },
+            "projection-preint" => Method::Projection { preint: true },
             "slicing" => Method::Slicing(SliceOptions::default()),
             _ => return None,
         })
@@ -47,7 +58,7 @@ impl Method {
 
     /// Whether the method draws the selection (and so has error control).
     pub fn uses_selection(&self) -> bool {
-        matches!(self, Method::Cpu | Method::Gpu)
+        matches!(self, Method::Cpu | Method::Gpu | Method::Projection { .. })
     }
 }
 
@@ -114,6 +125,15 @@ impl Renderers {
                 }
                 let (image, seconds) = self.caster.as_ref().expect("just made").render(p)?;
                 Ok(Frame { counts: gpu_counts(&image), image, seconds, setup_seconds })
+            }
+            Method::Projection { preint } => {
+                let (image, t) = projection::render(self.context()?, p, *preint)?;
+                Ok(Frame {
+                    counts: Counts { segments: t.regions, ..gpu_counts(&image) },
+                    image,
+                    seconds: t.regions_seconds + t.template_seconds + t.draw_seconds,
+                    setup_seconds: t.setup_seconds,
+                })
             }
             Method::Slicing(opts) => {
                 let (image, t) = slicing::render(self.context()?, p, opts)?;

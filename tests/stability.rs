@@ -1,4 +1,4 @@
-//! Numerical hard cases across every method that exists (cpu, cpu-grid, gpu, slicing), each compared
+//! Numerical hard cases across every method that exists (cpu, cpu-grid, gpu, projection, projection-preint, slicing), each compared
 //! with the CPU reference or with a version of itself that must give the same image.
 //!
 //! Bounds, per method against `cpu`: `cpu-grid` 1e−4 RMS (the same integrator over the same cells);
@@ -12,6 +12,7 @@ use bonvol::camera::Projection;
 use bonvol::compare::compare;
 use bonvol::cpu::{render, CpuMethod};
 use bonvol::framebuffer::Framebuffer;
+use bonvol::gpu::projection;
 use bonvol::gpu::raycast::GpuRaycaster;
 use bonvol::gpu::slicing::{self, SliceOptions};
 use bonvol::gpu::{Context, ContextOptions};
@@ -54,6 +55,25 @@ impl Gpu {
             let m = compare(&cpu, &sl).unwrap();
             eprintln!("stability {what}: slicing rms {:.1e}", m.rms);
             assert!(sl.all_finite() && m.rms <= 2e-2, "{what}: slicing rms {}", m.rms);
+        }
+        // Projection: the paper's variant interpolates colour across each footprint and is only
+        // held to finite images; the pre-integrated one, unshaded, is held like slicing.
+        for preint in [false, true] {
+            if preint && p.optics.shading.is_some() {
+                continue; // refused with a clear error (tests/projection.rs)
+            }
+            let pr = match projection::render(&self.ctx, p, preint) {
+                Ok((pr, _)) => pr,
+                // An eye inside the volume is refused, not drawn wrong.
+                Err(e) if e.to_string().contains("eye outside the volume") => continue,
+                Err(e) => panic!("{what}: projection: {e}"),
+            };
+            let m = compare(&cpu, &pr).unwrap();
+            eprintln!("stability {what}: projection (preint {preint}) rms {:.1e} max {:.1e}", m.rms, m.max);
+            assert!(pr.all_finite(), "{what}: projection NaN/Inf");
+            if preint && p.selection.params().tolerance == 0.0 {
+                assert!(m.rms <= 2e-2, "{what}: projection-preint rms {}", m.rms);
+            }
         }
         cpu
     }

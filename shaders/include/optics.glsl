@@ -5,23 +5,9 @@
 // unit), `splits[]` (breakpoints plus shading-range ends, sorted), and the `P` uniform block (see
 // raycast.comp) with counts.x = #tf points, counts.y = #splits.
 
-const float ALPHA_MAX = 1.0 - 1.0 / 1048576.0;
+#include "opacity.glsl"
+
 const uint MAX_DEPTH = 12u;
-
-float extinction(float alpha) {
-    float a = clamp(alpha, 0.0, ALPHA_MAX);
-    if (a < 1.0 / 64.0) {
-        return a * (1.0 + a * (0.5 + a * (1.0 / 3.0 + a * (0.25 + a * 0.2))));
-    }
-    return -log(1.0 - a);
-}
-
-float segment_opacity(float tau) {
-    if (tau < 1.0 / 64.0) {
-        return tau * (1.0 - tau * 0.5 * (1.0 - tau / 3.0 * (1.0 - tau * 0.25 * (1.0 - tau * 0.2))));
-    }
-    return 1.0 - exp(-tau);
-}
 
 // ---- transfer function (src/transfer.rs) ----
 

@@ -19,6 +19,10 @@ pub enum Method {
     CpuGrid,
     /// Vulkan compute ray caster over the same selection.
     Gpu,
+    /// Vulkan coherent projection of the same selection (colour at template vertices, paper §6).
+    Projection,
+    /// Coherent projection with a pre-integrated table looked up per fragment.
+    ProjectionPreint,
     /// Vulkan 3-D texture slicing (no error control, no shading).
     Slicing,
 }
@@ -29,6 +33,8 @@ impl Method {
             Method::Cpu => "cpu",
             Method::CpuGrid => "cpu-grid",
             Method::Gpu => "gpu",
+            Method::Projection => "projection",
+            Method::ProjectionPreint => "projection-preint",
             Method::Slicing => "slicing",
         }
     }
@@ -232,6 +238,8 @@ impl RenderArgs {
             Method::Cpu => M::Cpu,
             Method::CpuGrid => M::CpuGrid,
             Method::Gpu => M::Gpu,
+            Method::Projection => M::Projection { preint: false },
+            Method::ProjectionPreint => M::Projection { preint: true },
             Method::Slicing => {
                 if self.slices == Some(0) || self.texture_budget.is_some_and(|b| b.is_nan() || b <= 0.0) {
                     return Err(InputError("--slices and --texture-budget must be positive".into()).into());

@@ -19,7 +19,7 @@ use std::path::PathBuf;
 pub struct SweepArgs {
     #[command(flatten)]
     pub source: SceneSource,
-    /// Methods, comma-separated: cpu, cpu-grid, gpu, slicing.
+    /// Methods, comma-separated: cpu, cpu-grid, gpu, projection, projection-preint, slicing.
     #[arg(long, default_value = "cpu,cpu-grid")]
     pub methods: String,
     /// Tolerances (fractions of σ), comma-separated.

@@ -5,6 +5,8 @@
 //! what to install and that the CPU methods still work.
 
 pub mod driver;
+mod optics_data;
+pub mod projection;
 pub mod raycast;
 pub mod shaders;
 pub mod slicing;

@@ -7,9 +7,9 @@
 //! into a [`Framebuffer`].
 
 use super::driver::{Binding, Buffer, Commands, ComputePipeline, Context, DescriptorSet, Device, Image, Readback};
+use super::optics_data::{Params, TfBuffers, PATTERN};
 use super::GpuError;
 use crate::framebuffer::Framebuffer;
-use crate::optics::{GradientSource, Integrator};
 use crate::piecewise::ZeroTable;
 use crate::scene::Prepared;
 use crate::selection::Decision;
@@ -30,44 +30,6 @@ const BINDINGS: [vk::DescriptorType; 10] = [
     vk::DescriptorType::UNIFORM_BUFFER, // params
     vk::DescriptorType::STORAGE_IMAGE,  // output
 ];
-
-/// The uniform block of `raycast.comp` (std140: every member a 16-byte vector).
-#[repr(C)]
-#[derive(Clone, Copy, Default)]
-struct Params {
-    eye: [f32; 4],
-    forward: [f32; 4],
-    right: [f32; 4],
-    up: [f32; 4],
-    scale: [f32; 4],
-    origin: [f32; 4],
-    clip_lo: [f32; 4],
-    clip_hi: [f32; 4],
-    background: [f32; 4],
-    light_dir: [f32; 4],
-    light_colour: [f32; 4],
-    cam: [f32; 4],
-    optics: [f32; 4],
-    shade: [f32; 4],
-    shade2: [f32; 4],
-    zero: [f32; 4],
-    dims: [u32; 4],
-    cells: [u32; 4],
-    sample_lo: [u32; 4],
-    sample_dims: [u32; 4],
-    counts: [u32; 4],
-    size: [u32; 4],
-}
-
-const PERSP: u32 = 1;
-const ACCURATE: u32 = 2;
-const SHADING: u32 = 4;
-const CENTRAL: u32 = 8;
-const PATTERN: u32 = 16;
-
-fn v4(v: glam::Vec3, w: f32) -> [f32; 4] {
-    [v.x, v.y, v.z, w]
-}
 
 /// The compute ray caster: its pipeline, made once per context.
 pub struct GpuRaycaster {
@@ -115,30 +77,23 @@ impl GpuRaycaster {
             )));
         }
         let packed = pack(p);
-        let tf = &p.optics.tf;
-        let xs: Vec<f32> = tf.breakpoints().to_vec();
-        let rgba: Vec<[f32; 4]> = tf.points().iter().map(|q| [q[1], q[2], q[3], q[4]]).collect();
-        let mut splits: Vec<f32> = xs.clone();
-        if let Some(s) = &p.optics.shading {
-            splits.extend(s.range);
-        }
-        splits.sort_by(f32::total_cmp);
-        splits.dedup();
+        let tf = TfBuffers::new(dev, p)?;
         let (lo, hi) = p.volume.range();
-        let zero = ZeroTable::new(&tf.opacity(), lo, hi, 4096);
+        let zero = ZeroTable::new(&p.optics.tf.opacity(), lo, hi, 4096);
         let (zlo, zinv, prefix) = zero.parts();
-
-        let params = self.params(p, &packed, xs.len(), splits.len(), prefix.len() - 1, zlo, zinv, extra_flags);
+        let mut params = Params::new(p, &tf);
+        params.zero = [zlo, zinv, 0.0, 0.0];
+        params.sample_lo = [packed.sample_lo[0], packed.sample_lo[1], packed.sample_lo[2], 0];
+        params.sample_dims = [packed.sample_dims[0], packed.sample_dims[1], packed.sample_dims[2], 0];
+        params.counts[2] = (prefix.len() - 1) as u32;
+        params.counts[3] |= extra_flags;
         let bufs = [
             Buffer::storage(dev, &packed.nodes, "nodes")?,
             Buffer::storage(dev, &packed.fits, "fits")?,
             Buffer::storage(dev, &packed.decisions, "decisions")?,
             Buffer::storage(dev, &packed.samples, "samples")?,
-            Buffer::storage(dev, &xs, "tf x")?,
-            Buffer::storage(dev, &rgba, "tf rgba")?,
-            Buffer::storage(dev, &splits, "splits")?,
-            Buffer::storage(dev, prefix, "zero table")?,
         ];
+        let zero_buf = Buffer::storage(dev, prefix, "zero table")?;
         let ubo = Buffer::uniform(dev, &params, "params")?;
         let extent = vk::Extent3D { width: w, height: h, depth: 1 };
         let image = Image::new(
@@ -151,6 +106,7 @@ impl GpuRaycaster {
         )?;
         let readback = Readback::new(dev, w, h)?;
         let mut bindings: Vec<Binding> = bufs.iter().map(Binding::Storage).collect();
+        bindings.extend([&tf.x, &tf.rgba, &tf.splits, &zero_buf].map(Binding::Storage));
         bindings.push(Binding::Uniform(&ubo));
         bindings.push(Binding::StorageImage(&image));
         let set = DescriptorSet::new(dev, self.pipeline.set_layout, &bindings)?;
@@ -185,72 +141,6 @@ impl GpuRaycaster {
         readback.record(dev, cmds.cmd, &image);
         cmds.submit_and_wait()?;
         Ok((readback.framebuffer()?, start.elapsed().as_secs_f64()))
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn params(
-        &self,
-        p: &Prepared,
-        k: &Packed,
-        n_tf: usize,
-        n_splits: usize,
-        n_zero: usize,
-        zlo: f32,
-        zinv: f32,
-        extra: u32,
-    ) -> Params {
-        let c = &p.camera;
-        let mut flags = extra;
-        if c.projection == crate::camera::Projection::Persp {
-            flags |= PERSP;
-        }
-        if p.optics.integrator == Integrator::Accurate {
-            flags |= ACCURATE;
-        }
-        let cells = p.tree.cells();
-        let (mut clip_lo, mut clip_hi) = ([0.0f32; 3], cells.map(|c| c as f32));
-        if let Some(cb) = &p.selection.params().clip {
-            for a in 0..3 {
-                clip_lo[a] = clip_lo[a].max(cb.lo[a]);
-                clip_hi[a] = clip_hi[a].min(cb.hi[a]);
-            }
-        }
-        let mut params = Params {
-            eye: v4(c.eye, 0.0),
-            forward: v4(c.forward, 0.0),
-            right: v4(c.right, 0.0),
-            up: v4(c.up, 0.0),
-            scale: v4(p.world.scale, 0.0),
-            origin: v4(p.world.origin, 0.0),
-            clip_lo: [clip_lo[0], clip_lo[1], clip_lo[2], 0.0],
-            clip_hi: [clip_hi[0], clip_hi[1], clip_hi[2], 0.0],
-            background: [p.background[0], p.background[1], p.background[2], 0.0],
-            cam: [c.half_height, c.near, c.far, c.width as f32 / c.height.max(1) as f32],
-            optics: [p.optics.tolerance, p.optics.termination, p.scene.render.depth_cue, 0.0],
-            zero: [zlo, zinv, 0.0, 0.0],
-            dims: {
-                let d = p.volume.dims();
-                [d[0] as u32, d[1] as u32, d[2] as u32, 0]
-            },
-            cells: [cells[0], cells[1], cells[2], 0],
-            sample_lo: [k.sample_lo[0], k.sample_lo[1], k.sample_lo[2], 0],
-            sample_dims: [k.sample_dims[0], k.sample_dims[1], k.sample_dims[2], 0],
-            counts: [n_tf as u32, n_splits as u32, n_zero as u32, 0],
-            size: [c.width, c.height, 0, 0],
-            ..Default::default()
-        };
-        if let Some(s) = &p.optics.shading {
-            flags |= SHADING;
-            if s.gradient == GradientSource::CentralDifference {
-                flags |= CENTRAL;
-            }
-            params.light_dir = v4(s.light_dir, 0.0);
-            params.light_colour = [s.light_colour[0], s.light_colour[1], s.light_colour[2], 0.0];
-            params.shade = [s.ambient, s.diffuse, s.specular, s.shininess];
-            params.shade2 = [s.opacity, s.range[0], s.range[1], s.min_gradient];
-        }
-        params.counts[3] = flags;
-        params
     }
 }
 

@@ -14,3 +14,7 @@ pub static BLEND_TEST_FRAG: &[u8] = spirv!("blend_test.frag");
 /// 3-D texture slicing.
 pub static SLICE_VERT: &[u8] = spirv!("slice.vert");
 pub static SLICE_FRAG: &[u8] = spirv!("slice.frag");
+/// Coherent projection (paper integrator at the vertices, or pre-integrated per fragment).
+pub static PROJECTION_VERT: &[u8] = spirv!("projection.vert");
+pub static PROJECTION_FRAG: &[u8] = spirv!("projection.frag");
+pub static PROJECTION_PREINT_FRAG: &[u8] = spirv!("projection_preint.frag");

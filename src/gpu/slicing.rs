@@ -22,11 +22,10 @@ use super::driver::{
 use super::GpuError;
 use crate::camera::Projection;
 use crate::framebuffer::Framebuffer;
-use crate::optics::{Integrator, Optics, Patch};
+use crate::optics::Optics;
 use crate::scene::Prepared;
 use ash::vk;
 use glam::Vec3;
-use rayon::prelude::*;
 use std::time::Instant;
 
 /// How the volume is stored in the texture.
@@ -169,8 +168,11 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
     } else {
         vec![[0.0; 4]]
     };
-    let table: Vec<[f32; 4]> =
-        if opts.classify == Classify::Preint { preintegrate(&p.optics, lo, span, spacing.0) } else { vec![[0.0; 4]] };
+    let table: Vec<[f32; 4]> = if opts.classify == Classify::Preint {
+        p.optics.preintegrated_table(lo, span, spacing.0, PREINT_SIZE)
+    } else {
+        vec![[0.0; 4]]
+    };
     let n_table = if opts.classify == Classify::Preint { PREINT_SIZE as u32 } else { 1 };
     times.table_seconds = t0.elapsed().as_secs_f64();
     let lut_img = Image::table_1d(dev, lut.len() as u32, "lut")?;
@@ -374,27 +376,6 @@ fn texels(values: &[f32], opts: &SliceOptions, optics: &Optics, lo: f32, span: f
         }
         (_, TextureFormat::R32F) => values.iter().flat_map(|&v| norm(v).to_le_bytes()).collect(),
     }
-}
-
-/// The pre-integrated table: entry (front i, back j) is the accurate integral over one slab of a field
-/// running linearly from value i to value j.
-fn preintegrate(optics: &Optics, lo: f32, span: f32, spacing: f32) -> Vec<[f32; 4]> {
-    let mut o = optics.clone();
-    o.integrator = Integrator::Accurate;
-    o.shading = None;
-    o.termination = 1.0;
-    let n = PREINT_SIZE;
-    (0..n * n)
-        .into_par_iter()
-        .map(|k| {
-            let (j, i) = (k / n, k % n); // row j = back value, column i = front value
-            let sf = lo + span * i as f32 / (n - 1) as f32;
-            let sb = lo + span * j as f32 / (n - 1) as f32;
-            let patch = Patch::new([sf, sb, sf, sb, sf, sb, sf, sb], Vec3::new(0.0, 0.5, 0.5), Vec3::X, Vec3::ONE);
-            let r = o.integrate(&patch, spacing, Vec3::Z, 1.0);
-            [r.rgb[0], r.rgb[1], r.rgb[2], r.alpha]
-        })
-        .collect()
 }
 
 /// Bricks over the cells: the whole volume unless a texture would exceed the device limit or budget.

@@ -17,6 +17,7 @@
 //! The GLSL renderers mirror this file; tests pin them to it.
 
 pub mod patch;
+mod preint;
 mod shading;
 
 pub use patch::{Cubic, Patch};

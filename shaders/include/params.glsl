@@ -1,0 +1,21 @@
+// The parameter block shared by raycast.comp and projection.vert: src/gpu/optics_data.rs `Params`
+// (std140). Define PARAMS_BINDING before including.
+layout(std140, binding = PARAMS_BINDING) uniform Params {
+    vec4 eye; vec4 forward; vec4 right; vec4 up;
+    vec4 scale; vec4 origin;
+    vec4 clip_lo; vec4 clip_hi;
+    vec4 background;
+    vec4 light_dir; vec4 light_colour;
+    vec4 cam;     // half height, near, far, aspect
+    vec4 optics;  // tolerance, termination, depth cue
+    vec4 shade;   // ambient, diffuse, specular, shininess
+    vec4 shade2;  // opacity, range lo, range hi, min gradient
+    vec4 zero;    // lo, 1 / bin width
+    uvec4 dims;   // samples of the whole volume
+    uvec4 cells;
+    uvec4 sample_lo;   // first uploaded sample
+    uvec4 sample_dims; // uploaded block
+    uvec4 counts; // tf points, splits, zero bins, flags (1 persp, 2 accurate, 4 shading, 8 central differences, 16 test pattern)
+    uvec4 size;
+    mat4 view_proj; // world to Vulkan clip space (the raster methods)
+} P;

@@ -1,0 +1,62 @@
+#version 450
+#extension GL_GOOGLE_include_directive : require
+// Coherent projection (paper §6; Wilhelms & Van Gelder 1991): the regions of the selection, drawn
+// back to front, each as its template's triangles (src/template.rs) placed on its box; an indexed
+// draw, so each template vertex is shaded once per region (lavapipe's vertex stage is serial). The vertex evaluates the region's model at the ray's
+// entry and exit points and integrates between them with the paper integrator (include/optics.glsl),
+// and the rasteriser interpolates the colour; for projection-preint it passes the two values and the
+// thickness on instead, for a per-fragment table lookup. Layouts: src/gpu/projection.rs.
+
+struct Region { vec4 lo; vec4 hi; float c[8]; }; // box in sample-index space; lo.w, hi.w: first template vertex, count (bits)
+layout(std430, binding = 0) readonly buffer Regions { Region regions[]; };
+layout(std430, binding = 1) readonly buffer Templates { vec4 tv[]; }; // per vertex: front, back (unit box)
+layout(std430, binding = 2) readonly buffer TfX { float tf_x[]; };
+layout(std430, binding = 3) readonly buffer TfRgba { vec4 tf_rgba[]; };
+layout(std430, binding = 4) readonly buffer Splits { float splits[]; };
+#define PARAMS_BINDING 5
+#include "params.glsl"
+#include "optics.glsl"
+
+const uint PREINT = 32u; // counts.w bit: pass values on instead of colour
+const uint MAX_VERTICES = 16u; // src/template.rs MAX_VERTICES
+
+layout(location = 0) out vec4 v_colour;
+layout(location = 1) out vec4 v_segment; // front value, back value, thickness, depth-cue factor
+
+void main() {
+    // Indexed draw: index = region × MAX_VERTICES + the template's own vertex.
+    Region r = regions[uint(gl_VertexIndex) / MAX_VERTICES];
+    uint k = uint(gl_VertexIndex) % MAX_VERTICES;
+    v_colour = vec4(0.0);
+    v_segment = vec4(0.0);
+    if (k >= floatBitsToUint(r.hi.w)) {
+        // Not a vertex of this region's template (never indexed): outside the view.
+        gl_Position = vec4(2.0, 2.0, 0.5, 1.0);
+        return;
+    }
+    uint t = 2u * (floatBitsToUint(r.lo.w) + k);
+    vec3 uf = tv[t].xyz, ub = tv[t + 1u].xyz;
+    vec3 ext = r.hi.xyz - r.lo.xyz;
+    vec3 wf = P.origin.xyz + (r.lo.xyz + uf * ext) * P.scale.xyz;
+    vec3 wb = P.origin.xyz + (r.lo.xyz + ub * ext) * P.scale.xyz;
+    bool persp = (P.counts.w & 1u) != 0u;
+    vec3 dir = persp ? normalize(wf - P.eye.xyz) : P.forward.xyz;
+    // Depth cue at the segment's middle, as src/cpu/ray.rs (ray parameter from the eye or image plane).
+    float depth = 1.0;
+    if (P.optics.z > 0.0) {
+        vec3 mid = 0.5 * (wf + wb);
+        float tm = persp ? length(mid - P.eye.xyz) : dot(mid - P.eye.xyz, P.forward.xyz);
+        depth = 1.0 - P.optics.z * clamp((tm - P.cam.y) / (P.cam.z - P.cam.y), 0.0, 1.0);
+    }
+    float c[8] = r.c;
+    patch_new(c, uf, ub - uf, vec3(1.0) / (ext * P.scale.xyz));
+    PT.has_grad = false;
+    float len = distance(wf, wb);
+    if ((P.counts.w & PREINT) != 0u) {
+        v_segment = vec4(cubic_eval(PT.cubic, 0.0), cubic_eval(PT.cubic, 1.0), len, depth);
+    } else {
+        v_colour = paper(len, -dir);
+        v_colour.rgb *= depth;
+    }
+    gl_Position = P.view_proj * vec4(wf, 1.0);
+}

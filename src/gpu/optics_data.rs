@@ -1,0 +1,138 @@
+//! The optical model's data as the shaders see it: the `std140` parameter block that
+//! `shaders/include/params.glsl` declares (shared by the compute ray caster and the projection
+//! vertex shader, so both read camera, optics and shading from one layout), and the transfer-function
+//! buffers `shaders/include/optics.glsl` reads.
+
+use super::driver::{Buffer, Device};
+use super::GpuError;
+use crate::camera::Projection;
+use crate::optics::{GradientSource, Integrator};
+use crate::scene::Prepared;
+use glam::Vec3;
+use std::sync::Arc;
+
+/// `Params` of `shaders/include/params.glsl` (std140: every member a 16-byte vector).
+#[repr(C)]
+#[derive(Clone, Copy, Default)]
+pub(super) struct Params {
+    pub eye: [f32; 4],
+    pub forward: [f32; 4],
+    pub right: [f32; 4],
+    pub up: [f32; 4],
+    pub scale: [f32; 4],
+    pub origin: [f32; 4],
+    pub clip_lo: [f32; 4],
+    pub clip_hi: [f32; 4],
+    pub background: [f32; 4],
+    pub light_dir: [f32; 4],
+    pub light_colour: [f32; 4],
+    pub cam: [f32; 4],
+    pub optics: [f32; 4],
+    pub shade: [f32; 4],
+    pub shade2: [f32; 4],
+    pub zero: [f32; 4],
+    pub dims: [u32; 4],
+    pub cells: [u32; 4],
+    pub sample_lo: [u32; 4],
+    pub sample_dims: [u32; 4],
+    pub counts: [u32; 4],
+    pub size: [u32; 4],
+    pub view_proj: [f32; 16],
+}
+
+/// Bits of `counts.w`.
+pub(super) const PERSP: u32 = 1;
+pub(super) const ACCURATE: u32 = 2;
+pub(super) const SHADING: u32 = 4;
+pub(super) const CENTRAL: u32 = 8;
+pub(super) const PATTERN: u32 = 16;
+
+fn v4(v: Vec3, w: f32) -> [f32; 4] {
+    [v.x, v.y, v.z, w]
+}
+
+impl Params {
+    /// Camera, clip box, optics and shading of the scene; the renderer fills its own fields
+    /// (samples, zero table) after.
+    pub fn new(p: &Prepared, tf: &TfBuffers) -> Params {
+        let c = &p.camera;
+        let mut flags = 0;
+        if c.projection == Projection::Persp {
+            flags |= PERSP;
+        }
+        if p.optics.integrator == Integrator::Accurate {
+            flags |= ACCURATE;
+        }
+        let cells = p.tree.cells();
+        let (mut clip_lo, mut clip_hi) = ([0.0f32; 3], cells.map(|c| c as f32));
+        if let Some(cb) = &p.selection.params().clip {
+            for a in 0..3 {
+                clip_lo[a] = clip_lo[a].max(cb.lo[a]);
+                clip_hi[a] = clip_hi[a].min(cb.hi[a]);
+            }
+        }
+        let d = p.volume.dims();
+        let mut params = Params {
+            eye: v4(c.eye, 0.0),
+            forward: v4(c.forward, 0.0),
+            right: v4(c.right, 0.0),
+            up: v4(c.up, 0.0),
+            scale: v4(p.world.scale, 0.0),
+            origin: v4(p.world.origin, 0.0),
+            clip_lo: [clip_lo[0], clip_lo[1], clip_lo[2], 0.0],
+            clip_hi: [clip_hi[0], clip_hi[1], clip_hi[2], 0.0],
+            background: [p.background[0], p.background[1], p.background[2], 0.0],
+            cam: [c.half_height, c.near, c.far, c.width as f32 / c.height.max(1) as f32],
+            optics: [p.optics.tolerance, p.optics.termination, p.scene.render.depth_cue, 0.0],
+            dims: [d[0] as u32, d[1] as u32, d[2] as u32, 0],
+            cells: [cells[0], cells[1], cells[2], 0],
+            counts: [tf.points, tf.splits_len, 0, 0],
+            size: [c.width, c.height, 0, 0],
+            view_proj: c.view_projection().to_cols_array(),
+            ..Default::default()
+        };
+        if let Some(s) = &p.optics.shading {
+            flags |= SHADING;
+            if s.gradient == GradientSource::CentralDifference {
+                flags |= CENTRAL;
+            }
+            params.light_dir = v4(s.light_dir, 0.0);
+            params.light_colour = [s.light_colour[0], s.light_colour[1], s.light_colour[2], 0.0];
+            params.shade = [s.ambient, s.diffuse, s.specular, s.shininess];
+            params.shade2 = [s.opacity, s.range[0], s.range[1], s.min_gradient];
+        }
+        params.counts[3] = flags;
+        params
+    }
+}
+
+/// The transfer function as `optics.glsl` reads it: breakpoints, colour and opacity at them, and the
+/// integrator's split points (breakpoints plus the shading range's ends).
+pub(super) struct TfBuffers {
+    pub x: Buffer,
+    pub rgba: Buffer,
+    pub splits: Buffer,
+    pub points: u32,
+    pub splits_len: u32,
+}
+
+impl TfBuffers {
+    pub fn new(dev: &Arc<Device>, p: &Prepared) -> Result<TfBuffers, GpuError> {
+        let tf = &p.optics.tf;
+        let xs: Vec<f32> = tf.breakpoints().to_vec();
+        let rgba: Vec<[f32; 4]> = tf.points().iter().map(|q| [q[1], q[2], q[3], q[4]]).collect();
+        let mut splits: Vec<f32> = xs.clone();
+        if let Some(s) = &p.optics.shading {
+            splits.extend(s.range);
+        }
+        splits.sort_by(f32::total_cmp);
+        splits.dedup();
+        Ok(TfBuffers {
+            points: xs.len() as u32,
+            splits_len: splits.len() as u32,
+            x: Buffer::storage(dev, &xs, "tf x")?,
+            rgba: Buffer::storage(dev, &rgba, "tf rgba")?,
+            splits: Buffer::storage(dev, &splits, "splits")?,
+        })
+    }
+}
