@@ -1,9 +1,10 @@
-//! One frame of each method on neghip and the CT head (bone preset), τ = 0 and 0.15, accurate
-//! integrator, at 256² (`BONVOL_BENCH_SIZE` changes it). Reads the shared data folder (`BONVOL_DATA`,
-//! else `../shared/data`). The GPU method runs on whatever `BONVOL_DEVICE` picks (lavapipe here); its
-//! pipeline is created once, outside the timing, and its first frame is printed apart.
+//! One frame of each method (`bonvol::render::Method::NAMES`) on neghip and the CT head, τ = 0 and
+//! 0.15, at 256² (`BONVOL_BENCH_SIZE` changes it). Reads the shared data folder (`BONVOL_DATA`, else
+//! `../shared/data`). The GPU methods run on whatever `BONVOL_DEVICE` picks (lavapipe here) through the
+//! same [`Renderers`] as `bonvol render`; each one's first frame (pipelines, tables) is rendered and
+//! printed before timing. Methods without error control (`cpu-grid`, `slicing`) run at τ = 0 only.
 
-use bonvol::cpu::{render, CpuMethod};
+use bonvol::render::{Method, Renderers};
 use bonvol::scene::Scene;
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::path::PathBuf;
@@ -27,24 +28,26 @@ fn frames(c: &mut Criterion) {
     let size: u32 = std::env::var("BONVOL_BENCH_SIZE").ok().and_then(|s| s.parse().ok()).unwrap_or(256);
     let mut g = c.benchmark_group(format!("frame_{size}"));
     g.sample_size(10);
-    let gpu = bonvol::gpu::Context::new(&bonvol::gpu::ContextOptions::from_env());
-    if let Err(e) = &gpu {
-        eprintln!("no GPU method in this run: {e}");
-    }
-    let caster = gpu.as_ref().ok().map(|ctx| bonvol::gpu::raycast::GpuRaycaster::new(ctx).unwrap());
-    for preset in ["neghip", "cthead-bone"] {
+    let mut renderers = Renderers::new(bonvol::gpu::ContextOptions::from_env(), None);
+    for preset in ["neghip", "cthead"] {
         for tol in [0.0, 0.15] {
             let p = prepared(preset, size, tol);
-            for (name, m) in [("cpu", CpuMethod::Tree), ("cpu-grid", CpuMethod::Grid)] {
-                if m == CpuMethod::Grid && tol > 0.0 {
-                    continue; // the grid has no tolerance
+            for name in Method::NAMES {
+                let m = Method::parse(name).expect("a known method");
+                if !m.uses_selection() && tol > 0.0 {
+                    continue;
                 }
-                g.bench_function(format!("{name}/{preset}/tol{tol}"), |b| b.iter(|| render(&p, m, None).unwrap()));
-            }
-            if let Some(caster) = &caster {
-                let first = caster.render(&p).unwrap().1;
-                eprintln!("gpu/{preset}/tol{tol}: first frame {first:.3} s (pipeline {:.3} s)", caster.setup_seconds);
-                g.bench_function(format!("gpu/{preset}/tol{tol}"), |b| b.iter(|| caster.render(&p).unwrap()));
+                match renderers.render(&p, &m) {
+                    Ok(f) => eprintln!(
+                        "{name}/{preset}/tol{tol}: first frame {:.3} s, setup {:.3} s",
+                        f.seconds, f.setup_seconds
+                    ),
+                    Err(e) => {
+                        eprintln!("{name}/{preset}/tol{tol}: skipped: {e}");
+                        continue;
+                    }
+                }
+                g.bench_function(format!("{name}/{preset}/tol{tol}"), |b| b.iter(|| renderers.render(&p, &m).unwrap()));
             }
         }
     }

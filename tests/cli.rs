@@ -165,8 +165,8 @@ fn render_rejects_bad_flags_with_exit_2() {
     }
 }
 
-/// A tiny sweep writes its report; the zero-error cpu row has zero error and error never falls as
-/// the tolerance rises.
+/// A tiny sweep writes its three files; the zero-error cpu row has zero error, error never falls as
+/// the tolerance rises, and the plot is a real image.
 #[test]
 fn tiny_sweep_report() {
     let dir = tempfile::tempdir().unwrap();
@@ -178,9 +178,9 @@ fn tiny_sweep_report() {
         "--size",
         "32x32",
         "--methods",
-        "cpu,cpu-grid",
+        "cpu,projection,cpu-grid",
         "--tolerances",
-        "0,0.3",
+        "0,0.3,0.7",
         "--repeats",
         "1",
         "--out",
@@ -199,11 +199,18 @@ fn tiny_sweep_report() {
             .map(|r| r["rms"].as_f64().unwrap())
     };
     assert_eq!(rms("cpu", 0.0), Some(0.0));
-    assert!(rms("cpu", 0.3).unwrap() >= rms("cpu", 0.0).unwrap());
+    for m in ["cpu", "projection"] {
+        let r: Vec<f64> = [0.0, 0.3, 0.7].iter().map(|&t| rms(m, t).unwrap()).collect();
+        assert!(r[0] <= r[1] && r[1] <= r[2], "{m}: rms {r:?} falls as τ rises");
+    }
     assert!(rms("cpu-grid", 0.0).unwrap() < 1e-4);
     assert_eq!(rms("cpu-grid", 0.3), None, "the grid has no tolerance");
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("| 30 % | no |") && md.contains("RMS error"));
+    let png = image::open(out.join("speed_vs_error.png")).unwrap().to_rgb8();
+    let first = png.get_pixel(0, 0);
+    let differing = png.pixels().filter(|p| *p != first).count();
+    assert!(differing > 1000, "the plot is blank ({differing} pixels differ from the background)");
     // Bad lists are input errors.
     let o = bonvol(&["sweep", "--methods", "cpu,warp", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));

@@ -6,10 +6,12 @@
 //! centres), and their centroids must agree to 0.25 px. Images: `projection` evaluates colour only at
 //! template vertices and interpolates it across each region's footprint, the error the paper's §7.1
 //! blames; on these datasets that costs 2–3e−2 RMS (max up to ~0.5 on a few pixels at sharp
-//! transfer-function edges), so the bound is 4e−2. `projection-preint` interpolates data and looks
-//! colour up per fragment; what is left is the table's 1/256 value quantisation, its thickness
-//! correction (exact only for segments of uniform colour) and the missing early termination:
-//! 2–3e−3 RMS measured, bound 6e−3, and it must beat `projection` by at least 4× on every case.
+//! transfer-function edges), so the bound is 4e−2. `projection-preint` evaluates the model per
+//! fragment at the ray's entry and exit and looks colour up in a table; what is left is the table's
+//! assumption that the value runs linearly from entry to exit (it is a cubic along the ray), its
+//! 1/256 value quantisation, its thickness correction (exact only for segments of uniform colour)
+//! and the missing early termination: 2–3.5e−3 RMS measured, bound 6e−3, and it must beat
+//! `projection` by at least 4× on every case.
 
 mod common;
 

@@ -3,6 +3,8 @@
 
 mod compare;
 mod info;
+mod paper;
+mod plot;
 mod render;
 mod sweep;
 

@@ -2,15 +2,21 @@
 //! tolerance × importance: the median frame time over repeats (the camera turned by half a degree
 //! each time so nothing is reused), the first frame and its setup apart, the regions drawn, and the
 //! RMS and max error against the zero-error `cpu` reference (accurate integrator) of the same view.
+//! Writes `report.md`, `report.json` and `speed_vs_error.png`; `--matrix` adds every method against
+//! every other; `--preset paper-hipip|paper-cthead` runs the paper's own grid with its 1995 figures
+//! beside ours ([`super::paper`]).
 
+use super::paper::{self, Part};
 use super::render::{SceneArgs, SceneSource};
 use super::InputError;
 use anyhow::{Context as _, Result};
 use bonvol::camera::{Camera, CameraParams};
 use bonvol::compare::compare;
+use bonvol::framebuffer::Framebuffer;
 use bonvol::optics::Integrator;
 use bonvol::render::{Method, Renderers};
-use clap::Args;
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -19,29 +25,63 @@ use std::path::PathBuf;
 pub struct SweepArgs {
     #[command(flatten)]
     pub source: SceneSource,
-    /// Methods, comma-separated: cpu, cpu-grid, gpu, projection, projection-preint, slicing.
-    #[arg(long, default_value = "cpu,cpu-grid")]
-    pub methods: String,
-    /// Tolerances (fractions of σ), comma-separated.
-    #[arg(long, default_value = "0,0.1,0.3,0.7")]
-    pub tolerances: String,
-    /// Importance settings, comma-separated: off, on (on needs a scene with an importance function).
-    #[arg(long, default_value = "off")]
-    pub importance: String,
+    /// The paper's own grid of settings (scenes, tolerances, importance, every method), with its
+    /// 1995 figures printed beside ours.
+    #[arg(long, value_enum, conflicts_with_all = ["scene", "data", "synthetic"])]
+    pub preset: Option<Preset>,
+    /// Methods, comma-separated: cpu, cpu-1t (the CPU ray caster on one thread), cpu-grid, gpu,
+    /// projection, projection-preint, slicing [default: cpu,cpu-grid; presets: all].
+    #[arg(long)]
+    pub methods: Option<String>,
+    /// Tolerances (fractions of σ), comma-separated [default: 0,0.1,0.3,0.7; presets: the paper's].
+    #[arg(long)]
+    pub tolerances: Option<String>,
+    /// Importance settings, comma-separated: off, on (on needs a scene with an importance function)
+    /// [default: off; presets: off,on].
+    #[arg(long)]
+    pub importance: Option<String>,
     /// Image size WxH.
     #[arg(long, value_name = "WxH", default_value = "256x256")]
     pub size: String,
     /// Timed frames after the first, each from a camera turned by another half degree.
     #[arg(long, default_value_t = 3)]
     pub repeats: usize,
-    /// Folder for report.md and report.json.
+    /// Also compare every method with every other (first frames), per setting.
+    #[arg(long)]
+    pub matrix: bool,
+    /// Folder for report.md, report.json and speed_vs_error.png.
     #[arg(long, default_value = "sweep")]
     pub out: PathBuf,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Preset {
+    /// Table 2's hipip rows: τ ∈ {0, 10, 30, 70 %} ± importance.
+    PaperHipip,
+    /// Table 2's CT head rows: 128 (2×2 in-plane average) and 256, τ ∈ {0, 1, 15 %} ± importance.
+    PaperCthead,
+}
+
+/// A method as the sweep runs it: the renderer's method on all threads, or `cpu-1t` on one.
+#[derive(Debug, Clone)]
+struct SweepMethod {
+    method: Method,
+    serial: bool,
+    label: String,
+}
+
+fn parse_method(s: &str) -> Option<SweepMethod> {
+    if s == "cpu-1t" {
+        return Some(SweepMethod { method: Method::Cpu, serial: true, label: s.into() });
+    }
+    Method::parse(s).map(|method| SweepMethod { method, serial: false, label: s.into() })
 }
 
 /// One row of the report.
 #[derive(Debug, Serialize)]
 pub struct Row {
+    /// Which part of the sweep (the dataset label).
+    pub data: String,
     pub method: String,
     pub tolerance: f32,
     pub importance: bool,
@@ -64,87 +104,202 @@ fn list<T>(s: &str, what: &str, parse: impl Fn(&str) -> Option<T>) -> Result<Vec
 }
 
 pub fn run(a: &SweepArgs) -> Result<()> {
-    let methods = list(&a.methods, "methods", Method::parse)?;
-    let tolerances =
-        list(&a.tolerances, "tolerances", |t| t.parse::<f32>().ok().filter(|t| t.is_finite() && *t >= 0.0))?;
-    let importance = list(&a.importance, "importance", |t| match t {
+    let all_methods = "cpu,cpu-1t,cpu-grid,gpu,projection,projection-preint,slicing";
+    let (default_methods, default_importance) =
+        if a.preset.is_some() { (all_methods, "off,on") } else { ("cpu,cpu-grid", "off") };
+    let methods = list(a.methods.as_deref().unwrap_or(default_methods), "methods", parse_method)?;
+    let importance = list(a.importance.as_deref().unwrap_or(default_importance), "importance", |t| match t {
         "off" => Some(false),
         "on" => Some(true),
         _ => None,
     })?;
+    let tolerances = match &a.tolerances {
+        Some(t) => Some(list(t, "tolerances", |t| t.parse::<f32>().ok().filter(|t| t.is_finite() && *t >= 0.0))?),
+        None => None,
+    };
     let args = SceneArgs { source: a.source.clone(), size: Some(a.size.clone()), ..Default::default() };
-    let base = args.scene()?;
-    if importance.contains(&true) && base.importance.is_none() {
-        return Err(InputError("--importance on: the scene has no importance function".into()).into());
+    let mut parts = match a.preset {
+        Some(Preset::PaperHipip) => paper::hipip(),
+        Some(Preset::PaperCthead) => paper::cthead(),
+        None => vec![Part::new("scene", vec![0.0, 0.1, 0.3, 0.7], &[], &[])],
+    };
+    for part in &mut parts {
+        let mut source = a.source.clone();
+        if let Some(spec) = part.scene_spec {
+            source.scene = Some(spec.into());
+        }
+        let mut s = SceneArgs { source, ..args.clone() }.scene()?;
+        s.data.downsample_xy |= part.downsample;
+        if a.preset.is_none() {
+            part.label = s.data.dataset.clone().or(s.data.synthetic.clone()).unwrap_or_else(|| "scene".into());
+        }
+        if let Some(t) = &tolerances {
+            part.tolerances = t.clone();
+        }
+        if importance.contains(&true) && s.importance.is_none() {
+            return Err(InputError("--importance on: the scene has no importance function".into()).into());
+        }
+        part.scene = Some(s);
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
 
-    // The zero-error reference: cpu, accurate integrator, τ = 0, no importance.
-    let mut reference_scene = base.clone();
-    reference_scene.selection.tolerance = 0.0;
-    reference_scene.selection.use_importance = false;
-    reference_scene.render.integrator = Integrator::Accurate;
-    let mut renderers = Renderers::new(bonvol::gpu::ContextOptions::from_env(), None);
-    let reference = renderers.render(&reference_scene.prepare()?, &Method::Cpu)?.image;
-
+    let per_setting = methods.len() * (1 + a.repeats);
+    let total: usize = parts.iter().map(|p| 1 + p.tolerances.len() * importance.len() * per_setting).sum();
+    let bar = ProgressBar::new(total as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} frames, eta {eta}: {msg}")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    let say = |msg: String| {
+        if bar.is_hidden() {
+            eprintln!("sweep: {msg}");
+        }
+        bar.set_message(msg);
+    };
+    let mut all = Renderers::new(bonvol::gpu::ContextOptions::from_env(), None);
+    let mut serial = Renderers::new(bonvol::gpu::ContextOptions::default(), Some(1));
     let mut rows = Vec::new();
-    for &imp in &importance {
-        for &tol in &tolerances {
-            let mut s = base.clone();
-            s.selection.tolerance = tol;
-            s.selection.use_importance = imp;
-            let mut p = s.prepare()?;
-            let base_camera = p.camera;
-            for m in &methods {
-                if !m.uses_selection() && (tol > 0.0 || imp) {
-                    continue; // no error control: one row, at τ = 0 without importance
+    let mut md = format!(
+        "# Speed against error ({})\n\nTolerance is a fraction of σ; errors are against the zero-error cpu image of \
+         the same view (accurate integrator; values in [−1, 1]). Times are seconds per frame, median of {} \
+         repeats.\n",
+        a.size, a.repeats
+    );
+    for part in &parts {
+        let base = part.scene.as_ref().expect("filled above");
+        // The zero-error reference: cpu, accurate integrator, τ = 0, no importance.
+        let mut reference_scene = base.clone();
+        reference_scene.selection.tolerance = 0.0;
+        reference_scene.selection.use_importance = false;
+        reference_scene.render.integrator = Integrator::Accurate;
+        say(format!("{}: reference", part.label));
+        let reference = all.render(&reference_scene.prepare()?, &Method::Cpu)?.image;
+        bar.inc(1);
+        let first_row = rows.len();
+        let mut matrices = String::new();
+        for &imp in &importance {
+            for &tol in &part.tolerances {
+                let mut s = base.clone();
+                s.selection.tolerance = tol;
+                s.selection.use_importance = imp;
+                let mut p = s.prepare()?;
+                let base_camera = p.camera;
+                let mut images: Vec<(String, Framebuffer)> = Vec::new();
+                for m in &methods {
+                    if !m.method.uses_selection() && (tol > 0.0 || imp) {
+                        bar.inc(1 + a.repeats as u64);
+                        continue; // no error control: one row, at τ = 0 without importance
+                    }
+                    say(format!("{}: {} τ = {tol} importance {}", part.label, m.label, if imp { "on" } else { "off" }));
+                    let renderers = if m.serial { &mut serial } else { &mut all };
+                    p.camera = base_camera;
+                    let first = renderers.render(&p, &m.method)?;
+                    bar.inc(1);
+                    let err = compare(&reference, &first.image).map_err(|e| InputError(e.to_string()))?;
+                    let mut times = Vec::with_capacity(a.repeats);
+                    for r in 1..=a.repeats {
+                        p.camera = turned(&s, &p, r);
+                        times.push(renderers.render(&p, &m.method)?.seconds);
+                        bar.inc(1);
+                    }
+                    times.sort_by(f64::total_cmp);
+                    let median = if times.is_empty() { first.seconds } else { times[times.len() / 2] };
+                    rows.push(Row {
+                        data: part.label.clone(),
+                        method: m.label.clone(),
+                        tolerance: tol,
+                        importance: imp,
+                        seconds: median,
+                        first_seconds: first.seconds,
+                        setup_seconds: first.setup_seconds,
+                        regions: if m.method.uses_selection() { p.selection.counts().regions } else { 0 },
+                        tree_seconds: p.tree_seconds,
+                        rms: err.rms,
+                        max: err.max,
+                    });
+                    if a.matrix && !m.serial {
+                        images.push((m.label.clone(), first.image));
+                    }
                 }
-                eprintln!("sweep: {} τ = {tol} importance {}", m.name(), if imp { "on" } else { "off" });
-                p.camera = base_camera;
-                let first = renderers.render(&p, m)?;
-                let err = compare(&reference, &first.image).map_err(|e| InputError(e.to_string()))?;
-                let mut times = Vec::with_capacity(a.repeats);
-                for r in 1..=a.repeats {
-                    let c = &s.camera;
-                    let params = CameraParams {
-                        projection: c.projection,
-                        azimuth_deg: c.azimuth + 0.5 * r as f32,
-                        elevation_deg: c.elevation,
-                        zoom: c.zoom,
-                        fov_y_deg: c.fov,
-                        roll_deg: c.roll,
-                        distance: c.distance,
-                    };
-                    p.camera = Camera::orbit(&params, p.world.radius(), base_camera.width, base_camera.height);
-                    times.push(renderers.render(&p, m)?.seconds);
+                if a.matrix {
+                    let title = format!(
+                        "{}, τ = {:.0} %, importance {}",
+                        part.label,
+                        tol * 100.0,
+                        if imp { "on" } else { "off" }
+                    );
+                    let table = matrix(&title, &images)?;
+                    print!("{table}");
+                    matrices.push_str(&table);
                 }
-                times.sort_by(f64::total_cmp);
-                let median = if times.is_empty() { first.seconds } else { times[times.len() / 2] };
-                rows.push(Row {
-                    method: m.name().to_string(),
-                    tolerance: tol,
-                    importance: imp,
-                    seconds: median,
-                    first_seconds: first.seconds,
-                    setup_seconds: first.setup_seconds,
-                    regions: if m.uses_selection() { p.selection.counts().regions } else { 0 },
-                    tree_seconds: p.tree_seconds,
-                    rms: err.rms,
-                    max: err.max,
-                });
             }
         }
+        let labels: Vec<String> = methods.iter().map(|m| m.label.clone()).collect();
+        md.push_str(&markdown(&part.label, &rows[first_row..], &labels));
+        md.push_str(&paper::markdown(part));
+        md.push_str(&matrices);
     }
-    let json = serde_json::json!({ "scene": a.source.scene, "data": base.data.dataset.clone().or(base.data.synthetic.clone()), "size": a.size, "repeats": a.repeats, "rows": rows });
+    bar.finish_and_clear();
+    let json = serde_json::json!({
+        "preset": a.preset.map(|p| format!("{p:?}")),
+        "size": a.size,
+        "repeats": a.repeats,
+        "rows": rows,
+    });
     std::fs::write(a.out.join("report.json"), serde_json::to_string_pretty(&json)?)?;
-    std::fs::write(a.out.join("report.md"), markdown(&rows, &methods, &a.size))?;
-    eprintln!("sweep: wrote {}/report.md and report.json", a.out.display());
+    std::fs::write(a.out.join("report.md"), md)?;
+    let labels: Vec<String> = methods.iter().map(|m| m.label.clone()).collect();
+    let title = format!(
+        "{} at {}: speed against error",
+        parts.iter().map(|p| p.label.as_str()).collect::<Vec<_>>().join(", "),
+        a.size
+    );
+    super::plot::speed_vs_error(&rows, &labels, &title, &a.out.join("speed_vs_error.png"))?;
+    eprintln!("sweep: wrote {}/report.md, report.json and speed_vs_error.png", a.out.display());
     Ok(())
 }
 
+/// The camera of repeat `r`: turned by another half degree of azimuth.
+fn turned(s: &bonvol::scene::Scene, p: &bonvol::scene::Prepared, r: usize) -> Camera {
+    let c = &s.camera;
+    let params = CameraParams {
+        projection: c.projection,
+        azimuth_deg: c.azimuth + 0.5 * r as f32,
+        elevation_deg: c.elevation,
+        zoom: c.zoom,
+        fov_y_deg: c.fov,
+        roll_deg: c.roll,
+        distance: c.distance,
+    };
+    Camera::orbit(&params, p.world.radius(), p.camera.width, p.camera.height)
+}
+
+/// Every method's image against every other's: RMS above the diagonal, max below.
+fn matrix(title: &str, images: &[(String, Framebuffer)]) -> Result<String> {
+    let names: Vec<&str> = images.iter().map(|(n, _)| n.as_str()).collect();
+    let mut out = format!(
+        "\n### Method against method: {title}\n\nRMS above the diagonal, max below.\n\n| | {} |\n|---|{}\n",
+        names.join(" | "),
+        "---|".repeat(names.len())
+    );
+    for (i, (a, fa)) in images.iter().enumerate() {
+        let mut cells = Vec::new();
+        for (j, (_, fb)) in images.iter().enumerate() {
+            let m = compare(fa, fb).map_err(|e| InputError(e.to_string()))?;
+            cells.push(match i.cmp(&j) {
+                std::cmp::Ordering::Equal => "–".to_string(),
+                std::cmp::Ordering::Less => format!("{:.4}", m.rms),
+                std::cmp::Ordering::Greater => format!("{:.3}", m.max),
+            });
+        }
+        let _ = writeln!(out, "| {a} | {} |", cells.join(" | "));
+    }
+    Ok(out)
+}
+
 /// Table 2 (seconds) and Tables 3/4 (RMS, max) with a column per method.
-fn markdown(rows: &[Row], methods: &[Method], size: &str) -> String {
-    let names: Vec<&str> = methods.iter().map(|m| m.name()).collect();
+fn markdown(label: &str, rows: &[Row], names: &[String]) -> String {
     let mut keys: Vec<(f32, bool)> = Vec::new();
     for r in rows {
         if !keys.contains(&(r.tolerance, r.importance)) {
@@ -157,7 +312,7 @@ fn markdown(rows: &[Row], methods: &[Method], size: &str) -> String {
             .map(f)
             .unwrap_or_else(|| "–".into())
     };
-    let mut out = format!("# Speed against error ({size})\n\nTolerance is a fraction of σ; errors are against the zero-error cpu image (values in [−1, 1]).\n");
+    let mut out = format!("\n# {label}\n");
     for (title, f) in [
         ("Seconds per frame (median)", &(|r: &Row| format!("{:.3}", r.seconds)) as &dyn Fn(&Row) -> String),
         ("RMS error", &|r: &Row| format!("{:.4}", r.rms)),
@@ -172,7 +327,8 @@ fn markdown(rows: &[Row], methods: &[Method], size: &str) -> String {
         );
         for &(t, i) in &keys {
             let cells: Vec<String> = names.iter().map(|m| cell(t, i, m, f)).collect();
-            let _ = writeln!(out, "| {:.0} % | {} | {} |", t * 100.0, if i { "yes" } else { "no" }, cells.join(" | "));
+            let _ =
+                writeln!(out, "| {} | {} | {} |", paper::percent(t), if i { "yes" } else { "no" }, cells.join(" | "));
         }
     }
     out

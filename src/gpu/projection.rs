@@ -1,15 +1,18 @@
 //! `--method projection` and `projection-preint`: coherent projection of the selection (paper §6;
 //! Wilhelms & Van Gelder 1991) through the Vulkan rasteriser.
 //!
-//! Every drawn region becomes one instance of an instanced draw, submitted back to front in the BON
-//! visibility order (the reverse of the ray casters' front-to-back walk, valid for parallel and
+//! Every drawn region is drawn as its template's triangles (one indexed draw per chunk, so each
+//! template vertex is shaded once per region), submitted back to front in the BON visibility order (the reverse of the ray casters' front-to-back walk, valid for parallel and
 //! perspective views). Its triangles come from [`crate::template`]: under parallel projection one
 //! template per box shape serves every region of that shape (in practice a handful per frame); under
 //! perspective each region's projection differs, so each gets its own template, computed on the CPU
 //! in parallel — the extra cost the paper warns of. `shaders/projection.vert` integrates at the
-//! template's vertices with the paper integrator (`projection`), or passes front value, back value
-//! and thickness to `projection_preint.frag`, which looks each fragment's segment up in a
-//! pre-integrated table (`projection-preint`, beyond the paper: its §7.1 suggestion).
+//! template's vertices with the paper integrator and the rasteriser interpolates colour
+//! (`projection`, the paper's method); or it passes the region's model and the ray's entry and exit
+//! points on, `projection_preint.frag` evaluates the model at both per fragment and looks the segment
+//! up in a pre-integrated table (`projection-preint`, beyond the paper: its §7.1 suggestion, taken one
+//! step further than interpolating the two values — interpolating points is exact under parallel
+//! projection, interpolating values is not where the model twists).
 //!
 //! Regions are drawn in chunks, each its own submission onto what the last one left, so a frame of
 //! millions of cells never needs all its instance data at once. A region cut by the clip box is drawn
