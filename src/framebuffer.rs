@@ -38,10 +38,8 @@ impl Framebuffer {
         let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
         match ext.as_deref() {
             Some("png") => {
-                let img = image::RgbImage::from_fn(self.width, self.height, |i, j| {
-                    let p = self.get(i, j);
-                    image::Rgb([0, 1, 2].map(|c| (p[c].clamp(0.0, 1.0) * 255.0).round() as u8))
-                });
+                let bytes = self.to_rgb8().into_iter().flatten().collect();
+                let img = image::RgbImage::from_raw(self.width, self.height, bytes).expect("sized to the image");
                 img.save(path).map_err(|e| err(e.to_string()))
             }
             Some("exr") => {
@@ -50,6 +48,12 @@ impl Framebuffer {
             }
             _ => Err(err("unknown image type: use .png or .exr".into())),
         }
+    }
+
+    /// The 8-bit RGB a PNG stores (and the viewer puts on screen): each channel clamped to [0, 1],
+    /// scaled and rounded, no transfer curve.
+    pub fn to_rgb8(&self) -> Vec<[u8; 3]> {
+        self.pixels.iter().map(|p| [0, 1, 2].map(|c| (p[c].clamp(0.0, 1.0) * 255.0).round() as u8)).collect()
     }
 
     /// Reads a PNG (alpha 1 unless stored) or EXR written by [`save`](Self::save) or any other tool.

@@ -21,4 +21,5 @@ pub mod selection;
 pub mod template;
 pub mod transfer;
 pub mod tree;
+pub mod viewer;
 pub mod volume;

@@ -103,6 +103,12 @@ impl Renderers {
         Ok(self.context.as_ref().expect("just opened"))
     }
 
+    /// The validation message counter of the open GPU context; it stays readable after the
+    /// renderers are dropped, when leaks are reported.
+    pub fn messages(&self) -> Option<std::sync::Arc<crate::gpu::driver::Messages>> {
+        self.context.as_ref().map(|c| c.messages())
+    }
+
     /// The validation messages seen so far, when a GPU context is open.
     pub fn validation_messages(&self) -> Vec<String> {
         self.context.as_ref().map(|c| c.messages().texts()).unwrap_or_default()

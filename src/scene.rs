@@ -16,7 +16,7 @@ use crate::tree::BonTree;
 use crate::volume::synthetic::Synthetic;
 use crate::volume::Volume;
 use glam::Vec3;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use thiserror::Error;
@@ -50,7 +50,7 @@ pub enum SceneError {
 }
 
 /// A scene as written.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Scene {
     pub data: DataSpec,
@@ -64,7 +64,7 @@ pub struct Scene {
 }
 
 /// Which volume: a dataset (folder name or path) or a synthetic one.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DataSpec {
     pub dataset: Option<String>,
@@ -75,7 +75,7 @@ pub struct DataSpec {
 }
 
 /// Transfer-function control points `[value, r, g, b, opacity per voxel unit]`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct TransferSpec {
     pub points: Vec<[f32; 5]>,
@@ -85,7 +85,7 @@ pub struct TransferSpec {
 }
 
 /// Importance control points `[value, weight]`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ImportanceSpec {
     pub points: Vec<[f32; 2]>,
@@ -93,7 +93,7 @@ pub struct ImportanceSpec {
     pub normalized: bool,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SelectionSpec {
     /// Fraction of σ.
@@ -110,7 +110,7 @@ impl Default for SelectionSpec {
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraSpec {
     pub projection: Projection,
@@ -137,7 +137,7 @@ impl Default for CameraSpec {
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ImageSpec {
     pub width: u32,
@@ -151,7 +151,7 @@ impl Default for ImageSpec {
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RenderSpec {
     pub integrator: Integrator,
@@ -174,7 +174,7 @@ impl Default for RenderSpec {
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ShadingSpec {
     pub enabled: bool,
@@ -228,6 +228,12 @@ impl Scene {
     }
 
     /// A preset by name, or a scene file by path.
+    /// The scene as TOML that [`Scene::parse`] reads back to the same scene (`bonvol view` saves it
+    /// beside a framebuffer, so `bonvol render` can redo the view).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a scene is plain data")
+    }
+
     pub fn load(spec: &str) -> Result<Scene, SceneError> {
         if let Some((name, text)) = PRESETS.iter().find(|p| p.0 == spec) {
             return Scene::parse(text, &format!("preset {name}"));
@@ -364,27 +370,10 @@ impl Prepared {
         validate(&scene)?;
         let start = Instant::now();
         let tree = BonTree::build(&volume, step, importance.as_ref())?;
-        let clip = scene.selection.clip.map(|c| ClipBox { lo: [c[0], c[1], c[2]], hi: [c[3], c[4], c[5]] });
-        let params = SelectionParams {
-            tolerance: scene.selection.tolerance,
-            use_importance: scene.selection.use_importance && importance.is_some(),
-            clip,
-            opacity: Some(tf.opacity()),
-        };
-        let selection = Selection::new(&tree, frame, volume.dims(), params);
+        let selection = select(&tree, frame, volume.dims(), &scene.selection, &tf);
         let tree_seconds = start.elapsed().as_secs_f64();
         let world = WorldFrame::of(&volume);
-        let c = &scene.camera;
-        let params = CameraParams {
-            projection: c.projection,
-            azimuth_deg: c.azimuth,
-            elevation_deg: c.elevation,
-            zoom: c.zoom,
-            fov_y_deg: c.fov,
-            roll_deg: c.roll,
-            distance: c.distance,
-        };
-        let camera = Camera::orbit(&params, world.radius(), scene.image.width, scene.image.height);
+        let camera = place_camera(&scene.camera, &scene.image, &world);
         let sh = &scene.shading;
         let shading = sh.enabled.then(|| {
             let l = Vec3::from(sh.light).normalize_or(Vec3::Z);
@@ -419,10 +408,50 @@ impl Prepared {
         })
     }
 
+    /// Takes a new camera and image size (nothing else is recomputed).
+    pub fn set_camera(&mut self, camera: CameraSpec, image: ImageSpec) {
+        self.camera = place_camera(&camera, &image, &self.world);
+        self.background = image.background;
+        self.scene.camera = camera;
+        self.scene.image = image;
+    }
+
+    /// Takes a new tolerance, importance use and clip box: a new selection over the same tree.
+    pub fn set_selection(&mut self, spec: SelectionSpec) {
+        self.selection = select(&self.tree, self.samples(), self.volume.dims(), &spec, &self.optics.tf);
+        self.scene.selection = spec;
+    }
+
     /// The samples of the rendered time step.
     pub fn samples(&self) -> &[f32] {
         self.volume.frame(self.time_step).expect("time step validated in Prepared::new")
     }
+}
+
+/// The selection a scene asks for (importance only where the tree has an importance function).
+fn select(tree: &BonTree, samples: &[f32], dims: [usize; 3], spec: &SelectionSpec, tf: &TransferFunction) -> Selection {
+    let clip = spec.clip.map(|c| ClipBox { lo: [c[0], c[1], c[2]], hi: [c[3], c[4], c[5]] });
+    let params = SelectionParams {
+        tolerance: spec.tolerance,
+        use_importance: spec.use_importance && tree.importance().is_some(),
+        clip,
+        opacity: Some(tf.opacity()),
+    };
+    Selection::new(tree, samples, dims, params)
+}
+
+/// The camera a scene asks for, around the volume's bounding sphere.
+fn place_camera(c: &CameraSpec, image: &ImageSpec, world: &WorldFrame) -> Camera {
+    let params = CameraParams {
+        projection: c.projection,
+        azimuth_deg: c.azimuth,
+        elevation_deg: c.elevation,
+        zoom: c.zoom,
+        fov_y_deg: c.fov,
+        roll_deg: c.roll,
+        distance: c.distance,
+    };
+    Camera::orbit(&params, world.radius(), image.width, image.height)
 }
 
 /// Range checks the TOML types cannot express.

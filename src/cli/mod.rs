@@ -7,6 +7,7 @@ mod paper;
 mod plot;
 mod render;
 mod sweep;
+mod view;
 
 use anyhow::{Context, Result};
 use bonvol::io::LoadError;
@@ -34,6 +35,8 @@ enum Command {
     Compare(compare::CompareArgs),
     /// Speed against error: every method × tolerance × importance, as the paper's Tables 2–4.
     Sweep(sweep::SweepArgs),
+    /// Open a window on a scene: every method one key away, live tolerance and importance.
+    View(view::ViewArgs),
     /// List the Vulkan devices (BONVOL_DEVICE=<index|name> picks one).
     Devices {
         #[arg(long)]
@@ -143,6 +146,7 @@ pub fn run() -> ExitCode {
         Command::Render(a) => render::run(&a),
         Command::Compare(a) => compare::run(&a),
         Command::Sweep(a) => sweep::run(&a),
+        Command::View(a) => view::run(&a),
         Command::Devices { json } => devices(json),
     };
     match result {

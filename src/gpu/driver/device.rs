@@ -74,11 +74,33 @@ fn describe(instance: &Instance, pd: vk::PhysicalDevice, index: usize) -> Device
     }
 }
 
+/// What a device must offer beyond a compute queue: its queue able to present (to a surface), and
+/// device extensions (the swapchain).
+#[derive(Default)]
+pub struct DeviceNeeds<'a> {
+    pub presents: Option<&'a dyn Fn(vk::PhysicalDevice, u32) -> bool>,
+    pub extensions: &'a [*const std::ffi::c_char],
+}
+
 impl Device {
     pub fn new(instance: Arc<Instance>, choice: Option<&str>, budget: Option<u64>) -> Result<Device, GpuError> {
+        Device::with_needs(instance, choice, budget, &DeviceNeeds::default())
+    }
+
+    pub fn with_needs(
+        instance: Arc<Instance>,
+        choice: Option<&str>,
+        budget: Option<u64>,
+        needs: &DeviceNeeds,
+    ) -> Result<Device, GpuError> {
         let pds = unsafe { instance.raw.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")?;
         let infos: Vec<DeviceInfo> = pds.iter().enumerate().map(|(i, &pd)| describe(&instance, pd, i)).collect();
-        let usable: Vec<usize> = (0..pds.len()).filter(|&i| infos[i].has_compute).collect();
+        let fits = |i: usize| match (compute_family(&instance, pds[i]), needs.presents) {
+            (Some(f), Some(presents)) => presents(pds[i], f),
+            (f, None) => f.is_some(),
+            (None, _) => false,
+        };
+        let usable: Vec<usize> = (0..pds.len()).filter(|&i| fits(i)).collect();
         if usable.is_empty() {
             return Err(GpuError::NoDevice);
         }
@@ -106,7 +128,8 @@ impl Device {
         let priorities = [1.0f32];
         let queues =
             [vk::DeviceQueueCreateInfo::default().queue_family_index(queue_family).queue_priorities(&priorities)];
-        let info = vk::DeviceCreateInfo::default().queue_create_infos(&queues);
+        let info =
+            vk::DeviceCreateInfo::default().queue_create_infos(&queues).enabled_extension_names(needs.extensions);
         let raw = unsafe { instance.raw.create_device(physical, &info, None) }.vk("vkCreateDevice")?;
         let queue = unsafe { raw.get_device_queue(queue_family, 0) };
         let allocator = Allocator::new(&AllocatorCreateDesc {

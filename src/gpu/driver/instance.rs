@@ -66,12 +66,17 @@ pub struct Instance {
 
 impl Instance {
     pub fn new(validation: bool) -> Result<Instance, GpuError> {
+        Instance::with_extensions(validation, &[])
+    }
+
+    /// An instance with extra instance extensions (the window-system ones, for a surface).
+    pub fn with_extensions(validation: bool, extra: &[*const std::ffi::c_char]) -> Result<Instance, GpuError> {
         // SAFETY: loading libvulkan has no preconditions beyond the library being a Vulkan loader.
         let entry = unsafe { ash::Entry::load() }.map_err(|e| GpuError::NoLoader(e.to_string()))?;
         let messages = Arc::new(Messages::default());
         let app = vk::ApplicationInfo::default().application_name(c"bonvol").api_version(vk::API_VERSION_1_2);
         let mut layers = Vec::new();
-        let mut extensions = Vec::new();
+        let mut extensions = extra.to_vec();
         if validation {
             let available =
                 unsafe { entry.enumerate_instance_layer_properties() }.vk("vkEnumerateInstanceLayerProperties")?;

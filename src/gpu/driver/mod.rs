@@ -1,6 +1,6 @@
 //! The Vulkan driver layer, after screen-13: one file per object kind (instance and messenger, device,
 //! buffer, image, sampler, shader module, descriptor set, compute and graphics pipelines, offscreen
-//! render target, command submission, readback), each an RAII wrapper that owns
+//! render target, command submission, readback, window surface and swapchain), each an RAII wrapper that owns
 //! an `Arc<Device>` and frees its memory, then its handle, in `Drop`. [`Context`] is the entry point: an
 //! instance (with the validation messenger when asked), a device, its queue and a `gpu-allocator`.
 //! Destruction order is guaranteed by the `Arc`s: resources before the device, the allocator before
@@ -16,11 +16,12 @@ mod readback;
 mod sampler;
 mod shader;
 mod submit;
+mod swapchain;
 mod target;
 
 pub use buffer::Buffer;
 pub use descriptor::{Binding, DescriptorSet};
-pub use device::{Device, DeviceInfo};
+pub use device::{Device, DeviceInfo, DeviceNeeds};
 pub use image::Image;
 pub use instance::{Instance, Messages};
 pub use pipeline::{Blend, ComputePipeline, GraphicsDesc, GraphicsPipeline};
@@ -28,6 +29,7 @@ pub use readback::Readback;
 pub use sampler::Sampler;
 pub use shader::ShaderModule;
 pub use submit::Commands;
+pub use swapchain::{Presented, Surface, Swapchain};
 pub use target::RenderTarget;
 
 use super::GpuError;

@@ -1,0 +1,432 @@
+//! `bonvol view`: a winit window with a Vulkan swapchain showing any method's framebuffer, with
+//! live tolerance, importance, shading and projection ([`controls`] lists the keys).
+//!
+//! Frames come from the render thread ([`worker`]), which runs exactly the renderers `bonvol render`
+//! and the tests use, at the window's size; the window thread only puts the framebuffer on screen
+//! ([`crate::gpu::driver::Swapchain`]: the PNG's bytes, copied), so what is saved with `S` is what
+//! is shown. The window has its own Vulkan instance and device for presenting; the render thread
+//! has the renderers' own.
+
+pub mod controls;
+pub mod worker;
+
+use crate::compare::Metrics;
+use crate::gpu::driver::{Device, DeviceNeeds, Instance, Presented, Surface, Swapchain};
+use crate::gpu::{ContextOptions, GpuError, VkContext};
+use crate::render::Method;
+use crate::scene::Scene;
+use controls::{Action, Step};
+use raw_window_handle::{HasDisplayHandle, HasWindowHandle, RawWindowHandle};
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use winit::application::ApplicationHandler;
+use winit::dpi::PhysicalSize;
+use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop, EventLoopProxy};
+use winit::keyboard::{Key, NamedKey};
+use winit::window::{Window, WindowId};
+use worker::{Change, Done, Job, Worker};
+
+/// What `bonvol view` was asked for.
+pub struct ViewerOptions {
+    pub scene: Scene,
+    /// Index into [`Method::NAMES`].
+    pub method: usize,
+    pub script: Vec<Step>,
+    /// Where `S` writes.
+    pub save_dir: PathBuf,
+    pub gpu: ContextOptions,
+}
+
+/// Why the viewer stopped early.
+#[derive(Debug, thiserror::Error)]
+pub enum ViewerError {
+    #[error("cannot open a window: {0} (no display? set DISPLAY or WAYLAND_DISPLAY, or run under Xvfb)")]
+    Window(String),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error("{0}")]
+    Io(String),
+    #[error("validation messages:\n{}", .0.join("\n"))]
+    Validation(Vec<String>),
+}
+
+/// Opens the window and runs until Esc, the window closing, or the script's `quit`.
+pub fn run(opts: ViewerOptions) -> Result<(), ViewerError> {
+    let event_loop = EventLoop::<()>::with_user_event().build().map_err(|e| ViewerError::Window(e.to_string()))?;
+    let proxy = event_loop.create_proxy();
+    let mut app = App::new(opts, proxy);
+    event_loop.run_app(&mut app).map_err(|e| ViewerError::Window(e.to_string()))?;
+    app.finish()
+}
+
+/// The window's side of Vulkan. Field order is drop order: swapchain, surface, device, instance.
+struct Presenter {
+    swapchain: Swapchain,
+    _surface: Arc<Surface>,
+    _device: Arc<Device>,
+    instance: Arc<Instance>,
+}
+
+impl Presenter {
+    fn new(window: &Window, validation: bool) -> Result<Presenter, ViewerError> {
+        let wrap = |e: raw_window_handle::HandleError| ViewerError::Window(e.to_string());
+        let display = window.display_handle().map_err(wrap)?.as_raw();
+        let handle = window.window_handle().map_err(wrap)?.as_raw();
+        let extensions = ash_window::enumerate_required_extensions(display).vk("enumerate_required_extensions")?;
+        let instance = Arc::new(Instance::with_extensions(validation, extensions)?);
+        let raw = unsafe { ash_window::create_surface(&instance.entry, &instance.raw, display, handle, None) }
+            .vk("vkCreateSurfaceKHR")?;
+        let surface = Arc::new(Surface::new(&instance, raw));
+        let presents = |pd, family| surface.supports(pd, family);
+        let needs = DeviceNeeds { presents: Some(&presents), extensions: &[ash::khr::swapchain::NAME.as_ptr()] };
+        let device = Arc::new(Device::with_needs(instance.clone(), None, None, &needs)?);
+        let size = window.inner_size();
+        let swapchain = Swapchain::new(&device, &surface, size.width, size.height)?;
+        Ok(Presenter { swapchain, _surface: surface, _device: device, instance })
+    }
+}
+
+struct App {
+    opts: ViewerOptions,
+    scene: Scene,
+    method: usize,
+    proxy: EventLoopProxy<()>,
+    // Drop order: the presenter (and its surface) before the window.
+    presenter: Option<Presenter>,
+    window: Option<Window>,
+    worker: Option<Worker>,
+    busy: bool,
+    pending: Option<(Change, bool)>,
+    /// The last good frame.
+    last: Option<Done>,
+    last_error: Option<String>,
+    last_metrics: Option<Metrics>,
+    script: VecDeque<Step>,
+    wait_until: Option<Instant>,
+    drag: Option<(f64, f64)>,
+    cursor: (f64, f64),
+    saved: u32,
+    error: Option<ViewerError>,
+    presenter_messages: Vec<String>,
+}
+
+impl App {
+    fn new(opts: ViewerOptions, proxy: EventLoopProxy<()>) -> App {
+        App {
+            scene: opts.scene.clone(),
+            method: opts.method,
+            script: opts.script.iter().cloned().collect(),
+            opts,
+            proxy,
+            presenter: None,
+            window: None,
+            worker: None,
+            busy: false,
+            pending: None,
+            last: None,
+            last_error: None,
+            last_metrics: None,
+            wait_until: None,
+            drag: None,
+            cursor: (0.0, 0.0),
+            saved: 0,
+            error: None,
+            presenter_messages: Vec::new(),
+        }
+    }
+
+    fn finish(mut self) -> Result<(), ViewerError> {
+        if let Some(e) = self.error.take() {
+            return Err(e);
+        }
+        let mut messages = std::mem::take(&mut self.presenter_messages);
+        if let Some(w) = self.worker.take() {
+            messages.extend(w.finish());
+        }
+        if messages.is_empty() {
+            Ok(())
+        } else {
+            Err(ViewerError::Validation(messages))
+        }
+    }
+
+    /// Asks the render thread for a frame (or remembers to, when it is busy).
+    fn request(&mut self, change: Change, reference: bool) {
+        let (c, r) = self.pending.take().unwrap_or((Change::Nothing, false));
+        self.pending = Some((c.max(change), r || reference));
+        if !self.busy {
+            self.send_pending();
+        }
+    }
+
+    fn send_pending(&mut self) {
+        if let (Some((change, reference)), Some(w)) = (self.pending.take(), &self.worker) {
+            w.submit(Job { scene: self.scene.clone(), change, method: self.method, reference });
+            self.busy = true;
+            self.set_title();
+        }
+    }
+
+    fn apply(&mut self, action: Action, event_loop: &ActiveEventLoop) {
+        let c = &mut self.scene.camera;
+        match action {
+            Action::Method(i) => {
+                self.method = i.min(Method::NAMES.len() - 1);
+                self.last_metrics = None;
+                self.request(Change::Nothing, false);
+            }
+            Action::Tolerance(up) => {
+                let t = &mut self.scene.selection.tolerance;
+                *t = controls::step_tolerance(*t, up);
+                self.request(Change::Selection, false);
+            }
+            Action::ToggleImportance => {
+                if self.scene.importance.is_none() {
+                    println!("this scene has no importance function");
+                    return;
+                }
+                self.scene.selection.use_importance ^= true;
+                self.request(Change::Selection, false);
+            }
+            Action::ToggleShading => {
+                self.scene.shading.enabled ^= true;
+                self.request(Change::All, false);
+            }
+            Action::TogglePerspective => {
+                use crate::camera::Projection::*;
+                c.projection = if c.projection == Ortho { Persp } else { Ortho };
+                self.request(Change::Camera, false);
+            }
+            Action::Orbit(dx, dy) => {
+                c.azimuth -= 0.4 * dx;
+                c.elevation = (c.elevation + 0.4 * dy).clamp(-89.0, 89.0);
+                self.request(Change::Camera, false);
+            }
+            Action::Zoom(n) => {
+                c.zoom = (c.zoom * 1.1f32.powf(n)).clamp(0.05, 50.0);
+                self.request(Change::Camera, false);
+            }
+            Action::Save => self.save(),
+            Action::Reference => self.request(Change::Nothing, true),
+            Action::Help => println!("{}", controls::help()),
+            Action::Quit => event_loop.exit(),
+        }
+    }
+
+    /// Writes the frame on screen as PNG and EXR, with the scene that made it.
+    fn save(&mut self) {
+        let Some(Done { image: Ok(fb), scene, method, .. }) = &self.last else {
+            println!("nothing to save yet");
+            return;
+        };
+        let stem = self.opts.save_dir.join(format!("bonvol-view-{:03}", self.saved));
+        let toml = format!("# bonvol view: method {}\n{}", Method::NAMES[*method], scene.to_toml());
+        let result = fb
+            .save(&stem.with_extension("png"))
+            .and_then(|_| fb.save(&stem.with_extension("exr")))
+            .map_err(|e| e.to_string())
+            .and_then(|_| std::fs::write(stem.with_extension("toml"), toml).map_err(|e| e.to_string()));
+        match result {
+            Ok(()) => {
+                println!("saved {} (.png, .exr, .toml)", stem.display());
+                self.saved += 1;
+            }
+            Err(e) => eprintln!("bonvol: cannot save: {e}"),
+        }
+    }
+
+    fn set_title(&self) {
+        let Some(w) = &self.window else { return };
+        let s = &self.scene;
+        let mut t = format!(
+            "bonvol — {} — τ {:.0} % — importance {} — ",
+            Method::NAMES[self.method],
+            s.selection.tolerance * 100.0,
+            if s.selection.use_importance { "on" } else { "off" }
+        );
+        if let Some(e) = &self.last_error {
+            t += &format!("error: {e}");
+        } else if let Some(d) = &self.last {
+            t += &format!("{} regions — {:.0} ms", d.regions, d.seconds * 1000.0);
+        }
+        if let Some(m) = &self.last_metrics {
+            t += &format!(" — rms {:.4} max {:.3}", m.rms, m.max);
+        }
+        if self.busy {
+            t += " — rendering…";
+        }
+        w.set_title(&t);
+    }
+
+    fn present(&mut self) {
+        let (Some(p), Some(w)) = (&mut self.presenter, &self.window) else { return };
+        let Some(Done { image: Ok(fb), .. }) = &self.last else { return };
+        let size = w.inner_size();
+        for _ in 0..3 {
+            match p.swapchain.present(fb, size.width, size.height) {
+                Ok(Presented::Rebuilt) => continue,
+                Ok(_) => return,
+                Err(e) => {
+                    self.error = Some(e.into());
+                    return;
+                }
+            }
+        }
+    }
+
+    /// Runs script steps while nothing is rendering.
+    fn run_script(&mut self, event_loop: &ActiveEventLoop) {
+        while !self.busy && self.pending.is_none() {
+            if let Some(t) = self.wait_until {
+                if Instant::now() < t {
+                    event_loop.set_control_flow(ControlFlow::WaitUntil(t));
+                    return;
+                }
+                self.wait_until = None;
+            }
+            let Some(step) = self.script.pop_front() else { return };
+            match step {
+                Step::Do(a) => self.apply(a, event_loop),
+                Step::Wait(ms) => self.wait_until = Some(Instant::now() + Duration::from_millis(ms)),
+                Step::Touch(path) => {
+                    let id = self.window.as_ref().map(window_id).unwrap_or(0);
+                    if let Err(e) = std::fs::write(&path, id.to_string()) {
+                        self.error = Some(ViewerError::Io(format!("{}: {e}", path.display())));
+                        event_loop.exit();
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The X11 window id (for `xwd -id`), or 0 on other window systems.
+fn window_id(w: &Window) -> u64 {
+    match w.window_handle().map(|h| h.as_raw()) {
+        Ok(RawWindowHandle::Xlib(h)) => h.window,
+        Ok(RawWindowHandle::Xcb(h)) => h.window.get() as u64,
+        _ => 0,
+    }
+}
+
+impl ApplicationHandler for App {
+    fn resumed(&mut self, event_loop: &ActiveEventLoop) {
+        if self.window.is_some() {
+            return;
+        }
+        let size = PhysicalSize::new(self.scene.image.width, self.scene.image.height);
+        let attrs = Window::default_attributes().with_title("bonvol").with_inner_size(size);
+        let window = match event_loop.create_window(attrs) {
+            Ok(w) => w,
+            Err(e) => {
+                self.error = Some(ViewerError::Window(e.to_string()));
+                event_loop.exit();
+                return;
+            }
+        };
+        match Presenter::new(&window, self.opts.gpu.validation) {
+            Ok(p) => self.presenter = Some(p),
+            Err(e) => {
+                self.error = Some(e);
+                event_loop.exit();
+                return;
+            }
+        }
+        self.window = Some(window);
+        let proxy = self.proxy.clone();
+        self.worker = Some(Worker::spawn(self.opts.gpu.clone(), move || {
+            let _ = proxy.send_event(());
+        }));
+        self.request(Change::All, false);
+    }
+
+    fn user_event(&mut self, event_loop: &ActiveEventLoop, _: ()) {
+        let Some(w) = &self.worker else { return };
+        let mut newest = None;
+        while let Ok(d) = w.done.try_recv() {
+            newest = Some(d);
+        }
+        let Some(done) = newest else { return };
+        self.busy = false;
+        if done.against_reference.is_some() {
+            self.last_metrics = done.against_reference;
+        }
+        if let Err(e) = &done.image {
+            // The last good frame stays on screen (and is what `S` saves); the title says why.
+            eprintln!("bonvol: {}: {e}", Method::NAMES[done.method]);
+            self.last_error = Some(format!("{}: {e}", Method::NAMES[done.method]));
+        } else {
+            self.last_error = None;
+            self.last = Some(done);
+            self.present();
+        }
+        self.set_title();
+        self.send_pending();
+        self.run_script(event_loop);
+    }
+
+    fn window_event(&mut self, event_loop: &ActiveEventLoop, _: WindowId, event: WindowEvent) {
+        match event {
+            WindowEvent::CloseRequested => event_loop.exit(),
+            // Minimised windows are zero-sized: keep the last size until one comes back.
+            WindowEvent::Resized(size) if size.width > 0 && size.height > 0 => {
+                if let Some(p) = &mut self.presenter {
+                    if let Err(e) = p.swapchain.rebuild(size.width, size.height) {
+                        self.error = Some(e.into());
+                        event_loop.exit();
+                        return;
+                    }
+                }
+                if (size.width, size.height) != (self.scene.image.width, self.scene.image.height) {
+                    self.scene.image.width = size.width;
+                    self.scene.image.height = size.height;
+                    self.request(Change::Camera, false);
+                }
+            }
+            WindowEvent::RedrawRequested => self.present(),
+            WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => {
+                let k = match &event.logical_key {
+                    Key::Character(s) => s.to_string(),
+                    Key::Named(NamedKey::Escape) => "esc".into(),
+                    _ => return,
+                };
+                if let Some(a) = controls::key(&k) {
+                    self.apply(a, event_loop);
+                }
+            }
+            WindowEvent::MouseInput { state, button: MouseButton::Left, .. } => {
+                self.drag = (state == ElementState::Pressed).then_some(self.cursor);
+            }
+            WindowEvent::CursorMoved { position, .. } => {
+                self.cursor = (position.x, position.y);
+                if let Some((x, y)) = self.drag {
+                    self.drag = Some(self.cursor);
+                    self.apply(Action::Orbit((position.x - x) as f32, (position.y - y) as f32), event_loop);
+                }
+            }
+            WindowEvent::MouseWheel { delta, .. } => {
+                let n = match delta {
+                    MouseScrollDelta::LineDelta(_, y) => y,
+                    MouseScrollDelta::PixelDelta(p) => (p.y / 40.0) as f32,
+                };
+                self.apply(Action::Zoom(n), event_loop);
+            }
+            _ => {}
+        }
+    }
+
+    fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
+        self.run_script(event_loop);
+    }
+
+    fn exiting(&mut self, _: &ActiveEventLoop) {
+        if let Some(p) = self.presenter.take() {
+            let messages = p.instance.messages();
+            drop(p);
+            self.presenter_messages = messages.texts();
+        }
+    }
+}

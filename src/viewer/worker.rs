@@ -1,0 +1,146 @@
+//! The viewer's render thread: it owns the [`Renderers`] (so the GPU context) and the prepared scene,
+//! renders each job with exactly the code `bonvol render` runs, and hands frames back, so a slow
+//! frame (a CPU method on a big volume) never freezes the window. Jobs queued while a frame renders
+//! are merged: only the newest view is drawn.
+
+use crate::compare::{compare, Metrics};
+use crate::framebuffer::Framebuffer;
+use crate::gpu::driver::Messages;
+use crate::gpu::ContextOptions;
+use crate::optics::Integrator;
+use crate::render::{Method, Renderers};
+use crate::scene::{Prepared, Scene};
+use std::sync::mpsc::{channel, Receiver, Sender};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+/// How much of the prepared scene a job invalidates (ordered: a larger change covers a smaller).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Change {
+    /// Same scene: just render (another method).
+    Nothing,
+    Camera,
+    Selection,
+    /// Data, transfer function, shading: prepare again.
+    All,
+}
+
+pub struct Job {
+    pub scene: Scene,
+    pub change: Change,
+    /// Index into [`Method::NAMES`].
+    pub method: usize,
+    /// Also render the zero-error CPU reference of this view and compare.
+    pub reference: bool,
+}
+
+/// A finished frame.
+pub struct Done {
+    /// The frame, or why there is none (the previous one stays on screen).
+    pub image: Result<Framebuffer, String>,
+    /// The scene that produced it.
+    pub scene: Scene,
+    pub method: usize,
+    pub seconds: f64,
+    pub regions: u64,
+    pub against_reference: Option<Metrics>,
+}
+
+pub struct Worker {
+    jobs: Option<Sender<Job>>,
+    pub done: Receiver<Done>,
+    thread: Option<JoinHandle<Option<Arc<Messages>>>>,
+}
+
+impl Worker {
+    /// Starts the thread; `wake` is called after each frame (to wake the event loop).
+    pub fn spawn(gpu: ContextOptions, wake: impl Fn() + Send + 'static) -> Worker {
+        let (jobs, rx) = channel::<Job>();
+        let (tx, done) = channel();
+        let thread = std::thread::spawn(move || {
+            let mut renderers = Renderers::new(gpu, None);
+            let mut prepared: Option<Prepared> = None;
+            while let Ok(mut job) = rx.recv() {
+                while let Ok(newer) = rx.try_recv() {
+                    let change = job.change.max(newer.change);
+                    let reference = job.reference || newer.reference;
+                    job = Job { change, reference, ..newer };
+                }
+                let result = render(&mut renderers, &mut prepared, &job);
+                if tx.send(result).is_err() {
+                    break;
+                }
+                wake();
+            }
+            let messages = renderers.messages();
+            drop(renderers);
+            messages
+        });
+        Worker { jobs: Some(jobs), done, thread: Some(thread) }
+    }
+
+    pub fn submit(&self, job: Job) {
+        if let Some(j) = &self.jobs {
+            let _ = j.send(job);
+        }
+    }
+
+    /// Stops the thread after its current frame; returns its GPU context's validation messages.
+    pub fn finish(mut self) -> Vec<String> {
+        self.jobs = None;
+        let messages = self.thread.take().and_then(|t| t.join().ok()).flatten();
+        messages.map(|m| m.texts()).unwrap_or_default()
+    }
+}
+
+fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job) -> Done {
+    let mut done = Done {
+        image: Err(String::new()),
+        scene: job.scene.clone(),
+        method: job.method,
+        seconds: 0.0,
+        regions: 0,
+        against_reference: None,
+    };
+    let fail = |mut d: Done, e: String| {
+        d.image = Err(e);
+        d
+    };
+    match (prepared.as_mut(), job.change) {
+        (Some(p), Change::Nothing) => p.scene = job.scene.clone(),
+        (Some(p), Change::Camera) => p.set_camera(job.scene.camera.clone(), job.scene.image.clone()),
+        (Some(p), Change::Selection) => {
+            p.set_selection(job.scene.selection.clone());
+            p.set_camera(job.scene.camera.clone(), job.scene.image.clone());
+        }
+        _ => match job.scene.prepare() {
+            Ok(p) => *prepared = Some(p),
+            Err(e) => return fail(done, e.to_string()),
+        },
+    }
+    let p = prepared.as_ref().expect("prepared above");
+    let method = Method::parse(Method::NAMES[job.method]).expect("a known method");
+    match renderers.render(p, &method) {
+        Ok(frame) => {
+            done.seconds = frame.seconds;
+            done.regions = if method.uses_selection() { p.selection.counts().regions } else { 0 };
+            if job.reference {
+                let mut s = job.scene.clone();
+                s.selection.tolerance = 0.0;
+                s.selection.use_importance = false;
+                s.render.integrator = Integrator::Accurate;
+                let reference = s
+                    .prepare()
+                    .map_err(|e| e.to_string())
+                    .and_then(|r| renderers.render(&r, &Method::Cpu).map_err(|e| e.to_string()));
+                match reference {
+                    Ok(r) => done.against_reference = compare(&r.image, &frame.image).ok(),
+                    Err(e) => return fail(done, format!("reference: {e}")),
+                }
+            }
+            done.image = Ok(frame.image);
+        }
+        Err(e) => return fail(done, e.to_string()),
+    }
+    done
+}
