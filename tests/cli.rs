@@ -146,6 +146,8 @@ fn render_rejects_bad_flags_with_exit_2() {
     std::fs::write(&tf, "points = [[0.0, 0.5, 0.5, 0.5, 1.5]]\n").unwrap();
     let scene = dir.path().join("s.toml");
     std::fs::write(&scene, "[camera]\nzoom = 1\nazimth = 3\n").unwrap();
+    let bad_script = dir.path().join("script.txt");
+    std::fs::write(&bad_script, "press 4\n").unwrap();
     for (args, fragment) in [
         (vec!["render", "--size", "0x10"], "image size"),
         (vec!["render", "--size", "big"], "--size"),
@@ -157,6 +159,10 @@ fn render_rejects_bad_flags_with_exit_2() {
         (vec!["render", "--zoom", "0"], "zoom"),
         (vec!["render", "--threads", "0"], "threads"),
         (vec!["compare", "/no/a.exr", "/no/b.exr"], "/no/a.exr"),
+        (vec!["view", "--script", "/no/script.txt"], "/no/script.txt"),
+        (vec!["view", "--script", bad_script.to_str().unwrap()], "script line 1"),
+        (vec!["view", "--size", "0x10"], "image size"),
+        (vec!["sweep", "--preset", "paper-hipip", "--methods", "cpu,warp"], "warp"),
     ] {
         let o = bonvol(&args);
         let err = String::from_utf8_lossy(&o.stderr);

@@ -177,11 +177,16 @@ fn many_renders_and_threads_stay_clean() {
 /// The constants the GLSL mirrors of the optical model hard-code are the Rust ones.
 #[test]
 fn shader_constants_mirror_the_rust() {
-    let glsl = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/include/optics.glsl")).unwrap();
-    assert!(glsl.contains("const float ALPHA_MAX = 1.0 - 1.0 / 1048576.0;"));
+    let read = |f: &str| std::fs::read_to_string(format!("{}/shaders/{f}", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    let opacity = read("include/opacity.glsl");
+    assert!(opacity.contains("const float ALPHA_MAX = 1.0 - 1.0 / 1048576.0;"));
     assert_eq!(bonvol::transfer::ALPHA_MAX, 1.0 - 1.0 / 1_048_576.0);
-    assert!(glsl.contains("const uint MAX_DEPTH = 12u;"));
-    assert!(glsl.contains("if (a < 1.0 / 64.0)") && glsl.contains("if (tau < 1.0 / 64.0)"));
+    assert!(opacity.contains("if (a < 1.0 / 64.0)") && opacity.contains("if (tau < 1.0 / 64.0)"));
+    assert!(read("include/optics.glsl").contains("const uint MAX_DEPTH = 12u;"));
+    // Projection: indices are region × MAX_VERTICES + template vertex; template vertices are 2 vec4.
+    let max_vertices = format!("const uint MAX_VERTICES = {}u;", bonvol::template::MAX_VERTICES);
+    assert!(read("projection.vert").contains(&max_vertices), "projection.vert MAX_VERTICES differs");
+    assert_eq!(std::mem::size_of::<bonvol::template::TemplateVertex>(), 32);
     // Decision codes used by raycast.comp.
     let comp = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/raycast.comp")).unwrap();
     use bonvol::selection::Decision;

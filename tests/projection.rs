@@ -15,22 +15,15 @@
 
 mod common;
 
+use common::with_gpu;
+
 use bonvol::camera::Projection;
 use bonvol::compare::compare;
 use bonvol::cpu::{render, CpuMethod};
 use bonvol::framebuffer::Framebuffer;
 use bonvol::gpu::projection;
-use bonvol::gpu::{Context, ContextOptions};
+use bonvol::gpu::Context;
 use bonvol::scene::{Prepared, Scene, TransferSpec};
-
-fn with_gpu(f: impl FnOnce(&Context)) {
-    let ctx =
-        Context::new(&ContextOptions { validation: true, ..Default::default() }).unwrap_or_else(|e| panic!("{e}"));
-    let messages = ctx.messages();
-    f(&ctx);
-    drop(ctx);
-    assert_eq!(messages.count(), 0, "validation messages: {:#?}", messages.texts());
-}
 
 fn project(ctx: &Context, p: &Prepared, preint: bool) -> Framebuffer {
     let (fb, _) = projection::render(ctx, p, preint).unwrap_or_else(|e| panic!("{e}"));

@@ -9,22 +9,15 @@
 
 mod common;
 
+use common::with_gpu;
+
 use bonvol::camera::Projection;
 use bonvol::compare::{compare, Metrics};
 use bonvol::cpu::{render, CpuMethod};
 use bonvol::framebuffer::Framebuffer;
 use bonvol::gpu::slicing::{self, Classify, SliceOptions, TextureFormat};
-use bonvol::gpu::{Context, ContextOptions};
+use bonvol::gpu::Context;
 use bonvol::scene::{Prepared, Scene, TransferSpec};
-
-fn with_gpu(f: impl FnOnce(&Context)) {
-    let ctx =
-        Context::new(&ContextOptions { validation: true, ..Default::default() }).unwrap_or_else(|e| panic!("{e}"));
-    let messages = ctx.messages();
-    f(&ctx);
-    drop(ctx);
-    assert_eq!(messages.count(), 0, "validation messages: {:#?}", messages.texts());
-}
 
 fn preset(name: &str, size: u32) -> Scene {
     let mut s = Scene::load(name).unwrap();

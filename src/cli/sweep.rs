@@ -10,7 +10,6 @@ use super::paper::{self, Part};
 use super::render::{SceneArgs, SceneSource};
 use super::InputError;
 use anyhow::{Context as _, Result};
-use bonvol::camera::{Camera, CameraParams};
 use bonvol::compare::compare;
 use bonvol::framebuffer::Framebuffer;
 use bonvol::optics::Integrator;
@@ -184,7 +183,6 @@ pub fn run(a: &SweepArgs) -> Result<()> {
                 s.selection.tolerance = tol;
                 s.selection.use_importance = imp;
                 let mut p = s.prepare()?;
-                let base_camera = p.camera;
                 let mut images: Vec<(String, Framebuffer)> = Vec::new();
                 for m in &methods {
                     if !m.method.uses_selection() && (tol > 0.0 || imp) {
@@ -193,13 +191,16 @@ pub fn run(a: &SweepArgs) -> Result<()> {
                     }
                     say(format!("{}: {} τ = {tol} importance {}", part.label, m.label, if imp { "on" } else { "off" }));
                     let renderers = if m.serial { &mut serial } else { &mut all };
-                    p.camera = base_camera;
+                    p.set_camera(s.camera.clone(), s.image.clone());
                     let first = renderers.render(&p, &m.method)?;
                     bar.inc(1);
                     let err = compare(&reference, &first.image).map_err(|e| InputError(e.to_string()))?;
                     let mut times = Vec::with_capacity(a.repeats);
                     for r in 1..=a.repeats {
-                        p.camera = turned(&s, &p, r);
+                        // Turned by another half degree each time, so nothing is reused.
+                        let mut camera = s.camera.clone();
+                        camera.azimuth += 0.5 * r as f32;
+                        p.set_camera(camera, s.image.clone());
                         times.push(renderers.render(&p, &m.method)?.seconds);
                         bar.inc(1);
                     }
@@ -258,21 +259,6 @@ pub fn run(a: &SweepArgs) -> Result<()> {
     super::plot::speed_vs_error(&rows, &labels, &title, &a.out.join("speed_vs_error.png"))?;
     eprintln!("sweep: wrote {}/report.md, report.json and speed_vs_error.png", a.out.display());
     Ok(())
-}
-
-/// The camera of repeat `r`: turned by another half degree of azimuth.
-fn turned(s: &bonvol::scene::Scene, p: &bonvol::scene::Prepared, r: usize) -> Camera {
-    let c = &s.camera;
-    let params = CameraParams {
-        projection: c.projection,
-        azimuth_deg: c.azimuth + 0.5 * r as f32,
-        elevation_deg: c.elevation,
-        zoom: c.zoom,
-        fov_y_deg: c.fov,
-        roll_deg: c.roll,
-        distance: c.distance,
-    };
-    Camera::orbit(&params, p.world.radius(), p.camera.width, p.camera.height)
 }
 
 /// Every method's image against every other's: RMS above the diagonal, max below.

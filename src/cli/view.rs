@@ -2,7 +2,7 @@
 
 use super::render::{Method, SceneArgs};
 use super::InputError;
-use anyhow::{Context as _, Result};
+use anyhow::Result;
 use bonvol::viewer::{self, controls, ViewerOptions};
 use clap::Args;
 use std::path::PathBuf;
@@ -34,7 +34,8 @@ pub fn run(a: &ViewArgs) -> Result<()> {
     }
     let script = match &a.script {
         Some(path) => {
-            let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| InputError(format!("cannot read the script {}: {e}", path.display())))?;
             controls::parse_script(&text).map_err(|e| InputError(format!("{}: {e}", path.display())))?
         }
         None => Vec::new(),

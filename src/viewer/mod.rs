@@ -238,8 +238,8 @@ impl App {
         }
     }
 
-    fn set_title(&self) {
-        let Some(w) = &self.window else { return };
+    /// Shows the state in the title bar; returns it.
+    fn set_title(&self) -> String {
         let s = &self.scene;
         let mut t = format!(
             "bonvol — {} — τ {:.0} % — importance {} — ",
@@ -258,7 +258,10 @@ impl App {
         if self.busy {
             t += " — rendering…";
         }
-        w.set_title(&t);
+        if let Some(w) = &self.window {
+            w.set_title(&t);
+        }
+        t
     }
 
     fn present(&mut self) {
@@ -363,7 +366,10 @@ impl ApplicationHandler for App {
             self.last = Some(done);
             self.present();
         }
-        self.set_title();
+        let title = self.set_title();
+        if !self.opts.script.is_empty() {
+            println!("{title}"); // a scripted session logs each frame's state
+        }
         self.send_pending();
         self.run_script(event_loop);
     }

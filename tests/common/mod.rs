@@ -46,3 +46,14 @@ pub fn expected(name: &str) -> Expected {
 pub fn sha256_hex(bytes: &[u8]) -> String {
     Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
+
+/// Runs `f` with a GPU context that has the validation layer on, then fails on any message it
+/// counted (including leaks reported when the context is destroyed).
+pub fn with_gpu(f: impl FnOnce(&bonvol::gpu::Context)) {
+    let opts = bonvol::gpu::ContextOptions { validation: true, ..Default::default() };
+    let ctx = bonvol::gpu::Context::new(&opts).unwrap_or_else(|e| panic!("{e}"));
+    let messages = ctx.messages();
+    f(&ctx);
+    drop(ctx);
+    assert_eq!(messages.count(), 0, "validation messages: {:#?}", messages.texts());
+}
