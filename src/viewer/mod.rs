@@ -245,7 +245,8 @@ impl App {
             "bonvol — {} — τ {:.0} % — importance {} — ",
             Method::NAMES[self.method],
             s.selection.tolerance * 100.0,
-            if s.selection.use_importance { "on" } else { "off" }
+            // As the selection uses it: only where the scene has an importance function.
+            if s.selection.use_importance && s.importance.is_some() { "on" } else { "off" }
         );
         if let Some(e) = &self.last_error {
             t += &format!("error: {e}");
