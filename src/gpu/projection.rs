@@ -15,7 +15,7 @@
 //! projection, interpolating values is not where the model twists).
 //!
 //! Regions are drawn in chunks, each its own submission onto what the last one left, so a frame of
-//! millions of cells never needs all its instance data at once. A region cut by the clip box is drawn
+//! millions of cells never needs all its region data at once. A region cut by the clip box is drawn
 //! as its clipped box with the model restricted to it (a trilinear function stays trilinear).
 //!
 //! Differences from the ray casters, by design: no early ray termination (a region behind an opaque
@@ -41,7 +41,7 @@ use std::time::Instant;
 /// `Region` of `projection.vert` (std430, 64 bytes).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default)]
-struct Instance {
+struct DrawnRegion {
     lo: [f32; 3],
     first: u32,
     hi: [f32; 3],
@@ -144,7 +144,7 @@ pub fn render(ctx: &Context, p: &Prepared, preint: bool) -> Result<(Framebuffer,
     let push = [lo, 1.0 / span, PREINT_LENGTH, 0.0];
     let t_draw = Instant::now();
     let mut template_seconds = 0.0;
-    let chunks: Vec<&[Instance]> = if regions.is_empty() { vec![&[]] } else { regions.chunks(chunk).collect() };
+    let chunks: Vec<&[DrawnRegion]> = if regions.is_empty() { vec![&[]] } else { regions.chunks(chunk).collect() };
     for (k, part) in chunks.iter().enumerate() {
         let t_tpl = Instant::now();
         let data = if persp { shapes.per_region(part) } else { shapes.shared(part) };
@@ -249,7 +249,7 @@ fn volume_box(p: &Prepared) -> (Vec3, Vec3) {
 
 /// The drawn regions back to front, each with its (clipped) box and model at the box's corners;
 /// `first` and `count` are filled when templates are assigned.
-fn regions(p: &Prepared) -> Vec<Instance> {
+fn regions(p: &Prepared) -> Vec<DrawnRegion> {
     let cam = &p.camera;
     let order = match cam.projection {
         Projection::Ortho => ViewOrder::Direction(cam.forward / p.world.scale),
@@ -286,7 +286,7 @@ fn regions(p: &Prepared) -> Vec<Instance> {
             return;
         }
         let corners = if clo == lo && chi == hi { corners } else { restrict(&corners, lo, hi, clo, chi) };
-        out.push(Instance { lo: clo.to_array(), hi: chi.to_array(), corners, ..Default::default() });
+        out.push(DrawnRegion { lo: clo.to_array(), hi: chi.to_array(), corners, ..Default::default() });
     });
     out.reverse();
     out
@@ -312,20 +312,20 @@ fn restrict(c: &[f32; 8], lo: Vec3, hi: Vec3, clo: Vec3, chi: Vec3) -> [f32; 8] 
     })
 }
 
-/// One chunk's draw data: instances with their template's first vertex and vertex count, the
+/// One chunk's draw data: regions with their template's first vertex and vertex count, the
 /// template vertices, and the index list (`region × MAX_VERTICES + template vertex`).
 struct ChunkData {
-    instances: Vec<Instance>,
+    instances: Vec<DrawnRegion>,
     vertices: Vec<TemplateVertex>,
     indices: Vec<u32>,
 }
 
 impl ChunkData {
-    fn new(part: &[Instance]) -> ChunkData {
+    fn new(part: &[DrawnRegion]) -> ChunkData {
         ChunkData { instances: part.to_vec(), vertices: Vec::new(), indices: Vec::with_capacity(part.len() * 30) }
     }
 
-    /// Gives instance `i` the template whose vertices start at `first`.
+    /// Gives region `i` the template whose vertices start at `first`.
     fn assign(&mut self, i: usize, first: usize, count: usize, indices: &[u32]) {
         let inst = &mut self.instances[i];
         inst.first = first as u32;
@@ -358,7 +358,7 @@ impl Shapes {
     }
 
     /// Parallel projection: one template per box extent, kept across chunks.
-    fn shared(&mut self, part: &[Instance]) -> ChunkData {
+    fn shared(&mut self, part: &[DrawnRegion]) -> ChunkData {
         let mut chunk = ChunkData::new(part);
         for (i, inst) in part.iter().enumerate() {
             let ext = Vec3::from(inst.hi) - Vec3::from(inst.lo);
@@ -376,7 +376,7 @@ impl Shapes {
     }
 
     /// Perspective: each region's own template, from the eye in its unit coordinates.
-    fn per_region(&mut self, part: &[Instance]) -> ChunkData {
+    fn per_region(&mut self, part: &[DrawnRegion]) -> ChunkData {
         let eye = self.eye;
         let templates: Vec<(Vec<TemplateVertex>, Vec<u32>)> = part
             .par_iter()
