@@ -1,5 +1,6 @@
 //! `bonvol view` under Xvfb on lavapipe, driven by a script: it switches through every method,
-//! changes tolerance, importance, projection and the view, asks for the reference, and saves. The
+//! changes tolerance, importance, projection and the view, resizes the window (the swapchain is
+//! rebuilt and frames follow the new size), asks for the reference, and saves. The
 //! saved framebuffer must equal `bonvol render` of the saved scene with the same method (1e−5 RMS:
 //! the same renderer on the same inputs), and an X screenshot of the window (xwd) must equal the
 //! saved PNG within 8-bit rounding (the viewer copies the PNG's bytes to the swapchain). Validation
@@ -79,7 +80,7 @@ fn scripted_session_saves_what_render_makes_and_shows_what_it_saves() {
     std::fs::write(
         &script,
         format!(
-            "key 1\nkey 2\nkey 3\nkey 4\nkey 5\nkey 6\nkey ]\nkey ]\nkey [\nkey i\nkey p\ndrag 30 10\nwheel 1\n\
+            "key 1\nkey 2\nkey 3\nkey 4\nkey 5\nkey 6\nkey ]\nkey ]\nkey [\nkey i\nkey p\ndrag 30 10\nwheel 1\nresize 112 84\n\
              key 5\nkey r\nkey s\ntouch {}\nwait 2500\nkey esc\n",
             ready.display()
         ),
@@ -137,6 +138,7 @@ fn scripted_session_saves_what_render_makes_and_shows_what_it_saves() {
     // The window shows the saved PNG.
     let (w, h, screen) = read_xwd(&shot.stdout);
     let png = Framebuffer::load(&stem.with_extension("png")).unwrap();
+    assert_eq!((png.width, png.height), (112, 84), "the frame is rendered at the resized window's size");
     assert_eq!((w, h), (png.width, png.height), "window size");
     let worst = screen
         .iter()

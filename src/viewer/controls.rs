@@ -4,8 +4,9 @@
 //!
 //! Script lines (blank lines and `#` comments ignored):
 //! `key K` (K as on the keyboard: `1`–`6`, `[`, `]`, `i`, `l`, `p`, `s`, `r`, `h`, `esc`),
-//! `drag DX DY` (pixels, as a mouse drag), `wheel N` (notches), `wait MS`, `touch PATH` (writes the
-//! window's X11 id, or 0, to PATH once everything before it is on screen), `quit`.
+//! `drag DX DY` (pixels, as a mouse drag), `wheel N` (notches), `resize W H` (asks the window system
+//! for that inner size and waits for it), `wait MS`, `touch PATH` (writes the window's X11 id, or 0,
+//! to PATH once everything before it is on screen), `quit`.
 
 use crate::render::Method;
 use std::path::PathBuf;
@@ -36,6 +37,7 @@ pub enum Step {
     Do(Action),
     Wait(u64),
     Touch(PathBuf),
+    Resize(u32, u32),
 }
 
 /// The tolerance ladder `[`/`]` move along (fractions of σ).
@@ -98,6 +100,10 @@ pub fn parse_script(text: &str) -> Result<Vec<Step>, String> {
             "wheel" if words.len() == 2 => Step::Do(Action::Zoom(num(1).ok_or_else(bad)?)),
             "wait" if words.len() == 2 => Step::Wait(words[1].parse().map_err(|_| bad())?),
             "touch" if words.len() == 2 => Step::Touch(PathBuf::from(words[1])),
+            "resize" if words.len() == 3 => {
+                let size = |i: usize| words[i].parse::<u32>().ok().filter(|v| (1..=16384).contains(v));
+                Step::Resize(size(1).ok_or_else(bad)?, size(2).ok_or_else(bad)?)
+            }
             "quit" if words.len() == 1 => Step::Do(Action::Quit),
             _ => return Err(bad()),
         };
@@ -133,7 +139,8 @@ mod tests {
 
     #[test]
     fn scripts_parse_and_bad_lines_are_named() {
-        let s = parse_script("# a test\nkey 4\ndrag 10 -5\nwheel 2\nwait 100\ntouch /tmp/x\nquit\n").unwrap();
+        let s =
+            parse_script("# a test\nkey 4\ndrag 10 -5\nwheel 2\nwait 100\ntouch /tmp/x\nresize 64 48\nquit\n").unwrap();
         assert_eq!(
             s,
             vec![
@@ -142,10 +149,12 @@ mod tests {
                 Step::Do(Action::Zoom(2.0)),
                 Step::Wait(100),
                 Step::Touch(PathBuf::from("/tmp/x")),
+                Step::Resize(64, 48),
                 Step::Do(Action::Quit),
             ]
         );
         assert_eq!(parse_script("key 4\nkey 9").unwrap_err(), "script line 2: cannot read 'key 9'");
         assert!(parse_script("drag 1").is_err() && parse_script("wait soon").is_err());
+        assert!(parse_script("resize 0 10").is_err());
     }
 }

@@ -106,6 +106,8 @@ struct App {
     last_metrics: Option<Metrics>,
     script: VecDeque<Step>,
     wait_until: Option<Instant>,
+    /// A scripted resize not yet seen by the window.
+    resizing: Option<(u32, u32)>,
     drag: Option<(f64, f64)>,
     cursor: (f64, f64),
     saved: u32,
@@ -130,6 +132,7 @@ impl App {
             last_error: None,
             last_metrics: None,
             wait_until: None,
+            resizing: None,
             drag: None,
             cursor: (0.0, 0.0),
             saved: 0,
@@ -281,9 +284,15 @@ impl App {
         }
     }
 
-    /// Runs script steps while nothing is rendering.
+    /// Runs script steps while nothing is rendering (and no asked-for resize is outstanding).
     fn run_script(&mut self, event_loop: &ActiveEventLoop) {
         while !self.busy && self.pending.is_none() {
+            if let Some(size) = self.resizing {
+                if (self.scene.image.width, self.scene.image.height) != size {
+                    return; // the Resized event comes later
+                }
+                self.resizing = None;
+            }
             if let Some(t) = self.wait_until {
                 if Instant::now() < t {
                     event_loop.set_control_flow(ControlFlow::WaitUntil(t));
@@ -295,6 +304,14 @@ impl App {
             match step {
                 Step::Do(a) => self.apply(a, event_loop),
                 Step::Wait(ms) => self.wait_until = Some(Instant::now() + Duration::from_millis(ms)),
+                Step::Resize(w, h) => {
+                    self.resizing = Some((w, h));
+                    if let Some(win) = &self.window {
+                        if let Some(now) = win.request_inner_size(PhysicalSize::new(w, h)) {
+                            self.resized(now, event_loop);
+                        }
+                    }
+                }
                 Step::Touch(path) => {
                     let id = self.window.as_ref().map(window_id).unwrap_or(0);
                     if let Err(e) = std::fs::write(&path, id.to_string()) {
@@ -303,6 +320,24 @@ impl App {
                     }
                 }
             }
+        }
+    }
+}
+
+impl App {
+    /// The window has a new (non-zero) size: rebuild the swapchain and render at that size.
+    fn resized(&mut self, size: PhysicalSize<u32>, event_loop: &ActiveEventLoop) {
+        if let Some(p) = &mut self.presenter {
+            if let Err(e) = p.swapchain.rebuild(size.width, size.height) {
+                self.error = Some(e.into());
+                event_loop.exit();
+                return;
+            }
+        }
+        if (size.width, size.height) != (self.scene.image.width, self.scene.image.height) {
+            self.scene.image.width = size.width;
+            self.scene.image.height = size.height;
+            self.request(Change::Camera, false);
         }
     }
 }
@@ -379,20 +414,7 @@ impl ApplicationHandler for App {
         match event {
             WindowEvent::CloseRequested => event_loop.exit(),
             // Minimised windows are zero-sized: keep the last size until one comes back.
-            WindowEvent::Resized(size) if size.width > 0 && size.height > 0 => {
-                if let Some(p) = &mut self.presenter {
-                    if let Err(e) = p.swapchain.rebuild(size.width, size.height) {
-                        self.error = Some(e.into());
-                        event_loop.exit();
-                        return;
-                    }
-                }
-                if (size.width, size.height) != (self.scene.image.width, self.scene.image.height) {
-                    self.scene.image.width = size.width;
-                    self.scene.image.height = size.height;
-                    self.request(Change::Camera, false);
-                }
-            }
+            WindowEvent::Resized(size) if size.width > 0 && size.height > 0 => self.resized(size, event_loop),
             WindowEvent::RedrawRequested => self.present(),
             WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => {
                 let k = match &event.logical_key {
