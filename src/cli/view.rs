@@ -15,7 +15,8 @@ pub struct ViewArgs {
     /// The method shown first.
     #[arg(long, value_enum, default_value = "cpu")]
     pub method: Method,
-    /// A file of scripted input, one step per line: key K, drag DX DY, wheel N, resize W H, wait MS, touch PATH, quit.
+    /// A file of scripted input, one step per line: key K, drag DX DY, wheel N, resize W H, wait MS,
+    /// touch PATH, quit.
     #[arg(long, value_name = "FILE")]
     pub script: Option<PathBuf>,
     /// Where S saves framebuffers (bonvol-view-NNN.png, .exr and the scene as .toml).
