@@ -50,6 +50,15 @@ impl Framebuffer {
         }
     }
 
+    /// Puts a background colour under the premultiplied colour: `rgb += (1 − α)·background`.
+    pub fn composite_over(&mut self, background: [f32; 3]) {
+        for px in &mut self.pixels {
+            for c in 0..3 {
+                px[c] += (1.0 - px[3]) * background[c];
+            }
+        }
+    }
+
     /// The 8-bit RGB a PNG stores (and the viewer puts on screen): each channel clamped to [0, 1],
     /// scaled and rounded, no transfer curve.
     pub fn to_rgb8(&self) -> Vec<[u8; 3]> {

@@ -234,6 +234,16 @@ impl Scene {
         toml::to_string(self).expect("a scene is plain data")
     }
 
+    /// The same view with zero error: τ = 0, no importance, the accurate integrator — what the
+    /// `cpu` method renders as the reference every comparison (sweep, viewer) is measured against.
+    pub fn reference(&self) -> Scene {
+        let mut s = self.clone();
+        s.selection.tolerance = 0.0;
+        s.selection.use_importance = false;
+        s.render.integrator = crate::optics::Integrator::Accurate;
+        s
+    }
+
     pub fn load(spec: &str) -> Result<Scene, SceneError> {
         if let Some((name, text)) = PRESETS.iter().find(|p| p.0 == spec) {
             return Scene::parse(text, &format!("preset {name}"));
@@ -406,6 +416,18 @@ impl Prepared {
             time_step: step,
             tree_seconds,
         })
+    }
+
+    /// The volume's cells in sample-index space (cell `i` spans `[i, i+1]`), cut by the clip box:
+    /// what every renderer draws.
+    pub fn clipped_box(&self) -> (Vec3, Vec3) {
+        let c = self.tree.cells();
+        let (mut lo, mut hi) = (Vec3::ZERO, Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32));
+        if let Some(clip) = &self.selection.params().clip {
+            lo = lo.max(Vec3::from(clip.lo));
+            hi = hi.min(Vec3::from(clip.hi));
+        }
+        (lo, hi)
     }
 
     /// Takes a new camera and image size (nothing else is recomputed).

@@ -12,7 +12,6 @@ use super::InputError;
 use anyhow::{Context as _, Result};
 use bonvol::compare::compare;
 use bonvol::framebuffer::Framebuffer;
-use bonvol::optics::Integrator;
 use bonvol::render::{Method, Renderers};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -167,11 +166,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
     );
     for part in &parts {
         let base = part.scene.as_ref().expect("filled above");
-        // The zero-error reference: cpu, accurate integrator, τ = 0, no importance.
-        let mut reference_scene = base.clone();
-        reference_scene.selection.tolerance = 0.0;
-        reference_scene.selection.use_importance = false;
-        reference_scene.render.integrator = Integrator::Accurate;
+        let reference_scene = base.reference();
         say(format!("{}: reference", part.label));
         let reference = all.render(&reference_scene.prepare()?, &Method::Cpu)?.image;
         bar.inc(1);

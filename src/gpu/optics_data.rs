@@ -64,13 +64,7 @@ impl Params {
             flags |= ACCURATE;
         }
         let cells = p.tree.cells();
-        let (mut clip_lo, mut clip_hi) = ([0.0f32; 3], cells.map(|c| c as f32));
-        if let Some(cb) = &p.selection.params().clip {
-            for a in 0..3 {
-                clip_lo[a] = clip_lo[a].max(cb.lo[a]);
-                clip_hi[a] = clip_hi[a].min(cb.hi[a]);
-            }
-        }
+        let (clip_lo, clip_hi) = p.clipped_box();
         let d = p.volume.dims();
         let mut params = Params {
             eye: v4(c.eye, 0.0),
@@ -79,8 +73,8 @@ impl Params {
             up: v4(c.up, 0.0),
             scale: v4(p.world.scale, 0.0),
             origin: v4(p.world.origin, 0.0),
-            clip_lo: [clip_lo[0], clip_lo[1], clip_lo[2], 0.0],
-            clip_hi: [clip_hi[0], clip_hi[1], clip_hi[2], 0.0],
+            clip_lo: v4(clip_lo, 0.0),
+            clip_hi: v4(clip_hi, 0.0),
             background: [p.background[0], p.background[1], p.background[2], 0.0],
             cam: [c.half_height, c.near, c.far, c.width as f32 / c.height.max(1) as f32],
             optics: [p.optics.tolerance, p.optics.termination, p.scene.render.depth_cue, 0.0],

@@ -22,12 +22,13 @@
 //! one is still blended, under it), shading with the model's own gradient only, and the eye must be
 //! outside the volume under perspective.
 
+use super::driver::{as_bytes, Image, Readback, RenderTarget, Sampler};
 use super::driver::{Binding, Blend, Buffer, Commands, Context, DescriptorSet, GraphicsDesc, GraphicsPipeline};
-use super::driver::{Image, Readback, RenderTarget, Sampler};
 use super::optics_data::{Params, TfBuffers, ACCURATE};
 use super::GpuError;
 use crate::camera::Projection;
 use crate::framebuffer::Framebuffer;
+use crate::optics::patch::trilinear;
 use crate::optics::GradientSource;
 use crate::scene::Prepared;
 use crate::selection::{Model, Region, ViewOrder};
@@ -149,10 +150,9 @@ pub fn render(ctx: &Context, p: &Prepared, preint: bool) -> Result<(Framebuffer,
         let t_tpl = Instant::now();
         let data = if persp { shapes.per_region(part) } else { shapes.shared(part) };
         template_seconds += t_tpl.elapsed().as_secs_f64();
-        let inst_buf = Buffer::storage(dev, &non_empty(&data.instances), "projection regions")?;
-        let tpl_buf = Buffer::storage(dev, &non_empty(&data.vertices), "projection templates")?;
-        let idx_buf =
-            Buffer::filled(dev, &non_empty(&data.indices), vk::BufferUsageFlags::INDEX_BUFFER, "projection indices")?;
+        let inst_buf = Buffer::storage(dev, &data.instances, "projection regions")?;
+        let tpl_buf = Buffer::storage(dev, &data.vertices, "projection templates")?;
+        let idx_buf = Buffer::filled(dev, &data.indices, vk::BufferUsageFlags::INDEX_BUFFER, "projection indices")?;
         let set = DescriptorSet::new(
             dev,
             pipeline.set_layout,
@@ -197,11 +197,7 @@ pub fn render(ctx: &Context, p: &Prepared, preint: bool) -> Result<(Framebuffer,
         times.chunks += 1;
     }
     let mut fb = readback.framebuffer()?;
-    for px in &mut fb.pixels {
-        for c in 0..3 {
-            px[c] += (1.0 - px[3]) * p.background[c];
-        }
-    }
+    fb.composite_over(p.background);
     times.templates = shapes.templates;
     times.template_seconds = template_seconds;
     times.draw_seconds = t_draw.elapsed().as_secs_f64() - template_seconds;
@@ -225,7 +221,7 @@ fn check(p: &Prepared, preint: bool) -> Result<(), GpuError> {
         }
     }
     if p.camera.projection == Projection::Persp {
-        let (lo, hi) = volume_box(p);
+        let (lo, hi) = p.clipped_box();
         let e = p.world.to_index(p.camera.eye);
         if (0..3).all(|a| e[a] >= lo[a] && e[a] <= hi[a]) {
             return Err(GpuError::Unsupported(
@@ -234,17 +230,6 @@ fn check(p: &Prepared, preint: bool) -> Result<(), GpuError> {
         }
     }
     Ok(())
-}
-
-/// The volume's box in sample-index space, cut by the clip box.
-fn volume_box(p: &Prepared) -> (Vec3, Vec3) {
-    let cells = p.tree.cells();
-    let (mut lo, mut hi) = (Vec3::ZERO, Vec3::new(cells[0] as f32, cells[1] as f32, cells[2] as f32));
-    if let Some(c) = &p.selection.params().clip {
-        lo = lo.max(Vec3::from(c.lo));
-        hi = hi.min(Vec3::from(c.hi));
-    }
-    (lo, hi)
 }
 
 /// The drawn regions back to front, each with its (clipped) box and model at the box's corners;
@@ -256,7 +241,7 @@ fn regions(p: &Prepared) -> Vec<DrawnRegion> {
         Projection::Persp => ViewOrder::Eye(p.world.to_index(cam.eye)),
     };
     let (samples, dims) = (p.samples(), p.volume.dims());
-    let (clip_lo, clip_hi) = volume_box(p);
+    let (clip_lo, clip_hi) = p.clipped_box();
     let tree = &p.tree;
     let cell = |c: [u32; 3]| -> [f32; 8] {
         std::array::from_fn(|k| {
@@ -296,19 +281,12 @@ fn regions(p: &Prepared) -> Vec<DrawnRegion> {
 /// sub-box's corners.
 fn restrict(c: &[f32; 8], lo: Vec3, hi: Vec3, clo: Vec3, chi: Vec3) -> [f32; 8] {
     std::array::from_fn(|k| {
-        let p = Vec3::new(
+        let corner = Vec3::new(
             if k & 1 != 0 { chi.x } else { clo.x },
             if k & 2 != 0 { chi.y } else { clo.y },
             if k & 4 != 0 { chi.z } else { clo.z },
         );
-        let u = (p - lo) / (hi - lo);
-        let x00 = c[0] + (c[1] - c[0]) * u.x;
-        let x10 = c[2] + (c[3] - c[2]) * u.x;
-        let x01 = c[4] + (c[5] - c[4]) * u.x;
-        let x11 = c[6] + (c[7] - c[6]) * u.x;
-        let y0 = x00 + (x10 - x00) * u.y;
-        let y1 = x01 + (x11 - x01) * u.y;
-        y0 + (y1 - y0) * u.z
+        trilinear(c, (corner - lo) / (hi - lo))
     })
 }
 
@@ -393,20 +371,6 @@ impl Shapes {
         }
         chunk
     }
-}
-
-/// Vulkan buffers cannot be empty: one default element stands in.
-fn non_empty<T: Copy + Default>(v: &[T]) -> std::borrow::Cow<'_, [T]> {
-    if v.is_empty() {
-        std::borrow::Cow::Owned(vec![T::default()])
-    } else {
-        std::borrow::Cow::Borrowed(v)
-    }
-}
-
-fn as_bytes<T: Copy>(v: &[T]) -> &[u8] {
-    // SAFETY: plain data viewed as bytes.
-    unsafe { std::slice::from_raw_parts(v.as_ptr() as *const u8, std::mem::size_of_val(v)) }
 }
 
 #[cfg(test)]

@@ -16,8 +16,8 @@
 //! used).
 
 use super::driver::{
-    Binding, Blend, Buffer, Commands, Context, DescriptorSet, GraphicsDesc, GraphicsPipeline, Image, Readback,
-    RenderTarget, Sampler,
+    as_bytes, Binding, Blend, Buffer, Commands, Context, DescriptorSet, GraphicsDesc, GraphicsPipeline, Image,
+    Readback, RenderTarget, Sampler,
 };
 use super::GpuError;
 use crate::camera::Projection;
@@ -101,11 +101,6 @@ struct Brick {
     hi: [u32; 3],
     tex_lo: [u32; 3],
     tex_dims: [u32; 3],
-}
-
-fn as_bytes<T: Copy>(v: &[T]) -> &[u8] {
-    // SAFETY: plain data viewed as bytes.
-    unsafe { std::slice::from_raw_parts(v.as_ptr() as *const u8, std::mem::size_of_val(v)) }
 }
 
 /// Renders the scene by slicing; returns the image and its timings.
@@ -270,9 +265,6 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
         },
     )?;
     times.pipeline_seconds = t_pipe.elapsed().as_secs_f64();
-    if verts.is_empty() {
-        verts.push([0.0; 4]);
-    }
     let vbuf = Buffer::storage(dev, &verts, "slice vertices")?;
     let params = Params {
         view_proj: cam.view_projection().to_cols_array(),
@@ -348,12 +340,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
     readback.record(dev, cmds.cmd, &target.image);
     cmds.submit_and_wait()?;
     let mut fb = readback.framebuffer()?;
-    let bg = p.background;
-    for px in &mut fb.pixels {
-        for c in 0..3 {
-            px[c] += (1.0 - px[3]) * bg[c];
-        }
-    }
+    fb.composite_over(p.background);
     times.draw_seconds = t_draw.elapsed().as_secs_f64();
     Ok((fb, times))
 }
@@ -411,13 +398,7 @@ fn bricks(p: &Prepared, texel_bytes: u64, max_dim: u32, budget_mib: Option<f64>)
 
 /// The volume's box in world space, cut by the clip box.
 fn volume_box(p: &Prepared) -> (Vec3, Vec3) {
-    let cells = p.tree.cells();
-    let mut lo = Vec3::ZERO;
-    let mut hi = Vec3::new(cells[0] as f32, cells[1] as f32, cells[2] as f32);
-    if let Some(c) = &p.selection.params().clip {
-        lo = lo.max(Vec3::from(c.lo));
-        hi = hi.min(Vec3::from(c.hi));
-    }
+    let (lo, hi) = p.clipped_box();
     (p.world.to_world(lo), p.world.to_world(hi))
 }
 

@@ -7,7 +7,6 @@ use crate::compare::{compare, Metrics};
 use crate::framebuffer::Framebuffer;
 use crate::gpu::driver::Messages;
 use crate::gpu::ContextOptions;
-use crate::optics::Integrator;
 use crate::render::{Method, Renderers};
 use crate::scene::{Prepared, Scene};
 use std::sync::mpsc::{channel, Receiver, Sender};
@@ -125,11 +124,9 @@ fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job)
             done.seconds = frame.seconds;
             done.regions = if method.uses_selection() { p.selection.counts().regions } else { 0 };
             if job.reference {
-                let mut s = job.scene.clone();
-                s.selection.tolerance = 0.0;
-                s.selection.use_importance = false;
-                s.render.integrator = Integrator::Accurate;
-                let reference = s
+                let reference = job
+                    .scene
+                    .reference()
                     .prepare()
                     .map_err(|e| e.to_string())
                     .and_then(|r| renderers.render(&r, &Method::Cpu).map_err(|e| e.to_string()));

@@ -8,6 +8,12 @@ use gpu_allocator::vulkan::Allocation;
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
+/// Plain `Copy` data viewed as bytes (buffer contents, push constants).
+pub fn as_bytes<T: Copy>(v: &[T]) -> &[u8] {
+    // SAFETY: `T: Copy` plain data; the slice covers exactly its bytes.
+    unsafe { std::slice::from_raw_parts(v.as_ptr() as *const u8, std::mem::size_of_val(v)) }
+}
+
 pub struct Buffer {
     device: Arc<Device>,
     pub raw: vk::Buffer,
@@ -44,10 +50,10 @@ impl Buffer {
         usage: vk::BufferUsageFlags,
         name: &str,
     ) -> Result<Buffer, GpuError> {
-        let bytes = std::mem::size_of_val(data);
-        let mut b = Buffer::new(device, bytes as u64, usage, MemoryLocation::CpuToGpu, name)?;
-        // SAFETY: `T: Copy` plain data viewed as bytes.
-        b.write(unsafe { std::slice::from_raw_parts(data.as_ptr() as *const u8, bytes) })?;
+        let bytes = as_bytes(data);
+        // Empty data is fine: `new` never makes a buffer smaller than 16 bytes.
+        let mut b = Buffer::new(device, bytes.len() as u64, usage, MemoryLocation::CpuToGpu, name)?;
+        b.write(bytes)?;
         Ok(b)
     }
 

@@ -19,7 +19,7 @@ mod submit;
 mod swapchain;
 mod target;
 
-pub use buffer::Buffer;
+pub use buffer::{as_bytes, Buffer};
 pub use descriptor::{Binding, DescriptorSet};
 pub use device::{Device, DeviceInfo, DeviceNeeds};
 pub use image::Image;

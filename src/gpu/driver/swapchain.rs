@@ -180,7 +180,7 @@ impl Swapchain {
         }
         let image = self.images[index as usize];
         let cmds = Commands::new(&self.device)?;
-        let staging = Buffer::staging(&self.device, non_empty(&bytes), "present staging")?;
+        let staging = Buffer::staging(&self.device, &bytes, "present staging")?;
         let range =
             vk::ImageSubresourceRange::default().aspect_mask(vk::ImageAspectFlags::COLOR).level_count(1).layer_count(1);
         let barrier = |old, new, src, dst| {
@@ -256,14 +256,6 @@ impl Swapchain {
             }
             Err(e) => Err(e).vk("vkQueuePresentKHR"),
         }
-    }
-}
-
-fn non_empty(b: &[u8]) -> &[u8] {
-    if b.is_empty() {
-        &[0; 4]
-    } else {
-        b
     }
 }
 
