@@ -20,7 +20,7 @@ fn prepared(preset: &str, size: u32, tolerance: f32) -> bonvol::scene::Prepared 
     s.data.dataset = Some(dir.display().to_string());
     s.image.width = size;
     s.image.height = size;
-    s.selection.tolerance = tolerance;
+    s.selection.use_paper_rule(tolerance);
     s.prepare().unwrap_or_else(|e| panic!("{e}"))
 }
 

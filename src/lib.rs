@@ -1,7 +1,7 @@
 //! bonvol: volume rendering with controlled error.
 //!
 //! A branch-on-need octree ([`tree::BonTree`]) fits every region of a [`volume::Volume`] with a
-//! least-squares trilinear model; a tolerance and a data-importance function pick the coarsest regions
+//! least-squares trilinear model; an error target and a data-importance function pick the coarsest regions
 //! that are good enough ([`selection::Selection`]); the renderers draw exactly that selection. This
 //! crate's CPU core (volume, io, tree, selection) has no GPU dependency. The method is that of
 //! Van Gelder, Kim & Wilhelms, "Hierarchically Accelerated Ray Casting for Volume Rendering with
@@ -10,6 +10,7 @@
 pub mod camera;
 pub mod compare;
 pub mod cpu;
+pub mod error_model;
 pub mod framebuffer;
 pub mod gpu;
 pub mod io;

@@ -7,6 +7,7 @@
 //! must not silently render another image. Lengths are in voxel units (see [`crate::transfer`]).
 
 use crate::camera::{Camera, CameraParams, Projection};
+use crate::error_model::{ImageErrorModel, Sensitivity, ShadingBound};
 use crate::io;
 use crate::optics::{GradientSource, Integrator, Optics, Shading, DEFAULT_TOLERANCE};
 use crate::piecewise::PiecewiseLinear;
@@ -18,6 +19,7 @@ use crate::volume::Volume;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 use thiserror::Error;
 
@@ -93,10 +95,34 @@ pub struct ImportanceSpec {
     pub normalized: bool,
 }
 
+/// How the selection judges whether a region's model is good enough.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ErrorModel {
+    /// Data error weighted by what the transfer function makes visible, against a target image
+    /// RMS (`max_error`; see [`crate::error_model`]).
+    #[default]
+    Optical,
+    /// The paper's rule: RMS data error within `tolerance · σ · √f`.
+    Paper,
+}
+
+impl ErrorModel {
+    pub fn name(self) -> &'static str {
+        match self {
+            ErrorModel::Optical => "optical",
+            ErrorModel::Paper => "paper",
+        }
+    }
+}
+
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SelectionSpec {
-    /// Fraction of σ.
+    pub error_model: ErrorModel,
+    /// The optical model's target: the largest predicted image RMS (channels in [0, 1]).
+    pub max_error: f32,
+    /// The paper's rule: a fraction of σ.
     pub tolerance: f32,
     /// Use the importance function (when the scene has one).
     pub use_importance: bool,
@@ -104,9 +130,35 @@ pub struct SelectionSpec {
     pub clip: Option<[f32; 6]>,
 }
 
+impl SelectionSpec {
+    /// Selects by the paper's rule at tolerance `t` (a fraction of σ).
+    pub fn use_paper_rule(&mut self, t: f32) {
+        (self.error_model, self.tolerance, self.max_error) = (ErrorModel::Paper, t, 0.0);
+    }
+
+    /// Selects by the optical error model with target image RMS `e`.
+    pub fn use_optical_target(&mut self, e: f32) {
+        (self.error_model, self.tolerance, self.max_error) = (ErrorModel::Optical, 0.0, e);
+    }
+
+    /// The error model and its setting, as reports print it: `optical E ≤ 0.003`, `paper τ = 10 %`.
+    pub fn label(&self) -> String {
+        match self.error_model {
+            ErrorModel::Optical => format!("optical E ≤ {}", self.max_error),
+            ErrorModel::Paper => format!("paper τ = {} %", self.tolerance * 100.0),
+        }
+    }
+}
+
 impl Default for SelectionSpec {
     fn default() -> Self {
-        SelectionSpec { tolerance: 0.0, use_importance: true, clip: None }
+        SelectionSpec {
+            error_model: ErrorModel::Optical,
+            max_error: 0.0,
+            tolerance: 0.0,
+            use_importance: true,
+            clip: None,
+        }
     }
 }
 
@@ -234,11 +286,12 @@ impl Scene {
         toml::to_string(self).expect("a scene is plain data")
     }
 
-    /// The same view with zero error: τ = 0, no importance, the accurate integrator — what the
-    /// `cpu` method renders as the reference every comparison (sweep, viewer) is measured against.
+    /// The same view with zero error: the paper's rule at τ = 0 (only exact fits are coarse), no
+    /// importance, the accurate integrator — what the `cpu` method renders as the reference every
+    /// comparison (sweep, viewer) is measured against.
     pub fn reference(&self) -> Scene {
         let mut s = self.clone();
-        s.selection.tolerance = 0.0;
+        s.selection.use_paper_rule(0.0);
         s.selection.use_importance = false;
         s.render.integrator = crate::optics::Integrator::Accurate;
         s
@@ -378,12 +431,12 @@ impl Prepared {
             }
         };
         validate(&scene)?;
-        let start = Instant::now();
-        let tree = BonTree::build(&volume, step, importance.as_ref())?;
-        let selection = select(&tree, frame, volume.dims(), &scene.selection, &tf);
-        let tree_seconds = start.elapsed().as_secs_f64();
         let world = WorldFrame::of(&volume);
         let camera = place_camera(&scene.camera, &scene.image, &world);
+        let start = Instant::now();
+        let tree = BonTree::build(&volume, step, importance.as_ref())?;
+        let selection = select(&tree, frame, volume.dims(), &scene.selection, &tf, (&camera, &world, &scene.shading));
+        let tree_seconds = start.elapsed().as_secs_f64();
         let sh = &scene.shading;
         let shading = sh.enabled.then(|| {
             let l = Vec3::from(sh.light).normalize_or(Vec3::Z);
@@ -430,17 +483,24 @@ impl Prepared {
         (lo, hi)
     }
 
-    /// Takes a new camera and image size (nothing else is recomputed).
+    /// Takes a new camera and image size. The selection is made again only when the image covers
+    /// another area of the volume (a zoom): the optical error model's budget depends on that alone.
     pub fn set_camera(&mut self, camera: CameraSpec, image: ImageSpec) {
         self.camera = place_camera(&camera, &image, &self.world);
         self.background = image.background;
         self.scene.camera = camera;
         self.scene.image = image;
+        let area = self.selection.params().image_error.as_ref().map(|m| m.view_area);
+        if area.is_some_and(|a| a != view_area(&self.camera)) {
+            self.set_selection(self.scene.selection.clone());
+        }
     }
 
-    /// Takes a new tolerance, importance use and clip box: a new selection over the same tree.
+    /// Takes a new error model and target, importance use and clip box: a new selection over the
+    /// same tree.
     pub fn set_selection(&mut self, spec: SelectionSpec) {
-        self.selection = select(&self.tree, self.samples(), self.volume.dims(), &spec, &self.optics.tf);
+        let view = (&self.camera, &self.world, &self.scene.shading);
+        self.selection = select(&self.tree, self.samples(), self.volume.dims(), &spec, &self.optics.tf, view);
         self.scene.selection = spec;
     }
 
@@ -450,16 +510,46 @@ impl Prepared {
     }
 }
 
-/// The selection a scene asks for (importance only where the tree has an importance function).
-fn select(tree: &BonTree, samples: &[f32], dims: [usize; 3], spec: &SelectionSpec, tf: &TransferFunction) -> Selection {
+/// The selection a scene asks for (importance only where the tree has an importance function). The
+/// image error model is always given, so every selection predicts its image RMS.
+fn select(
+    tree: &BonTree,
+    samples: &[f32],
+    dims: [usize; 3],
+    spec: &SelectionSpec,
+    tf: &TransferFunction,
+    (camera, world, shading): (&Camera, &WorldFrame, &ShadingSpec),
+) -> Selection {
     let clip = spec.clip.map(|c| ClipBox { lo: [c[0], c[1], c[2]], hi: [c[3], c[4], c[5]] });
+    let stats = tree.stats();
+    let image_error = ImageErrorModel {
+        sensitivity: Arc::new(Sensitivity::new(tf, stats.min, stats.max)),
+        view_area: view_area(camera),
+        scale: world.scale.to_array(),
+        shading: shading.enabled.then(|| ShadingBound {
+            range: shading.range.unwrap_or([f32::NEG_INFINITY, f32::INFINITY]),
+            span: shading.diffuse + shading.specular,
+        }),
+    };
     let params = SelectionParams {
         tolerance: spec.tolerance,
+        max_error: (spec.error_model == ErrorModel::Optical).then_some(spec.max_error),
         use_importance: spec.use_importance && tree.importance().is_some(),
         clip,
         opacity: Some(tf.opacity()),
+        image_error: Some(image_error),
     };
     Selection::new(tree, samples, dims, params)
+}
+
+/// The area of the image plane the image covers, in world units², at the volume's centre.
+fn view_area(camera: &Camera) -> f64 {
+    let half = match camera.projection {
+        Projection::Ortho => camera.half_height,
+        Projection::Persp => camera.half_height * camera.eye.length(),
+    } as f64;
+    let aspect = camera.width as f64 / camera.height.max(1) as f64;
+    4.0 * half * half * aspect
 }
 
 /// The camera a scene asks for, around the volume's bounding sphere.
@@ -480,8 +570,28 @@ fn place_camera(c: &CameraSpec, image: &ImageSpec, world: &WorldFrame) -> Camera
 fn validate(s: &Scene) -> Result<(), SceneError> {
     let bad = |m: String| Err(SceneError::Invalid(m));
     let finite = |v: f32| v.is_finite();
-    if !(finite(s.selection.tolerance) && s.selection.tolerance >= 0.0) {
-        return bad(format!("selection.tolerance {} must be ≥ 0", s.selection.tolerance));
+    let sel = &s.selection;
+    if !(finite(sel.tolerance) && sel.tolerance >= 0.0) {
+        return bad(format!("selection.tolerance {} must be ≥ 0", sel.tolerance));
+    }
+    if !(finite(sel.max_error) && (0.0..=1.0).contains(&sel.max_error)) {
+        return bad(format!("selection.max_error {} must be in [0, 1]", sel.max_error));
+    }
+    match sel.error_model {
+        ErrorModel::Optical if sel.tolerance > 0.0 => {
+            return bad(format!(
+                "selection.tolerance {} is the paper rule's: set selection.error_model = \"paper\", or give the \
+                 optical model a target image RMS with selection.max_error",
+                sel.tolerance
+            ))
+        }
+        ErrorModel::Paper if sel.max_error > 0.0 => {
+            return bad(format!(
+                "selection.max_error {} is the optical model's: set selection.error_model = \"optical\"",
+                sel.max_error
+            ))
+        }
+        _ => {}
     }
     let im = &s.image;
     if im.width == 0 || im.height == 0 || im.width > 16384 || im.height > 16384 {

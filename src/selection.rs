@@ -1,18 +1,26 @@
-//! Choosing the regions to draw: the coarsest nodes whose model is within tolerance (paper §7).
+//! Choosing the regions to draw: the coarsest nodes whose model is good enough, by one of two rules.
 //!
-//! The tolerance `τ` is a fraction of the data's standard deviation `σ`, scaled by the square-root
-//! rule: a node covering the fraction `f` of the cells is good enough when its (importance-weighted)
-//! RMS error is `≤ τ·σ·√f`. A node is tried with the constant model first, then the trilinear fit;
-//! cells are always exact. At `τ = 0` fits that are exact up to `f32` rounding (error within
-//! [`EXACT_EPS`] of the data's magnitude) are still accepted, so homogeneous data is drawn coarsely with
-//! no error, and `σ = 0` needs no special case. Regions whose value range is fully transparent under
-//! the transfer function's opacity are skipped (exact: the trilinear interpolant never leaves the range
-//! of its samples), as are regions outside the clip box. The decision is made once per node, so the
-//! selection is monotone in `τ` and every renderer sees the same regions.
+//! The paper's rule (§7): the tolerance `τ` is a fraction of the data's standard deviation `σ`,
+//! scaled by the square-root rule: a node covering the fraction `f` of the cells is good enough when
+//! its (importance-weighted) RMS error is `≤ τ·σ·√f`. A node is tried with the constant model first,
+//! then the trilinear fit; cells are always exact. At `τ = 0` fits that are exact up to `f32` rounding
+//! (error within [`EXACT_EPS`] of the data's magnitude) are still accepted, so homogeneous data is
+//! drawn coarsely with no error, and `σ = 0` needs no special case.
+//!
+//! The optical rule (with [`SelectionParams::max_error`] and an [`ImageErrorModel`]): every node's
+//! model has a bound on the image error it causes ([`crate::error_model`]); starting from the root,
+//! the region with the largest bound is refined until the bounds sum to the target's budget. Its
+//! order of refinement does not depend on the target, so the selection is monotone in it.
+//!
+//! Under both, regions whose value range is fully transparent under the transfer function's opacity
+//! are skipped (exact: the trilinear interpolant never leaves the range of its samples), as are
+//! regions outside the clip box, and every renderer sees the same regions.
 
+use crate::error_model::ImageErrorModel;
 use crate::piecewise::PiecewiseLinear;
-use crate::tree::{BonNode, BonTree};
+use crate::tree::{BonNode, BonTree, NodeFit};
 use glam::Vec3;
+use std::collections::BinaryHeap;
 
 /// Fits whose RMS error is below this fraction of the data's largest magnitude count as exact.
 pub const EXACT_EPS: f32 = 1e-6;
@@ -71,14 +79,19 @@ impl ClipBox {
 /// What to select for.
 #[derive(Debug, Clone, Default)]
 pub struct SelectionParams {
-    /// Tolerance as a fraction of σ (0.15 = 15 %).
+    /// The paper's rule: tolerance as a fraction of σ (0.15 = 15 %).
     pub tolerance: f32,
+    /// The optical error model's target, the largest predicted image RMS; it replaces the paper's
+    /// rule when `image_error` is given.
+    pub max_error: Option<f32>,
     /// Judge nodes by their importance-weighted errors.
     pub use_importance: bool,
     /// Skip regions outside this box.
     pub clip: Option<ClipBox>,
     /// The transfer function's opacity: regions it maps to zero everywhere are skipped.
     pub opacity: Option<PiecewiseLinear>,
+    /// How data error shows in the image; with it the selection predicts its image RMS.
+    pub image_error: Option<ImageErrorModel>,
 }
 
 /// Counts of one level's drawn and skipped regions.
@@ -101,6 +114,9 @@ pub struct SelectionCounts {
     pub cells: u64,
     /// Regions (nodes or cells) skipped as transparent or clipped.
     pub skipped: u64,
+    /// Cells inside the drawn regions, and those of them drawn with a constant or trilinear model.
+    pub drawn_cells: u64,
+    pub coarse_cells: u64,
     pub by_level: Vec<LevelRegions>,
 }
 
@@ -110,74 +126,32 @@ pub struct Selection {
     params: SelectionParams,
     decisions: Vec<Decision>,
     counts: SelectionCounts,
+    predicted_rms: Option<f64>,
 }
 
 impl Selection {
     /// Selects regions of `tree` (whose samples are `samples`, the tree's time step of the volume).
     pub fn new(tree: &BonTree, samples: &[f32], dims: [usize; 3], params: SelectionParams) -> Selection {
-        let nodes = tree.nodes();
-        let fits = tree.fits();
         let stats = tree.stats();
-        let total_cells = nodes.first().map_or(1, |n| n.cell_count()).max(1) as f64;
-        let scale = stats.min.abs().max(stats.max.abs());
-        let exact = EXACT_EPS * scale;
-        let tau_sigma = params.tolerance.max(0.0) as f64 * stats.std;
-        let levels = nodes.first().map_or(0, |n| n.level()) as usize + 1;
-        let mut counts = SelectionCounts {
-            by_level: (0..levels).map(|l| LevelRegions { level: l as u32, ..Default::default() }).collect(),
-            ..Default::default()
+        let exact = EXACT_EPS * stats.min.abs().max(stats.max.abs());
+        let decisions = match (params.max_error, &params.image_error) {
+            (Some(target), Some(model)) => optical_decisions(tree, &params, model, target, exact),
+            _ => paper_decisions(tree, &params, exact),
         };
-        let mut decisions = vec![Decision::Unreached; nodes.len()];
-        let mut stack = vec![0usize];
-        while let Some(i) = stack.pop() {
-            let n = &nodes[i];
-            let f = &fits[i];
-            let lvl = &mut counts.by_level[n.level() as usize];
-            let d = if params.clip.as_ref().is_some_and(|c| c.misses(n.lo, n.hi)) {
-                Decision::Clipped
-            } else if params.opacity.as_ref().is_some_and(|o| o.is_zero_over(f.min, f.max)) {
-                Decision::Empty
-            } else if n.level() == 0 {
-                Decision::Cell
-            } else {
-                let thr = ((tau_sigma * (n.cell_count() as f64 / total_cells).sqrt()) as f32).max(exact);
-                let (ec, el) = if params.use_importance {
-                    (f.werr_constant, f.werr_trilinear)
-                } else {
-                    (f.err_constant, f.err_trilinear)
-                };
-                if ec <= thr {
-                    Decision::Constant
-                } else if el <= thr {
-                    Decision::Trilinear
-                } else {
-                    Decision::Descend
-                }
-            };
-            decisions[i] = d;
-            match d {
-                Decision::Constant => lvl.constant += 1,
-                Decision::Trilinear => lvl.trilinear += 1,
-                Decision::Cell => lvl.cells += 1,
-                Decision::Empty | Decision::Clipped => lvl.skipped += 1,
-                Decision::Descend if n.level() == 1 => {
-                    let (drawn, skipped) = count_cells(n, samples, dims, &params);
-                    let l0 = &mut counts.by_level[0];
-                    l0.cells += drawn;
-                    l0.skipped += skipped;
-                }
-                Decision::Descend => stack.extend(tree.children(i)),
-                Decision::Unreached => {}
-            }
-        }
-        for l in &counts.by_level {
-            counts.constant += l.constant;
-            counts.trilinear += l.trilinear;
-            counts.cells += l.cells;
-            counts.skipped += l.skipped;
-        }
-        counts.regions = counts.constant + counts.trilinear + counts.cells;
-        Selection { params, decisions, counts }
+        let counts = tally(tree, samples, dims, &params, &decisions);
+        let predicted_rms = params.image_error.as_ref().map(|m| {
+            let total: f64 = (0..decisions.len())
+                .filter_map(|i| model_of(decisions[i]).map(|model| node_error(tree, i, model, &params, m, exact)))
+                .sum();
+            m.rms(total)
+        });
+        Selection { params, decisions, counts, predicted_rms }
+    }
+
+    /// The image RMS the optical error model predicts for this selection against the exact one
+    /// (when the parameters had an image error model).
+    pub fn predicted_rms(&self) -> Option<f64> {
+        self.predicted_rms
     }
 
     /// The parameters it was made with.
@@ -234,6 +208,228 @@ impl Selection {
             }
         }
     }
+}
+
+/// The decision no error rule is needed for: clipped, transparent, or a lone cell.
+fn fixed_decision(n: &BonNode, f: &NodeFit, params: &SelectionParams) -> Option<Decision> {
+    if params.clip.as_ref().is_some_and(|c| c.misses(n.lo, n.hi)) {
+        Some(Decision::Clipped)
+    } else if params.opacity.as_ref().is_some_and(|o| o.is_zero_over(f.min, f.max)) {
+        Some(Decision::Empty)
+    } else if n.level() == 0 {
+        Some(Decision::Cell)
+    } else {
+        None
+    }
+}
+
+/// A node's RMS errors `(constant, trilinear)` as the rule sees them; fits exact up to `f32`
+/// rounding count as exact.
+fn fit_errors(f: &NodeFit, use_importance: bool, exact: f32) -> (f32, f32) {
+    let (c, l) = if use_importance { (f.werr_constant, f.werr_trilinear) } else { (f.err_constant, f.err_trilinear) };
+    let zero_if_exact = |e: f32| if e <= exact { 0.0 } else { e };
+    (zero_if_exact(c), zero_if_exact(l))
+}
+
+fn model_of(d: Decision) -> Option<Model> {
+    match d {
+        Decision::Constant => Some(Model::Constant),
+        Decision::Trilinear => Some(Model::Trilinear),
+        _ => None,
+    }
+}
+
+/// The paper's rule, top down: the first model within `τ·σ·√f`, constant before trilinear.
+fn paper_decisions(tree: &BonTree, params: &SelectionParams, exact: f32) -> Vec<Decision> {
+    let (nodes, fits) = (tree.nodes(), tree.fits());
+    let total_cells = nodes.first().map_or(1, |n| n.cell_count()).max(1) as f64;
+    let tau_sigma = params.tolerance.max(0.0) as f64 * tree.stats().std;
+    let mut decisions = vec![Decision::Unreached; nodes.len()];
+    let mut stack = vec![0usize];
+    while let Some(i) = stack.pop() {
+        let (n, f) = (&nodes[i], &fits[i]);
+        decisions[i] = fixed_decision(n, f, params).unwrap_or_else(|| {
+            let thr = ((tau_sigma * (n.cell_count() as f64 / total_cells).sqrt()) as f32).max(exact);
+            let (ec, el) = fit_errors(f, params.use_importance, exact);
+            if ec <= thr {
+                Decision::Constant
+            } else if el <= thr {
+                Decision::Trilinear
+            } else {
+                Decision::Descend
+            }
+        });
+        if decisions[i] == Decision::Descend {
+            stack.extend(tree.children(i));
+        }
+    }
+    decisions
+}
+
+/// A node's bound on integrated squared image error when drawn with `model` (see
+/// [`crate::error_model`]): its value range covers the data and the model's values.
+fn node_error(tree: &BonTree, i: usize, model: Model, p: &SelectionParams, m: &ImageErrorModel, exact: f32) -> f64 {
+    let (n, f) = (&tree.nodes()[i], &tree.fits()[i]);
+    let (ec, el) = fit_errors(f, p.use_importance, exact);
+    match model {
+        Model::Constant => m.region(n.lo, n.hi, ec, f.min, f.max),
+        Model::Trilinear => {
+            let lo = f.corners.iter().fold(f.min, |a, &c| a.min(c));
+            let hi = f.corners.iter().fold(f.max, |a, &c| a.max(c));
+            m.region(n.lo, n.hi, el, lo, hi)
+        }
+        Model::Cell => 0.0,
+    }
+}
+
+/// The optical error model's rule: starting from the root drawn with its constant model, refine the
+/// region with the largest error bound — constant to trilinear (when that fit is better), trilinear
+/// to children — until the summed bound is within the budget of `target` image RMS. The order of
+/// refinements does not depend on the target, and each target stops at the first point where the
+/// sum is within it, so a smaller target refines a superset: the selection is monotone.
+fn optical_decisions(
+    tree: &BonTree,
+    params: &SelectionParams,
+    model: &ImageErrorModel,
+    target: f32,
+    exact: f32,
+) -> Vec<Decision> {
+    let mut r = Refinement {
+        tree,
+        params,
+        model,
+        exact,
+        decisions: vec![Decision::Unreached; tree.nodes().len()],
+        errors: vec![0.0; tree.nodes().len()],
+        heap: BinaryHeap::new(),
+        total: 0.0,
+        open: 0,
+    };
+    r.reach(0);
+    let budget = model.budget(target);
+    while r.open > 0 && r.total > budget {
+        let Some(Worst(_, i)) = r.heap.pop() else { break };
+        r.refine(i);
+    }
+    r.decisions
+}
+
+/// A region waiting in the refinement queue: its error bound, then (for a deterministic order among
+/// equal bounds) the lower node index first.
+#[derive(PartialEq)]
+struct Worst(f64, usize);
+
+impl Eq for Worst {}
+
+impl Ord for Worst {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&o.0).then(o.1.cmp(&self.1))
+    }
+}
+
+impl PartialOrd for Worst {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+
+/// The state of [`optical_decisions`]: the current cut, its regions' bounds and their sum.
+struct Refinement<'a> {
+    tree: &'a BonTree,
+    params: &'a SelectionParams,
+    model: &'a ImageErrorModel,
+    exact: f32,
+    decisions: Vec<Decision>,
+    errors: Vec<f64>,
+    heap: BinaryHeap<Worst>,
+    total: f64,
+    /// Regions of the cut with a non-zero bound (the sum is exactly zero when there are none).
+    open: usize,
+}
+
+impl Refinement<'_> {
+    fn reach(&mut self, i: usize) {
+        let (n, f) = (&self.tree.nodes()[i], &self.tree.fits()[i]);
+        match fixed_decision(n, f, self.params) {
+            Some(d) => self.decisions[i] = d,
+            None => self.draw(i, Model::Constant),
+        }
+    }
+
+    fn draw(&mut self, i: usize, model: Model) {
+        let q = node_error(self.tree, i, model, self.params, self.model, self.exact);
+        self.decisions[i] = if model == Model::Constant { Decision::Constant } else { Decision::Trilinear };
+        self.errors[i] = q;
+        if q > 0.0 {
+            self.total += q;
+            self.open += 1;
+            self.heap.push(Worst(q, i));
+        }
+    }
+
+    fn refine(&mut self, i: usize) {
+        let before = self.errors[i];
+        self.total -= before;
+        self.open -= 1;
+        if self.decisions[i] == Decision::Constant
+            && node_error(self.tree, i, Model::Trilinear, self.params, self.model, self.exact) < before
+        {
+            self.draw(i, Model::Trilinear);
+        } else {
+            self.decisions[i] = Decision::Descend;
+            self.errors[i] = 0.0;
+            for c in self.tree.children(i) {
+                self.reach(c);
+            }
+        }
+        if self.open == 0 {
+            self.total = 0.0;
+        }
+    }
+}
+
+/// Region counts by model and level of a finished cut.
+fn tally(
+    tree: &BonTree,
+    samples: &[f32],
+    dims: [usize; 3],
+    params: &SelectionParams,
+    decisions: &[Decision],
+) -> SelectionCounts {
+    let nodes = tree.nodes();
+    let levels = nodes.first().map_or(0, |n| n.level()) as usize + 1;
+    let mut counts = SelectionCounts {
+        by_level: (0..levels).map(|l| LevelRegions { level: l as u32, ..Default::default() }).collect(),
+        ..Default::default()
+    };
+    for (n, &d) in nodes.iter().zip(decisions) {
+        let lvl = &mut counts.by_level[n.level() as usize];
+        if matches!(d, Decision::Constant | Decision::Trilinear) {
+            counts.coarse_cells += n.cell_count();
+        }
+        match d {
+            Decision::Constant => lvl.constant += 1,
+            Decision::Trilinear => lvl.trilinear += 1,
+            Decision::Cell => lvl.cells += 1,
+            Decision::Empty | Decision::Clipped => lvl.skipped += 1,
+            Decision::Descend if n.level() == 1 => {
+                let (drawn, skipped) = count_cells(n, samples, dims, params);
+                let l0 = &mut counts.by_level[0];
+                l0.cells += drawn;
+                l0.skipped += skipped;
+            }
+            Decision::Descend | Decision::Unreached => {}
+        }
+    }
+    for l in &counts.by_level {
+        counts.constant += l.constant;
+        counts.trilinear += l.trilinear;
+        counts.cells += l.cells;
+        counts.skipped += l.skipped;
+    }
+    counts.regions = counts.constant + counts.trilinear + counts.cells;
+    counts.drawn_cells = counts.coarse_cells + counts.cells;
+    counts
 }
 
 fn cell_skipped(cell: [u32; 3], samples: &[f32], dims: [usize; 3], params: &SelectionParams) -> bool {

@@ -106,9 +106,14 @@ fn render_and_compare_round_trip() {
         "integrator",
         "width",
         "height",
+        "error_model",
+        "max_error",
         "tolerance",
+        "predicted_rms",
         "importance",
         "regions",
+        "drawn_cells",
+        "coarse_cells",
         "segments",
         "cells_visited",
         "seconds",
@@ -220,4 +225,63 @@ fn tiny_sweep_report() {
     // Bad lists are input errors.
     let o = bonvol(&["sweep", "--methods", "cpu,warp", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
+    let o = bonvol(&["sweep", "--max-errors", "0,2", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "a target RMS above 1");
+}
+
+/// `--max-errors` sweeps the optical target: each row's measured RMS is within its prediction, which
+/// is within the target, and the report shows predicted beside measured.
+#[test]
+fn sweep_over_optical_targets() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    let args = ["sweep", "--synthetic", "hipip-like:32", "--size", "32x32", "--methods", "cpu", "--repeats", "1"];
+    let o = bonvol(&[&args[..], &["--max-errors", "0,0.003,0.03", "--out", out.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let rows = j["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    for r in rows {
+        let (e, p, m) =
+            (r["max_error"].as_f64().unwrap(), r["predicted_rms"].as_f64().unwrap(), r["rms"].as_f64().unwrap());
+        assert_eq!(r["error_model"], "optical");
+        assert!(m <= p && p <= e * (1.0 + 1e-6), "{r}");
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("| E 0.003 | no |") && md.contains("Predicted RMS"), "{md}");
+}
+
+/// `--max-error` selects by the optical model and reports its prediction; the two rules' parameters
+/// cannot be mixed.
+#[test]
+fn render_with_an_optical_target() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("a.png");
+    let o = out.to_str().unwrap();
+    let exact = json(&["render", "--size", "48x48", "--tolerance", "0", "--out", o, "--json"]);
+    assert_eq!(exact["error_model"], "paper");
+    assert_eq!(exact["predicted_rms"].as_f64(), Some(0.0));
+    let j = json(&["render", "--size", "48x48", "--max-error", "0.01", "--out", o, "--json"]);
+    assert_eq!(j["error_model"], "optical");
+    let predicted = j["predicted_rms"].as_f64().unwrap();
+    assert!(predicted > 0.0 && predicted <= 0.01 * (1.0 + 1e-6), "{j}");
+    assert!(j["regions"].as_u64() < exact["regions"].as_u64(), "E = 0.01 draws fewer regions: {j}");
+    assert!(j["coarse_cells"].as_u64() > exact["coarse_cells"].as_u64(), "{j}");
+    let scene = dir.path().join("s.toml");
+    std::fs::write(&scene, "[selection]\ntolerance = 0.1\n").unwrap();
+    for (args, fragment) in [
+        (vec!["render", "--tolerance", "0.1", "--max-error", "0.01"], "cannot be used with"),
+        (vec!["render", "--error-model", "optical", "--tolerance", "0.1"], "paper rule"),
+        (vec!["render", "--error-model", "paper", "--max-error", "0.1"], "optical model"),
+        (vec!["render", "--max-error", "1.5"], "max_error"),
+        (vec!["render", scene.to_str().unwrap()], "error_model"),
+    ] {
+        let r = bonvol(&[&args[..], &["--out", o]].concat());
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(fragment), "{args:?}: expected '{fragment}' in {err}");
+        // clap prints its usage after a conflict; every error of bonvol's own is one line.
+        assert!(fragment == "cannot be used with" || err.trim().lines().count() == 1, "{args:?}: {err}");
+    }
 }

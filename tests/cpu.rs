@@ -23,14 +23,6 @@ fn scene(data: &str, size: u32) -> Scene {
     s
 }
 
-fn preset(name: &str, size: u32) -> Scene {
-    let mut s = Scene::load(name).unwrap();
-    s.data.dataset = s.data.dataset.map(|d| common::dataset(&d).display().to_string());
-    s.image.width = size;
-    s.image.height = size;
-    s
-}
-
 fn draw(s: &Scene, method: CpuMethod) -> Framebuffer {
     let p = s.prepare().unwrap();
     let (fb, counts, _) = render(&p, method, None).unwrap();
@@ -67,7 +59,7 @@ fn constant_slab_closed_form() {
 fn segments_tile_the_chord() {
     for spec in ["odd:17x5x129", "sphere:33", "slab:12x9x2", "hipip-like:20x21x22"] {
         let mut s = scene(spec, 8);
-        s.selection.tolerance = 0.05;
+        s.selection.use_paper_rule(0.05);
         let p = s.prepare().unwrap();
         let lo = p.world.to_world(Vec3::ZERO);
         let hi = p.world.to_world(Vec3::from(p.tree.cells().map(|c| c as f32)));
@@ -110,7 +102,7 @@ fn segments_tile_the_chord() {
 fn tree_equals_grid_at_zero_tolerance() {
     for (name, size) in [("neghip", 96), ("hipip", 96), ("cthead", 64)] {
         for projection in [Projection::Ortho, Projection::Persp] {
-            let mut s = preset(name, size);
+            let mut s = common::preset(name, size);
             s.camera.projection = projection;
             let a = draw(&s, CpuMethod::Tree);
             let b = draw(&s, CpuMethod::Grid);
@@ -125,11 +117,11 @@ fn tree_equals_grid_at_zero_tolerance() {
 #[test]
 fn error_grows_with_tolerance() {
     for name in ["neghip", "cthead"] {
-        let mut s = preset(name, 64);
+        let mut s = common::preset(name, 64);
         let reference = draw(&s, CpuMethod::Tree);
         let mut last = 0.0;
         for t in [0.01, 0.1, 0.3, 0.7] {
-            s.selection.tolerance = t;
+            s.selection.use_paper_rule(t);
             let rms = compare(&reference, &draw(&s, CpuMethod::Tree)).unwrap().rms;
             assert!(rms >= last - 1e-7, "{name}: rms {rms} at τ = {t} below {last}");
             last = rms;
@@ -141,7 +133,7 @@ fn error_grows_with_tolerance() {
 /// Halving the accurate integrator's tolerance changes a neghip image by < 1e−4 RMS.
 #[test]
 fn accurate_integrator_converges() {
-    let mut s = preset("neghip", 96);
+    let mut s = common::preset("neghip", 96);
     let a = draw(&s, CpuMethod::Tree);
     s.render.tolerance *= 0.5;
     let b = draw(&s, CpuMethod::Tree);
@@ -174,7 +166,7 @@ fn odd_dims_slabs_shading_and_perspective() {
 
 #[test]
 fn shading_changes_the_image() {
-    let mut s = preset("neghip", 48);
+    let mut s = common::preset("neghip", 48);
     let plain = draw(&s, CpuMethod::Tree);
     s.shading.enabled = true;
     let lit = draw(&s, CpuMethod::Tree);
@@ -186,7 +178,7 @@ fn shading_changes_the_image() {
 
 #[test]
 fn same_image_for_any_thread_count() {
-    let p: Prepared = preset("hipip", 40).prepare().unwrap();
+    let p: Prepared = common::preset("hipip", 40).prepare().unwrap();
     let one = render(&p, CpuMethod::Tree, Some(1)).unwrap().0;
     for n in [2, 7] {
         assert_eq!(render(&p, CpuMethod::Tree, Some(n)).unwrap().0, one, "{n} threads");

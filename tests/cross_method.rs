@@ -1,16 +1,18 @@
 //! Every method against every other on the same scenes (neghip, hipip, the CT head at 128×128×113;
-//! 128², orthographic and perspective, τ ∈ {0, 0.1}), validation on. The matrix is printed (run with
-//! `--nocapture`; `bonvol sweep --matrix` prints the same for any scene).
+//! 128², orthographic and perspective), validation on, at two settings: the exact selection (the
+//! paper's rule at τ = 0) and an optical target of E = 0.1 image RMS, where at least half of the
+//! drawn volume is coarse, so the constant and trilinear paths of every renderer that draws the
+//! selection are compared too. The matrix is printed (run with `--nocapture`; `bonvol sweep --matrix`
+//! prints the same for any scene).
 //!
 //! Bounds. Each method has an RMS bound against the `cpu` image of the same setting, justified where
 //! the method is tested alone: `gpu` 5e−4 (the same algorithm in f32 on another compiler;
 //! tests/gpu.rs), `projection-preint` 6e−3 and `projection` 4e−2 (tests/projection.rs),
-//! `slicing` 5e−3 (tests/slicing.rs). `cpu-grid` and `slicing` have no tolerance, so at τ = 0.1
-//! they also differ from `cpu` by the selection's own error, which is allowed 5e−3 (measured ≤ 1e−3
-//! on these scenes, whose tolerance barely coarsens the selection). RMS is a norm, so a pair's
-//! difference is bounded by the sum of its two methods' bounds; every pair is held to that sum, and
-//! each method to its own bound. Max errors are held only where they are meaningful: `gpu` against
-//! `cpu` within 4/255 (elsewhere a few pixels on sharp transfer-function edges dominate).
+//! `slicing` 5e−3 (tests/slicing.rs), `cpu-grid` 1e−4. `cpu-grid` and `slicing` have no error control
+//! and are compared at the exact setting only; at the coarse one `cpu` is held to the exact `cpu` image
+//! within the target. RMS is a norm, so a pair's difference is bounded by the sum of its two methods'
+//! bounds; every pair is held to that sum. Max errors are held only where they are meaningful: `gpu`
+//! against `cpu` within 4/255 (elsewhere a few pixels on sharp transfer-function edges dominate).
 
 mod common;
 
@@ -22,27 +24,33 @@ use bonvol::render::{Method, Renderers};
 use bonvol::scene::Scene;
 
 /// RMS bound of a method against `cpu` at the same setting.
-fn bound(method: &str, tolerance: f32) -> f64 {
-    let selection = if tolerance > 0.0 { 5e-3 } else { 0.0 };
+fn bound(method: &str) -> f64 {
     match method {
         "cpu" => 0.0,
-        "cpu-grid" => 1e-4 + selection,
+        "cpu-grid" => 1e-4,
         "gpu" => 5e-4,
         "projection" => 4e-2,
         "projection-preint" => 6e-3,
-        "slicing" => 5e-3 + selection,
+        "slicing" => 5e-3,
         _ => unreachable!(),
     }
 }
 
-fn scene(name: &str, projection: Projection, tolerance: f32) -> Scene {
+/// The coarse setting's target image RMS.
+const TARGET: f32 = 0.1;
+
+fn scene(name: &str, projection: Projection, coarse: bool) -> Scene {
     let mut s = Scene::load(name).unwrap();
     s.data.dataset = s.data.dataset.map(|d| common::dataset(&d).display().to_string());
     s.data.downsample_xy = name == "cthead";
     s.image.width = 128;
     s.image.height = 128;
     s.camera.projection = projection;
-    s.selection.tolerance = tolerance;
+    if coarse {
+        s.selection.use_optical_target(TARGET);
+    } else {
+        s.selection.use_paper_rule(0.0);
+    }
     s
 }
 
@@ -52,10 +60,13 @@ fn every_pair_of_methods_agrees_within_its_bound() {
     let mut failures = Vec::new();
     for name in ["neghip", "hipip", "cthead"] {
         for projection in [Projection::Ortho, Projection::Persp] {
-            for tolerance in [0.0, 0.1] {
-                let p = scene(name, projection, tolerance).prepare().unwrap();
+            let mut exact_cpu = None;
+            for coarse in [false, true] {
+                let p = scene(name, projection, coarse).prepare().unwrap();
+                let what = format!("{name} {projection:?} {}", p.scene.selection.label());
                 let images: Vec<(&str, Framebuffer)> = Method::NAMES
                     .iter()
+                    .filter(|&&m| !coarse || Method::parse(m).unwrap().uses_selection())
                     .map(|&m| {
                         let frame =
                             renderers.render(&p, &Method::parse(m).unwrap()).unwrap_or_else(|e| panic!("{m}: {e}"));
@@ -63,7 +74,15 @@ fn every_pair_of_methods_agrees_within_its_bound() {
                         (m, frame.image)
                     })
                     .collect();
-                let what = format!("{name} {projection:?} τ = {tolerance}");
+                if coarse {
+                    let c = p.selection.counts();
+                    let fraction = c.coarse_cells as f64 / c.drawn_cells as f64;
+                    assert!(fraction >= 0.5, "{what}: only {fraction:.2} of the drawn volume is coarse");
+                    let m = compare(exact_cpu.as_ref().unwrap(), &images[0].1).unwrap();
+                    assert!(m.rms > 0.0 && m.rms <= TARGET as f64, "{what}: rms {} against exact", m.rms);
+                } else {
+                    exact_cpu = Some(images[0].1.clone());
+                }
                 let mut table = format!("{what}: RMS (max)\n{:>18}", "");
                 for (m, _) in &images {
                     table += &format!("{m:>18}");
@@ -73,7 +92,7 @@ fn every_pair_of_methods_agrees_within_its_bound() {
                     for (b, fb) in &images {
                         let m = compare(fa, fb).unwrap();
                         table += &format!("{:>18}", format!("{:.1e} ({:.2})", m.rms, m.max));
-                        let limit = bound(a, tolerance) + bound(b, tolerance);
+                        let limit = bound(a) + bound(b);
                         if m.rms > limit {
                             failures.push(format!("{what}: {a} vs {b}: rms {:.2e} > {limit:.1e}", m.rms));
                         }

@@ -58,15 +58,20 @@ fn agree(g: &GpuRaycaster, s: &Scene, what: &str) {
 }
 
 #[test]
-fn gpu_matches_cpu_across_datasets_tolerances_and_options() {
+fn gpu_matches_cpu_across_datasets_error_settings_and_options() {
     with_gpu(|g| {
         for data in ["neghip", "hipip", "cthead", "odd:17x5x129", "slab:40x33x2", "step:16", "marschner-lobb"] {
-            for tol in [0.0, 0.1, 0.3] {
+            // The paper's rule exactly and coarse, and an optical target that draws coarse regions.
+            for (paper, value) in [(true, 0.0), (true, 0.3), (false, 0.1)] {
                 for imp in [false, true] {
                     let mut s = scene(data, 32);
-                    s.selection.tolerance = tol;
+                    if paper {
+                        s.selection.use_paper_rule(value);
+                    } else {
+                        s.selection.use_optical_target(value);
+                    }
                     s.selection.use_importance = imp;
-                    agree(g, &s, &format!("{data} τ={tol} importance={imp}"));
+                    agree(g, &s, &format!("{data} {} importance={imp}", s.selection.label()));
                 }
             }
             for (projection, shaded, integrator) in [
@@ -77,7 +82,7 @@ fn gpu_matches_cpu_across_datasets_tolerances_and_options() {
                 (Projection::Persp, true, Integrator::Paper),
             ] {
                 let mut s = scene(data, 32);
-                s.selection.tolerance = 0.1;
+                s.selection.use_optical_target(0.1);
                 s.camera.projection = projection;
                 s.shading.enabled = shaded;
                 s.render.integrator = integrator;

@@ -102,6 +102,9 @@ fn slc_rle_and_the_embryo_quirk() {
     }
 }
 
+/// Shared datasets in formats no reader handles yet: DICOM (issue #18).
+const NOT_YET_READ: [&str; 1] = ["dicom_pcir"];
+
 #[test]
 fn every_shared_dataset_loads_from_its_folder() {
     // Guards against a dataset added to shared/data that no reader handles.
@@ -111,6 +114,12 @@ fn every_shared_dataset_loads_from_its_folder() {
         let p = entry.unwrap().path();
         if p.is_dir() {
             let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            if NOT_YET_READ.contains(&name.as_str()) {
+                // Refused with a one-line reason, never loaded as something else.
+                let e = bonvol::io::load(&p).expect_err("a format bonvol does not read yet");
+                assert!(!e.to_string().contains('\n'), "{name}: {e}");
+                continue;
+            }
             check_dataset(&name);
             n += 1;
         }

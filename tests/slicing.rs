@@ -19,14 +19,6 @@ use bonvol::gpu::slicing::{self, Classify, SliceOptions, TextureFormat};
 use bonvol::gpu::Context;
 use bonvol::scene::{Prepared, Scene, TransferSpec};
 
-fn preset(name: &str, size: u32) -> Scene {
-    let mut s = Scene::load(name).unwrap();
-    s.data.dataset = s.data.dataset.map(|d| common::dataset(&d).display().to_string());
-    s.image.width = size;
-    s.image.height = size;
-    s
-}
-
 fn slice(ctx: &Context, p: &Prepared, texture: TextureFormat, classify: Classify) -> Framebuffer {
     let (fb, _) = slicing::render(ctx, p, &SliceOptions { texture, classify, ..Default::default() }).unwrap();
     assert!(fb.all_finite());
@@ -43,7 +35,7 @@ fn post_and_preint_track_the_reference() {
     with_gpu(|ctx| {
         for name in ["neghip", "hipip", "cthead-bone"] {
             for projection in [Projection::Ortho, Projection::Persp] {
-                let mut s = preset(name, 128);
+                let mut s = common::preset(name, 128);
                 s.camera.projection = projection;
                 let p = s.prepare().unwrap();
                 for classify in [Classify::Post, Classify::Preint] {
@@ -59,7 +51,7 @@ fn post_and_preint_track_the_reference() {
 #[test]
 fn preint_beats_post_beats_pre_on_hipip() {
     with_gpu(|ctx| {
-        let p = preset("hipip", 128).prepare().unwrap();
+        let p = common::preset("hipip", 128).prepare().unwrap();
         let rms = |c| against_cpu(ctx, &p, TextureFormat::R12, c).rms;
         let (pre, post, preint) = (rms(Classify::Pre), rms(Classify::Post), rms(Classify::Preint));
         eprintln!("hipip rms: pre {pre:.2e} post {post:.2e} preint {preint:.2e}");
@@ -70,7 +62,7 @@ fn preint_beats_post_beats_pre_on_hipip() {
 #[test]
 fn eight_bits_band_where_twelve_do_not() {
     with_gpu(|ctx| {
-        let p = preset("cthead-bone", 96).prepare().unwrap();
+        let p = common::preset("cthead-bone", 96).prepare().unwrap();
         let r8 = against_cpu(ctx, &p, TextureFormat::R8, Classify::Post).rms;
         let r12 = against_cpu(ctx, &p, TextureFormat::R12, Classify::Post).rms;
         let r32 = against_cpu(ctx, &p, TextureFormat::R32F, Classify::Post).rms;
@@ -104,7 +96,7 @@ fn opacity_correction_is_independent_of_slice_count() {
 fn bricks_leave_no_seams() {
     with_gpu(|ctx| {
         for classify in [Classify::Post, Classify::Preint] {
-            let p = preset("neghip", 64).prepare().unwrap();
+            let p = common::preset("neghip", 64).prepare().unwrap();
             let whole = slicing::render(ctx, &p, &SliceOptions { classify, ..Default::default() }).unwrap();
             let bricked =
                 slicing::render(ctx, &p, &SliceOptions { classify, budget_mib: Some(0.02), ..Default::default() })
@@ -119,7 +111,7 @@ fn bricks_leave_no_seams() {
             assert!(m.rms < 1e-4, "{classify:?}: seams, rms {}", m.rms);
         }
         // Transparent bricks are skipped.
-        let p = preset("cthead-bone", 32).prepare().unwrap();
+        let p = common::preset("cthead-bone", 32).prepare().unwrap();
         let t = slicing::render(ctx, &p, &SliceOptions { budget_mib: Some(0.5), ..Default::default() }).unwrap().1;
         assert!(t.bricks_skipped > 0, "{t:?}");
     });
@@ -167,7 +159,7 @@ fn aligned_with_the_cpu_framebuffer() {
 #[test]
 fn shading_is_refused_clearly() {
     with_gpu(|ctx| {
-        let mut s = preset("neghip", 16);
+        let mut s = common::preset("neghip", 16);
         s.shading.enabled = true;
         let e = slicing::render(ctx, &s.prepare().unwrap(), &SliceOptions::default()).unwrap_err().to_string();
         assert!(e.contains("does not shade"), "{e}");

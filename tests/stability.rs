@@ -37,8 +37,8 @@ impl Gpu {
         assert!(cpu.all_finite(), "{what}: cpu NaN/Inf");
         let (grid, _, _) = render(p, CpuMethod::Grid, None).unwrap();
         assert!(grid.all_finite(), "{what}: cpu-grid NaN/Inf");
-        if p.selection.params().tolerance == 0.0 {
-            // The grid has no tolerance: it equals the hierarchy only at τ = 0.
+        if p.selection.predicted_rms() == Some(0.0) {
+            // The grid has no error control: it equals the hierarchy only where the selection is exact.
             let m = compare(&cpu, &grid).unwrap();
             eprintln!("stability {what}: cpu-grid rms {:.1e}", m.rms);
             assert!(m.rms <= 1e-4, "{what}: cpu-grid rms {}", m.rms);
@@ -48,8 +48,8 @@ impl Gpu {
         let m = compare(&cpu, &gpu).unwrap();
         eprintln!("stability {what}: gpu rms {:.1e} max {:.1e}", m.rms, m.max);
         assert!(gpu.all_finite() && m.rms <= 5e-4 && m.max <= 4.0 / 255.0, "{what}: gpu rms {} max {}", m.rms, m.max);
-        // Slicing has neither shading nor a tolerance: it is held to the reference at τ = 0 only.
-        if p.optics.shading.is_none() && p.selection.params().tolerance == 0.0 {
+        // Slicing has neither shading nor error control: it is held to the reference where the selection is exact.
+        if p.optics.shading.is_none() && p.selection.predicted_rms() == Some(0.0) {
             let (sl, _) = slicing::render(&self.ctx, p, &SliceOptions::default())
                 .unwrap_or_else(|e| panic!("{what}: slicing: {e}"));
             let m = compare(&cpu, &sl).unwrap();
@@ -71,7 +71,7 @@ impl Gpu {
             let m = compare(&cpu, &pr).unwrap();
             eprintln!("stability {what}: projection (preint {preint}) rms {:.1e} max {:.1e}", m.rms, m.max);
             assert!(pr.all_finite(), "{what}: projection NaN/Inf");
-            if preint && p.selection.params().tolerance == 0.0 {
+            if preint && p.selection.predicted_rms() == Some(0.0) {
                 assert!(m.rms <= 2e-2, "{what}: projection-preint rms {}", m.rms);
             }
         }
@@ -90,8 +90,12 @@ impl Drop for Gpu {
     }
 }
 
+/// A generated volume's scene, selected exactly (the paper's rule at τ = 0, as the reference is: the
+/// optical model at E = 0 also draws flat-transfer-function regions coarse, which moves where early
+/// ray termination falls).
 fn synthetic(spec: &str, size: u32) -> Scene {
     let mut s = Scene::default();
+    s.selection.use_paper_rule(0.0);
     s.data.synthetic = Some(spec.into());
     s.image.width = size;
     s.image.height = size;
@@ -123,6 +127,7 @@ fn raw_scene(
     let path = dir.join(format!("{name}.toml"));
     std::fs::write(&path, toml).unwrap();
     let mut s = Scene::default();
+    s.selection.use_paper_rule(0.0);
     s.data.dataset = Some(path.display().to_string());
     s.transfer = Some(TransferSpec {
         points: vec![[0.0, 0.1, 0.4, 1.0, 0.0], [0.3, 0.9, 0.9, 0.9, 0.05], [1.0, 1.0, 0.2, 0.1, 0.4]],
@@ -223,7 +228,7 @@ fn marschner_lobb_at_every_tolerance() {
     let mut s = synthetic("marschner-lobb", 32);
     let reference = render(&s.prepare().unwrap(), CpuMethod::Tree, None).unwrap().0;
     for t in [0.0, 0.01, 0.1, 0.3, 0.7, 1.0, 5.0] {
-        s.selection.tolerance = t;
+        s.selection.use_paper_rule(t);
         let img = gpu.check(&s.prepare().unwrap(), &format!("Marschner-Lobb τ = {t}"));
         let rms = compare(&reference, &img).unwrap().rms;
         assert!(rms >= last - 1e-7, "error fell from {last} to {rms} at τ = {t}");

@@ -3,7 +3,8 @@
 //! ray-cast images against the zero-error ray-cast image). These are facts quoted from the seed paper,
 //! printed beside our measurements for reference and labelled as such — never compared in a test.
 
-use bonvol::scene::Scene;
+use super::sweep::Setting;
+use bonvol::scene::{ErrorModel, Scene};
 use std::fmt::Write as _;
 
 /// One row of the paper's Table 2 (seconds; `None` where the paper has no entry).
@@ -25,14 +26,14 @@ pub struct ErrorRow {
     pub max: f64,
 }
 
-/// One dataset of a sweep: its scene, the tolerances to run, and the paper's rows for it.
+/// One dataset of a sweep: its scene, the settings to run, and the paper's rows for it.
 pub struct Part {
     pub label: String,
     /// A scene preset to load (`None`: the command line's scene).
     pub scene_spec: Option<&'static str>,
     /// The paper's 128 variant: 2×2 in-plane averaging.
     pub downsample: bool,
-    pub tolerances: Vec<f32>,
+    pub settings: Vec<Setting>,
     pub table2: &'static [Table2Row],
     pub errors: &'static [ErrorRow],
     /// Filled by the sweep from the scene spec and the command line.
@@ -40,8 +41,10 @@ pub struct Part {
 }
 
 impl Part {
+    /// A part run at the paper rule's `tolerances`.
     pub fn new(label: &str, tolerances: Vec<f32>, table2: &'static [Table2Row], errors: &'static [ErrorRow]) -> Part {
-        Part { label: label.into(), scene_spec: None, downsample: false, tolerances, table2, errors, scene: None }
+        let settings = tolerances.into_iter().map(|value| Setting { model: ErrorModel::Paper, value }).collect();
+        Part { label: label.into(), scene_spec: None, downsample: false, settings, table2, errors, scene: None }
     }
 }
 

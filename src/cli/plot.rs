@@ -1,5 +1,6 @@
 //! The sweep's `speed_vs_error.png`: one curve per method, x = RMS error against the reference (log),
-//! y = seconds per frame (log), each point labelled with its tolerance. Text needs a TrueType font:
+//! y = seconds per frame (log), a line per error model, each point labelled with its setting (`E 0.003`
+//! for the optical target, a percentage for the paper rule). Text needs a TrueType font:
 //! `BONVOL_FONT`, else DejaVu Sans where Debian's fonts-dejavu-core puts it (`./run` installs it).
 
 use super::sweep::Row;
@@ -63,17 +64,29 @@ pub fn speed_vs_error(rows: &[Row], methods: &[String], title: &str, path: &Path
         for (k, m) in methods.iter().enumerate() {
             let colour = Palette99::pick(k).to_rgba();
             let mut pts: Vec<&Row> = rows.iter().filter(|r| &r.method == m).collect();
-            pts.sort_by(|a, b| (a.importance, a.tolerance).partial_cmp(&(b.importance, b.tolerance)).unwrap());
+            let key = |r: &Row| (r.importance, r.error_model.clone(), r.max_error + r.tolerance);
+            pts.sort_by(|a, b| key(a).partial_cmp(&key(b)).expect("finite settings"));
+            let mut legend = true;
             for imp in [false, true] {
-                let line: Vec<(f64, f64)> = pts.iter().filter(|r| r.importance == imp).map(|r| (x(r), y(r))).collect();
-                let style = if imp { colour.stroke_width(1) } else { colour.stroke_width(2) };
-                let series = chart.draw_series(LineSeries::new(line, style))?;
-                if !imp {
-                    series.label(m.as_str()).legend(move |(a, b)| PathElement::new([(a, b), (a + 20, b)], colour));
+                for model in ["optical", "paper"] {
+                    let line: Vec<(f64, f64)> = pts
+                        .iter()
+                        .filter(|r| r.importance == imp && r.error_model == model)
+                        .map(|r| (x(r), y(r)))
+                        .collect();
+                    if line.is_empty() {
+                        continue;
+                    }
+                    let style = if imp { colour.stroke_width(1) } else { colour.stroke_width(2) };
+                    let series = chart.draw_series(LineSeries::new(line, style))?;
+                    if legend {
+                        series.label(m.as_str()).legend(move |(a, b)| PathElement::new([(a, b), (a + 20, b)], colour));
+                        legend = false;
+                    }
                 }
             }
             chart.draw_series(pts.iter().map(|r| {
-                let label = format!("{:.0}%{}", r.tolerance * 100.0, if r.importance { "+i" } else { "" });
+                let label = format!("{}{}", r.setting().label(), if r.importance { "+i" } else { "" });
                 EmptyElement::at((x(r), y(r)))
                     + Circle::new((0, 0), 4, colour.filled())
                     + Text::new(label, (6, -12), ("sans-serif", 13))

@@ -59,9 +59,17 @@ pub struct SceneSource {
 pub struct SceneArgs {
     #[command(flatten)]
     pub source: SceneSource,
-    /// Selection tolerance, a fraction of σ.
-    #[arg(long, allow_negative_numbers = true)]
+    /// The paper's selection rule: a tolerance as a fraction of σ (implies --error-model paper).
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "max_error")]
     pub tolerance: Option<f32>,
+    /// The optical error model's target: the largest predicted image RMS, channels in [0, 1]
+    /// (implies --error-model optical).
+    #[arg(long, value_name = "E", allow_negative_numbers = true)]
+    pub max_error: Option<f32>,
+    /// How regions are judged: optical (data error as the transfer function shows it, against
+    /// --max-error; the default) or paper (RMS data error against --tolerance · σ · √f).
+    #[arg(long, value_enum)]
+    pub error_model: Option<ErrorModelArg>,
     /// Importance function file (TOML points = [[value, weight], ...]), or `off`.
     #[arg(long, value_name = "FILE|off")]
     pub importance: Option<String>,
@@ -104,6 +112,12 @@ pub enum ClassifyArg {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ErrorModelArg {
+    Optical,
+    Paper,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum IntegratorArg {
     Accurate,
     Paper,
@@ -138,8 +152,22 @@ impl SceneArgs {
             s.data.synthetic = Some(d.clone());
             s.data.dataset = None;
         }
-        if let Some(t) = self.tolerance {
-            s.selection.tolerance = t;
+        match (self.error_model, self.tolerance, self.max_error) {
+            (Some(ErrorModelArg::Optical), Some(_), _) => {
+                return Err(
+                    InputError("--tolerance is the paper rule's: the optical model takes --max-error".into()).into()
+                )
+            }
+            (Some(ErrorModelArg::Paper), _, Some(_)) => {
+                return Err(
+                    InputError("--max-error is the optical model's: the paper rule takes --tolerance".into()).into()
+                )
+            }
+            (_, Some(t), _) => s.selection.use_paper_rule(t),
+            (_, _, Some(e)) => s.selection.use_optical_target(e),
+            (Some(ErrorModelArg::Paper), None, None) => s.selection.use_paper_rule(s.selection.tolerance),
+            (Some(ErrorModelArg::Optical), None, None) => s.selection.use_optical_target(s.selection.max_error),
+            (None, None, None) => {}
         }
         match self.importance.as_deref() {
             None => {}
@@ -295,9 +323,14 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         "integrator": prepared.optics.integrator.name(),
         "width": fb.width,
         "height": fb.height,
+        "error_model": prepared.scene.selection.error_model.name(),
+        "max_error": prepared.scene.selection.max_error,
         "tolerance": prepared.selection.params().tolerance,
+        "predicted_rms": prepared.selection.predicted_rms(),
         "importance": prepared.selection.params().use_importance,
         "regions": sel.regions,
+        "drawn_cells": sel.drawn_cells,
+        "coarse_cells": sel.coarse_cells,
         "segments": counts.segments,
         "cells_visited": counts.cells,
         "regions_visited": counts.regions,
@@ -312,13 +345,14 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         println!("{out}");
     } else {
         eprintln!(
-            "{}: {}x{} {} ({} integrator, τ = {}, importance {}) in {:.3} s (+{:.3} s tree), {} regions, {} segments -> {}",
+            "{}: {}x{} {} ({} integrator, {}, predicted RMS {:.5}, importance {}) in {:.3} s (+{:.3} s tree), {} regions, {} segments -> {}",
             prepared.label,
             fb.width,
             fb.height,
             a.method.name(),
             prepared.optics.integrator.name(),
-            prepared.selection.params().tolerance,
+            prepared.scene.selection.label(),
+            prepared.selection.predicted_rms().unwrap_or(0.0),
             if prepared.selection.params().use_importance { "on" } else { "off" },
             seconds,
             prepared.tree_seconds,

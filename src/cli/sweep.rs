@@ -1,5 +1,5 @@
 //! `bonvol sweep`: speed against error, laid out like the paper's Tables 2–4. For every method ×
-//! tolerance × importance: the median frame time over repeats (the camera turned by half a degree
+//! setting (the optical model's target RMS, or the paper rule's tolerance) × importance: the median frame time over repeats (the camera turned by half a degree
 //! each time so nothing is reused), the first frame and its setup apart, the regions drawn, and the
 //! RMS and max error against the zero-error `cpu` reference (accurate integrator) of the same view.
 //! Writes `report.md`, `report.json` and `speed_vs_error.png`; `--matrix` adds every method against
@@ -13,6 +13,7 @@ use anyhow::{Context as _, Result};
 use bonvol::compare::compare;
 use bonvol::framebuffer::Framebuffer;
 use bonvol::render::{Method, Renderers};
+use bonvol::scene::ErrorModel;
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -31,9 +32,13 @@ pub struct SweepArgs {
     /// projection, projection-preint, slicing [default: cpu,cpu-grid; presets: all].
     #[arg(long)]
     pub methods: Option<String>,
-    /// Tolerances (fractions of σ), comma-separated [default: 0,0.1,0.3,0.7; presets: the paper's].
+    /// The paper's rule: tolerances (fractions of σ), comma-separated [presets: the paper's].
     #[arg(long)]
     pub tolerances: Option<String>,
+    /// The optical error model: target image RMS values, comma-separated [default, without
+    /// --tolerances or a preset: 0,0.001,0.003,0.01,0.03].
+    #[arg(long)]
+    pub max_errors: Option<String>,
     /// Importance settings, comma-separated: off, on (on needs a scene with an importance function)
     /// [default: off; presets: off,on].
     #[arg(long)]
@@ -75,13 +80,42 @@ fn parse_method(s: &str) -> Option<SweepMethod> {
     Method::parse(s).map(|method| SweepMethod { method, serial: false, label: s.into() })
 }
 
+/// One selection setting of a sweep: an error model and its parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Setting {
+    pub model: ErrorModel,
+    /// The optical model's target RMS, or the paper rule's tolerance.
+    pub value: f32,
+}
+
+impl Setting {
+    /// As tables and the plot print it: `E 0.003` or `10 %`.
+    pub fn label(&self) -> String {
+        match self.model {
+            ErrorModel::Optical => format!("E {}", self.value),
+            ErrorModel::Paper => paper::percent(self.value),
+        }
+    }
+
+    fn is_exact(&self) -> bool {
+        self.value == 0.0
+    }
+}
+
 /// One row of the report.
 #[derive(Debug, Serialize)]
 pub struct Row {
     /// Which part of the sweep (the dataset label).
     pub data: String,
     pub method: String,
+    /// `optical` or `paper`.
+    pub error_model: String,
+    /// The optical model's target image RMS (0 under the paper's rule).
+    pub max_error: f32,
+    /// The paper rule's tolerance (0 under the optical model).
     pub tolerance: f32,
+    /// The image RMS the selection predicts.
+    pub predicted_rms: f64,
     pub importance: bool,
     /// Median seconds per frame over the repeats.
     pub seconds: f64,
@@ -93,6 +127,15 @@ pub struct Row {
     pub tree_seconds: f64,
     pub rms: f64,
     pub max: f64,
+}
+
+impl Row {
+    pub fn setting(&self) -> Setting {
+        match self.error_model.as_str() {
+            "optical" => Setting { model: ErrorModel::Optical, value: self.max_error },
+            _ => Setting { model: ErrorModel::Paper, value: self.tolerance },
+        }
+    }
 }
 
 fn list<T>(s: &str, what: &str, parse: impl Fn(&str) -> Option<T>) -> Result<Vec<T>> {
@@ -111,16 +154,23 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         "on" => Some(true),
         _ => None,
     })?;
-    let tolerances = match &a.tolerances {
-        Some(t) => Some(list(t, "tolerances", |t| t.parse::<f32>().ok().filter(|t| t.is_finite() && *t >= 0.0))?),
-        None => None,
+    let setting_list = |text: &Option<String>, what: &str, model: ErrorModel, top: f32| -> Result<Vec<Setting>> {
+        let Some(t) = text else { return Ok(Vec::new()) };
+        let parse = |t: &str| t.parse::<f32>().ok().filter(|t| t.is_finite() && (0.0..=top).contains(t));
+        Ok(list(t, what, parse)?.into_iter().map(|value| Setting { model, value }).collect())
     };
+    let mut settings = setting_list(&a.max_errors, "max-errors", ErrorModel::Optical, 1.0)?;
+    settings.extend(setting_list(&a.tolerances, "tolerances", ErrorModel::Paper, f32::MAX)?);
     let args = SceneArgs { source: a.source.clone(), size: Some(a.size.clone()), ..Default::default() };
     let mut parts = match a.preset {
         Some(Preset::PaperHipip) => paper::hipip(),
         Some(Preset::PaperCthead) => paper::cthead(),
-        None => vec![Part::new("scene", vec![0.0, 0.1, 0.3, 0.7], &[], &[])],
+        None => vec![Part::new("scene", Vec::new(), &[], &[])],
     };
+    if a.preset.is_none() && settings.is_empty() {
+        let value = [0.0, 0.001, 0.003, 0.01, 0.03];
+        settings = value.map(|value| Setting { model: ErrorModel::Optical, value }).to_vec();
+    }
     for part in &mut parts {
         let mut source = a.source.clone();
         if let Some(spec) = part.scene_spec {
@@ -131,8 +181,8 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         if a.preset.is_none() {
             part.label = s.data.dataset.clone().or(s.data.synthetic.clone()).unwrap_or_else(|| "scene".into());
         }
-        if let Some(t) = &tolerances {
-            part.tolerances = t.clone();
+        if !settings.is_empty() {
+            part.settings = settings.clone();
         }
         if importance.contains(&true) && s.importance.is_none() {
             return Err(InputError("--importance on: the scene has no importance function".into()).into());
@@ -142,7 +192,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
 
     let per_setting = methods.len() * (1 + a.repeats);
-    let total: usize = parts.iter().map(|p| 1 + p.tolerances.len() * importance.len() * per_setting).sum();
+    let total: usize = parts.iter().map(|p| 1 + p.settings.len() * importance.len() * per_setting).sum();
     let bar = ProgressBar::new(total as u64);
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} frames, eta {eta}: {msg}")
@@ -159,9 +209,10 @@ pub fn run(a: &SweepArgs) -> Result<()> {
     let mut serial = Renderers::new(bonvol::gpu::ContextOptions::default(), Some(1));
     let mut rows = Vec::new();
     let mut md = format!(
-        "# Speed against error ({})\n\nTolerance is a fraction of σ; errors are against the zero-error cpu image of \
-         the same view (accurate integrator; values in [−1, 1]). Times are seconds per frame, median of {} \
-         repeats.\n",
+        "# Speed against error ({})\n\nSettings: `E x` is the optical error model's target image RMS, a percentage is \
+         the paper rule's tolerance (a fraction of σ). Errors are against the zero-error cpu image of the same view \
+         (accurate integrator; values in [−1, 1]); predicted RMS is the selection's own estimate. Times are seconds \
+         per frame, median of {} repeats.\n",
         a.size, a.repeats
     );
     for part in &parts {
@@ -171,20 +222,26 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         let reference = all.render(&reference_scene.prepare()?, &Method::Cpu)?.image;
         bar.inc(1);
         let first_row = rows.len();
+        // Methods without error control get one row: at the first exact setting (or the first).
+        let uncontrolled = part.settings.iter().copied().find(Setting::is_exact).or(part.settings.first().copied());
         let mut matrices = String::new();
         for &imp in &importance {
-            for &tol in &part.tolerances {
+            for &setting in &part.settings {
                 let mut s = base.clone();
-                s.selection.tolerance = tol;
+                match setting.model {
+                    ErrorModel::Optical => s.selection.use_optical_target(setting.value),
+                    ErrorModel::Paper => s.selection.use_paper_rule(setting.value),
+                }
                 s.selection.use_importance = imp;
                 let mut p = s.prepare()?;
                 let mut images: Vec<(String, Framebuffer)> = Vec::new();
                 for m in &methods {
-                    if !m.method.uses_selection() && (tol > 0.0 || imp) {
+                    if !m.method.uses_selection() && (Some(setting) != uncontrolled || imp) {
                         bar.inc(1 + a.repeats as u64);
-                        continue; // no error control: one row, at τ = 0 without importance
+                        continue; // no error control: one row, at the first exact setting without importance
                     }
-                    say(format!("{}: {} τ = {tol} importance {}", part.label, m.label, if imp { "on" } else { "off" }));
+                    let imp_text = if imp { "on" } else { "off" };
+                    say(format!("{}: {} {} importance {imp_text}", part.label, m.label, setting.label()));
                     let renderers = if m.serial { &mut serial } else { &mut all };
                     p.set_camera(s.camera.clone(), s.image.clone());
                     let first = renderers.render(&p, &m.method)?;
@@ -204,7 +261,10 @@ pub fn run(a: &SweepArgs) -> Result<()> {
                     rows.push(Row {
                         data: part.label.clone(),
                         method: m.label.clone(),
-                        tolerance: tol,
+                        error_model: setting.model.name().into(),
+                        max_error: s.selection.max_error,
+                        tolerance: s.selection.tolerance,
+                        predicted_rms: p.selection.predicted_rms().unwrap_or(0.0),
                         importance: imp,
                         seconds: median,
                         first_seconds: first.seconds,
@@ -219,12 +279,8 @@ pub fn run(a: &SweepArgs) -> Result<()> {
                     }
                 }
                 if a.matrix {
-                    let title = format!(
-                        "{}, τ = {:.0} %, importance {}",
-                        part.label,
-                        tol * 100.0,
-                        if imp { "on" } else { "off" }
-                    );
+                    let title =
+                        format!("{}, {}, importance {}", part.label, setting.label(), if imp { "on" } else { "off" });
                     let table = matrix(&title, &images)?;
                     print!("{table}");
                     matrices.push_str(&table);
@@ -281,35 +337,38 @@ fn matrix(title: &str, images: &[(String, Framebuffer)]) -> Result<String> {
 
 /// Table 2 (seconds) and Tables 3/4 (RMS, max) with a column per method.
 fn markdown(label: &str, rows: &[Row], names: &[String]) -> String {
-    let mut keys: Vec<(f32, bool)> = Vec::new();
+    let mut keys: Vec<(String, bool)> = Vec::new();
     for r in rows {
-        if !keys.contains(&(r.tolerance, r.importance)) {
-            keys.push((r.tolerance, r.importance));
+        let key = (r.setting().label(), r.importance);
+        if !keys.contains(&key) {
+            keys.push(key);
         }
     }
-    let cell = |t: f32, i: bool, m: &str, f: &dyn Fn(&Row) -> String| {
+    let cell = |t: &str, i: bool, m: &str, f: &dyn Fn(&Row) -> String| {
         rows.iter()
-            .find(|r| r.tolerance == t && r.importance == i && r.method == m)
+            .find(|r| r.setting().label() == t && r.importance == i && r.method == m)
             .map(f)
             .unwrap_or_else(|| "–".into())
     };
     let mut out = format!("\n# {label}\n");
     for (title, f) in [
         ("Seconds per frame (median)", &(|r: &Row| format!("{:.3}", r.seconds)) as &dyn Fn(&Row) -> String),
-        ("RMS error", &|r: &Row| format!("{:.4}", r.rms)),
+        ("RMS error", &|r: &Row| format!("{:.5}", r.rms)),
+        ("Predicted RMS (the selection's estimate, the same for every method)", &|r: &Row| {
+            format!("{:.5}", r.predicted_rms)
+        }),
         ("Max error", &|r: &Row| format!("{:.3}", r.max)),
         ("Regions drawn", &|r: &Row| r.regions.to_string()),
     ] {
         let _ = write!(
             out,
-            "\n## {title}\n\n| tolerance | importance | {} |\n|---|---|{}\n",
+            "\n## {title}\n\n| setting | importance | {} |\n|---|---|{}\n",
             names.join(" | "),
             "---|".repeat(names.len())
         );
-        for &(t, i) in &keys {
-            let cells: Vec<String> = names.iter().map(|m| cell(t, i, m, f)).collect();
-            let _ =
-                writeln!(out, "| {} | {} | {} |", paper::percent(t), if i { "yes" } else { "no" }, cells.join(" | "));
+        for (t, i) in &keys {
+            let cells: Vec<String> = names.iter().map(|m| cell(t, *i, m, f)).collect();
+            let _ = writeln!(out, "| {t} | {} | {} |", if *i { "yes" } else { "no" }, cells.join(" | "));
         }
     }
     out

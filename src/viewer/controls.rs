@@ -3,7 +3,7 @@
 //! without a display.
 //!
 //! Script lines (blank lines and `#` comments ignored):
-//! `key K` (K as on the keyboard: `1`–`6`, `[`, `]`, `i`, `l`, `p`, `s`, `r`, `h`, `esc`),
+//! `key K` (K as on the keyboard: `1`–`6`, `[`, `]`, `e`, `i`, `l`, `p`, `s`, `r`, `h`, `esc`),
 //! `drag DX DY` (pixels, as a mouse drag), `wheel N` (notches), `resize W H` (asks the window system
 //! for that inner size and waits for it), `wait MS`, `touch PATH` (writes the window's X11 id, or 0,
 //! to PATH once everything before it is on screen), `quit`.
@@ -16,8 +16,10 @@ use std::path::PathBuf;
 pub enum Action {
     /// Choose the method at this index of [`Method::NAMES`].
     Method(usize),
-    /// Multiply the tolerance up (`true`) or down one step.
+    /// Move the error model's setting (target RMS or tolerance) up (`true`) or down one step.
     Tolerance(bool),
+    /// Switch between the optical error model and the paper's rule.
+    ToggleErrorModel,
     ToggleImportance,
     ToggleShading,
     TogglePerspective,
@@ -40,15 +42,18 @@ pub enum Step {
     Resize(u32, u32),
 }
 
-/// The tolerance ladder `[`/`]` move along (fractions of σ).
+/// The paper rule's tolerance ladder `[`/`]` move along (fractions of σ).
 pub const TOLERANCES: [f32; 8] = [0.0, 0.01, 0.03, 0.1, 0.15, 0.3, 0.7, 1.0];
 
-/// The next tolerance up or down the ladder from `t`.
-pub fn step_tolerance(t: f32, up: bool) -> f32 {
+/// The optical model's ladder of target image RMS.
+pub const MAX_ERRORS: [f32; 7] = [0.0, 0.001, 0.003, 0.01, 0.03, 0.1, 0.3];
+
+/// The next value up or down `ladder` (ascending, from 0) from `t`.
+pub fn step_ladder(ladder: &[f32], t: f32, up: bool) -> f32 {
     if up {
-        TOLERANCES.iter().copied().find(|&x| x > t + 1e-6).unwrap_or(t)
+        ladder.iter().copied().find(|&x| x > t + 1e-6).unwrap_or(t)
     } else {
-        TOLERANCES.iter().rev().copied().find(|&x| x < t - 1e-6).unwrap_or(0.0)
+        ladder.iter().rev().copied().find(|&x| x < t - 1e-6).unwrap_or(0.0)
     }
 }
 
@@ -58,6 +63,7 @@ pub fn key(k: &str) -> Option<Action> {
         d @ ("1" | "2" | "3" | "4" | "5" | "6") => Action::Method(d.parse::<usize>().expect("a digit") - 1),
         "[" => Action::Tolerance(false),
         "]" => Action::Tolerance(true),
+        "e" => Action::ToggleErrorModel,
         "i" => Action::ToggleImportance,
         "l" => Action::ToggleShading,
         "p" => Action::TogglePerspective,
@@ -74,11 +80,13 @@ pub fn help() -> String {
     let methods: Vec<String> = Method::NAMES.iter().enumerate().map(|(i, m)| format!("{} {m}", i + 1)).collect();
     format!(
         "mouse drag: orbit   wheel: zoom   {}\n\
-         [ / ]: lower / raise the tolerance ({:?})   I: importance on/off   L: shading on/off\n\
+         [ / ]: lower / raise the target RMS ({:?}) or, under the paper's rule, the tolerance ({:?})\n\
+         E: optical error model / the paper's rule   I: importance on/off   L: shading on/off\n\
          P: perspective/orthographic   S: save the framebuffer (PNG + EXR) and its scene (TOML)\n\
          R: render the zero-error CPU reference for this view and show RMS/max against it\n\
          H: this help   Esc: quit",
         methods.join("   "),
+        MAX_ERRORS,
         TOLERANCES
     )
 }
@@ -130,11 +138,13 @@ mod tests {
 
     #[test]
     fn tolerance_ladder_steps_and_stops_at_the_ends() {
-        assert_eq!(step_tolerance(0.0, true), 0.01);
-        assert_eq!(step_tolerance(0.1, true), 0.15);
-        assert_eq!(step_tolerance(0.12, false), 0.1);
-        assert_eq!(step_tolerance(1.0, true), 1.0);
-        assert_eq!(step_tolerance(0.0, false), 0.0);
+        assert_eq!(step_ladder(&TOLERANCES, 0.0, true), 0.01);
+        assert_eq!(step_ladder(&TOLERANCES, 0.1, true), 0.15);
+        assert_eq!(step_ladder(&TOLERANCES, 0.12, false), 0.1);
+        assert_eq!(step_ladder(&TOLERANCES, 1.0, true), 1.0);
+        assert_eq!(step_ladder(&TOLERANCES, 0.0, false), 0.0);
+        assert_eq!(step_ladder(&MAX_ERRORS, 0.0, true), 0.001);
+        assert_eq!(step_ladder(&MAX_ERRORS, 0.003, false), 0.001);
     }
 
     #[test]

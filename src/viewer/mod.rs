@@ -14,7 +14,7 @@ use crate::compare::Metrics;
 use crate::gpu::driver::{Device, DeviceNeeds, Instance, Presented, Surface, Swapchain};
 use crate::gpu::{ContextOptions, GpuError, VkContext};
 use crate::render::Method;
-use crate::scene::Scene;
+use crate::scene::{ErrorModel, Scene};
 use controls::{Action, Step};
 use raw_window_handle::{HasDisplayHandle, HasWindowHandle, RawWindowHandle};
 use std::collections::VecDeque;
@@ -182,8 +182,23 @@ impl App {
                 self.request(Change::Nothing, false);
             }
             Action::Tolerance(up) => {
-                let t = &mut self.scene.selection.tolerance;
-                *t = controls::step_tolerance(*t, up);
+                let sel = &mut self.scene.selection;
+                match sel.error_model {
+                    ErrorModel::Optical => {
+                        sel.max_error = controls::step_ladder(&controls::MAX_ERRORS, sel.max_error, up)
+                    }
+                    ErrorModel::Paper => {
+                        sel.tolerance = controls::step_ladder(&controls::TOLERANCES, sel.tolerance, up)
+                    }
+                }
+                self.request(Change::Selection, false);
+            }
+            Action::ToggleErrorModel => {
+                let sel = &mut self.scene.selection;
+                match sel.error_model {
+                    ErrorModel::Optical => sel.use_paper_rule(0.0),
+                    ErrorModel::Paper => sel.use_optical_target(0.0),
+                }
                 self.request(Change::Selection, false);
             }
             Action::ToggleImportance => {
@@ -245,9 +260,9 @@ impl App {
     fn set_title(&self) -> String {
         let s = &self.scene;
         let mut t = format!(
-            "bonvol — {} — τ {:.0} % — importance {} — ",
+            "bonvol — {} — {} — importance {} — ",
             Method::NAMES[self.method],
-            s.selection.tolerance * 100.0,
+            s.selection.label(),
             // As the selection uses it: only where the scene has an importance function.
             if s.selection.use_importance && s.importance.is_some() { "on" } else { "off" }
         );

@@ -26,6 +26,15 @@ pub fn dataset(name: &str) -> PathBuf {
     p
 }
 
+/// A preset scene with its dataset found in the shared folder, at `size`².
+pub fn preset(name: &str, size: u32) -> bonvol::scene::Scene {
+    let mut s = bonvol::scene::Scene::load(name).unwrap();
+    s.data.dataset = s.data.dataset.map(|d| dataset(&d).display().to_string());
+    s.image.width = size;
+    s.image.height = size;
+    s
+}
+
 /// What a dataset's toml says its volume decodes to.
 pub struct Expected {
     pub dims: Vec<usize>,
