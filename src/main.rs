@@ -3,6 +3,13 @@
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // Output piped into `head` and the like: end quietly when the reader goes away (as other Unix
+    // tools do), instead of panicking on the first write after it.
+    #[cfg(unix)]
+    // SAFETY: called first thing, before any thread exists; restores the default signal action.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     bonvol_cli::run()
 }
 

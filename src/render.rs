@@ -86,6 +86,8 @@ pub enum RenderError {
 pub struct Renderers {
     gpu_options: ContextOptions,
     threads: Option<usize>,
+    /// The CPU methods' pool when `threads` asks for one, made by the first CPU frame.
+    pool: Option<rayon::ThreadPool>,
     // Field order is drop order: the pipeline before the context that made it.
     caster: Option<GpuRaycaster>,
     context: Option<Context>,
@@ -93,7 +95,7 @@ pub struct Renderers {
 
 impl Renderers {
     pub fn new(gpu_options: ContextOptions, threads: Option<usize>) -> Renderers {
-        Renderers { gpu_options, threads, caster: None, context: None }
+        Renderers { gpu_options, threads, pool: None, caster: None, context: None }
     }
 
     fn context(&mut self) -> Result<&Context, GpuError> {
@@ -119,8 +121,14 @@ impl Renderers {
         match method {
             Method::Cpu | Method::CpuGrid => {
                 let m = if *method == Method::Cpu { CpuMethod::Tree } else { CpuMethod::Grid };
-                let (image, counts, seconds) = cpu::render(p, m, self.threads)?;
-                Ok(Frame { image, seconds, setup_seconds: 0.0, counts })
+                let mut setup_seconds = 0.0;
+                if let (Some(n), None) = (self.threads, &self.pool) {
+                    let start = std::time::Instant::now();
+                    self.pool = Some(rayon::ThreadPoolBuilder::new().num_threads(n.max(1)).build()?);
+                    setup_seconds = start.elapsed().as_secs_f64();
+                }
+                let (image, counts, seconds) = cpu::render(p, m, self.pool.as_ref());
+                Ok(Frame { image, seconds, setup_seconds, counts })
             }
             Method::Gpu => {
                 let mut setup_seconds = 0.0;

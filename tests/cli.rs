@@ -140,7 +140,7 @@ fn render_and_compare_round_trip() {
     let mut s = bonvol::scene::Scene::load("default").unwrap();
     s.image.width = 40;
     s.image.height = 30;
-    let (fb, _, _) = bonvol::cpu::render(&s.prepare().unwrap(), bonvol::cpu::CpuMethod::Tree, None).unwrap();
+    let (fb, _, _) = bonvol::cpu::render(&s.prepare().unwrap(), bonvol::cpu::CpuMethod::Tree, None);
     assert_eq!(saved, fb);
 }
 
@@ -163,6 +163,7 @@ fn render_rejects_bad_flags_with_exit_2() {
         (vec!["render", "--clip", "1,2,3"], "--clip"),
         (vec!["render", "--zoom", "0"], "zoom"),
         (vec!["render", "--threads", "0"], "threads"),
+        (vec!["render", "--threads", "100000"], "threads"),
         (vec!["compare", "/no/a.exr", "/no/b.exr"], "/no/a.exr"),
         (vec!["view", "--script", "/no/script.txt"], "/no/script.txt"),
         (vec!["view", "--script", bad_script.to_str().unwrap()], "script line 1"),
@@ -284,4 +285,37 @@ fn render_with_an_optical_target() {
         // clap prints its usage after a conflict; every error of bonvol's own is one line.
         assert!(fragment == "cannot be used with" || err.trim().lines().count() == 1, "{args:?}: {err}");
     }
+}
+
+/// A device behind any reader's extension is refused at once by what it is, never read.
+#[test]
+fn special_files_are_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    for ext in ["nrrd", "nhdr", "nii", "mha", "mhd", "vtk", "vti", "slc", "toml"] {
+        let link = dir.path().join(format!("zero.{ext}"));
+        std::os::unix::fs::symlink("/dev/zero", &link).unwrap();
+        let start = std::time::Instant::now();
+        let o = bonvol(&["info", "--data", link.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{ext}: {err}");
+        assert!(err.contains("not a regular file") && err.trim().lines().count() == 1, "{ext}: {err}");
+        assert!(start.elapsed().as_secs_f64() < 5.0, "{ext}: took {:?}", start.elapsed());
+    }
+}
+
+/// Output piped into a reader that stops early (`info | head -1`) ends the process quietly: no panic.
+#[test]
+fn a_closed_pipe_ends_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_bonvol"))
+        .args(["info", "--synthetic", "sphere:8"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(o.status.success() || o.status.signal() == Some(13), "{:?}: {err}", o.status);
 }

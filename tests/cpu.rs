@@ -25,7 +25,7 @@ fn scene(data: &str, size: u32) -> Scene {
 
 fn draw(s: &Scene, method: CpuMethod) -> Framebuffer {
     let p = s.prepare().unwrap();
-    let (fb, counts, _) = render(&p, method, None).unwrap();
+    let (fb, counts, _) = render(&p, method, None);
     assert!(fb.all_finite(), "NaN or Inf in the framebuffer");
     assert_eq!(counts.rays, (fb.width * fb.height) as u64);
     fb
@@ -179,11 +179,15 @@ fn shading_changes_the_image() {
 #[test]
 fn same_image_for_any_thread_count() {
     let p: Prepared = common::preset("hipip", 40).prepare().unwrap();
-    let one = render(&p, CpuMethod::Tree, Some(1)).unwrap().0;
+    let pool = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap();
+    let one = render(&p, CpuMethod::Tree, Some(&pool(1))).0;
     for n in [2, 7] {
-        assert_eq!(render(&p, CpuMethod::Tree, Some(n)).unwrap().0, one, "{n} threads");
+        assert_eq!(render(&p, CpuMethod::Tree, Some(&pool(n))).0, one, "{n} threads");
     }
-    assert_eq!(render(&p, CpuMethod::Tree, Some(2)).unwrap().0, one, "run to run");
+    let two = pool(2);
+    for run in 0..2 {
+        assert_eq!(render(&p, CpuMethod::Tree, Some(&two)).0, one, "run {run} on one pool");
+    }
 }
 
 /// Central-difference gradients equal the model's on linear data (both are the exact gradient), and

@@ -42,7 +42,7 @@ fn data_scene(name: &str, size: u32) -> Scene {
 }
 
 fn image(p: &Prepared) -> Framebuffer {
-    render(p, CpuMethod::Tree, None).unwrap().0
+    render(p, CpuMethod::Tree, None).0
 }
 
 /// Measured RMS against the exact image ≤ predicted ≤ target, at every target, on every dataset
@@ -146,7 +146,7 @@ fn a_coarse_region_is_one_segment() {
     s.selection.use_optical_target(1.0);
     let p = s.prepare().unwrap();
     assert_eq!(p.selection.counts().regions, 1);
-    let (_, counts, _) = render(&p, CpuMethod::Tree, None).unwrap();
+    let (_, counts, _) = render(&p, CpuMethod::Tree, None);
     assert!(counts.segments > 0 && counts.segments <= counts.rays, "{counts:?}");
     assert_eq!(counts.cells, 0, "{counts:?}");
 }

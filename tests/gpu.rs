@@ -49,7 +49,7 @@ fn scene(data: &str, size: u32) -> Scene {
 /// GPU and CPU images of one scene agree: RMS ≤ 5e−4 and max ≤ 4/255.
 fn agree(g: &GpuRaycaster, s: &Scene, what: &str) {
     let p = s.prepare().unwrap();
-    let (cpu, _, _) = render(&p, CpuMethod::Tree, None).unwrap();
+    let (cpu, _, _) = render(&p, CpuMethod::Tree, None);
     let (gpu, _) = g.render(&p).unwrap_or_else(|e| panic!("{what}: {e}"));
     assert!(gpu.all_finite(), "{what}: NaN or Inf from the GPU");
     let m = compare(&cpu, &gpu).unwrap();
@@ -146,7 +146,7 @@ fn readback_is_aligned_and_upright() {
         });
         let p = s.prepare().unwrap();
         let (gpu, _) = g.render(&p).unwrap();
-        let (cpu, _, _) = render(&p, CpuMethod::Tree, None).unwrap();
+        let (cpu, _, _) = render(&p, CpuMethod::Tree, None);
         assert!(gpu.get(11, 4)[3] > 0.1 && gpu.get(11, 9)[3] == 0.0 && gpu.get(4, 4)[3] == 0.0, "image is flipped");
         assert!(compare(&cpu, &gpu).unwrap().max <= 4.0 / 255.0);
     });

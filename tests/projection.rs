@@ -76,7 +76,7 @@ fn one_cell_and_one_region_land_where_the_rays_hit_them() {
             for proj in [Projection::Ortho, Projection::Persp] {
                 let p = opaque_box(n, proj, 64).prepare().unwrap();
                 assert_eq!(p.selection.counts().regions, regions, "{n}³ box: one region");
-                let (cpu, _, _) = render(&p, CpuMethod::Tree, None).unwrap();
+                let (cpu, _, _) = render(&p, CpuMethod::Tree, None);
                 let (mc, cc) = footprint(&cpu);
                 for preint in [false, true] {
                     let fb = project(ctx, &p, preint);
@@ -130,7 +130,7 @@ fn projection_is_blurrier_and_preint_closes_most_of_the_gap() {
         for name in ["neghip", "hipip"] {
             for proj in [Projection::Ortho, Projection::Persp] {
                 let p = preset(name, proj);
-                let (cpu, _, _) = render(&p, CpuMethod::Tree, None).unwrap();
+                let (cpu, _, _) = render(&p, CpuMethod::Tree, None);
                 let paper = compare(&cpu, &project(ctx, &p, false)).unwrap();
                 let preint = compare(&cpu, &project(ctx, &p, true)).unwrap();
                 eprintln!(
@@ -154,7 +154,7 @@ fn a_clipped_volume_projects_like_the_clipped_rays() {
         s.image.height = 96;
         s.selection.clip = Some([10.5, 0.0, 0.0, 63.0, 40.25, 63.0]);
         let p = s.prepare().unwrap();
-        let (cpu, _, _) = render(&p, CpuMethod::Tree, None).unwrap();
+        let (cpu, _, _) = render(&p, CpuMethod::Tree, None);
         let m = compare(&cpu, &project(ctx, &p, true)).unwrap();
         eprintln!("clipped neghip preint: rms {:.2e} max {:.2e}", m.rms, m.max);
         assert!(m.rms <= 6e-3, "rms {}", m.rms);

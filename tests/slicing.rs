@@ -26,7 +26,7 @@ fn slice(ctx: &Context, p: &Prepared, texture: TextureFormat, classify: Classify
 }
 
 fn against_cpu(ctx: &Context, p: &Prepared, texture: TextureFormat, classify: Classify) -> Metrics {
-    let (cpu, _, _) = render(p, CpuMethod::Tree, None).unwrap();
+    let (cpu, _, _) = render(p, CpuMethod::Tree, None);
     compare(&cpu, &slice(ctx, p, texture, classify)).unwrap()
 }
 
@@ -87,7 +87,7 @@ fn opacity_correction_is_independent_of_slice_count() {
         let draw = |n| slicing::render(ctx, &p, &SliceOptions { slices: Some(n), ..Default::default() }).unwrap().0;
         let m = compare(&draw(100), &draw(200)).unwrap();
         assert!(m.rms < 1e-3, "doubling the slices changed a homogeneous slab by rms {}", m.rms);
-        let (cpu, _, _) = render(&p, CpuMethod::Tree, None).unwrap();
+        let (cpu, _, _) = render(&p, CpuMethod::Tree, None);
         assert!(compare(&cpu, &draw(200)).unwrap().rms < 5e-3);
     });
 }
@@ -136,7 +136,7 @@ fn aligned_with_the_cpu_framebuffer() {
             s.image.width = 64;
             s.image.height = 64;
             let p = s.prepare().unwrap();
-            let (cpu, _, _) = render(&p, CpuMethod::Tree, None).unwrap();
+            let (cpu, _, _) = render(&p, CpuMethod::Tree, None);
             let gpu = slice(ctx, &p, TextureFormat::R32F, Classify::Post);
             let centroid = |fb: &Framebuffer| {
                 let (mut sx, mut sy, mut sw) = (0.0f64, 0.0f64, 0.0f64);

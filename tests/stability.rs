@@ -33,9 +33,9 @@ impl Gpu {
 
     /// Renders `p` with every method and checks each against the CPU reference; returns the reference.
     fn check(&self, p: &Prepared, what: &str) -> Framebuffer {
-        let (cpu, _, _) = render(p, CpuMethod::Tree, None).unwrap();
+        let (cpu, _, _) = render(p, CpuMethod::Tree, None);
         assert!(cpu.all_finite(), "{what}: cpu NaN/Inf");
-        let (grid, _, _) = render(p, CpuMethod::Grid, None).unwrap();
+        let (grid, _, _) = render(p, CpuMethod::Grid, None);
         assert!(grid.all_finite(), "{what}: cpu-grid NaN/Inf");
         if p.selection.predicted_rms() == Some(0.0) {
             // The grid has no error control: it equals the hierarchy only where the selection is exact.
@@ -226,7 +226,7 @@ fn marschner_lobb_at_every_tolerance() {
     let gpu = Gpu::new();
     let mut last = 0.0;
     let mut s = synthetic("marschner-lobb", 32);
-    let reference = render(&s.prepare().unwrap(), CpuMethod::Tree, None).unwrap().0;
+    let reference = render(&s.prepare().unwrap(), CpuMethod::Tree, None).0;
     for t in [0.0, 0.01, 0.1, 0.3, 0.7, 1.0, 5.0] {
         s.selection.use_paper_rule(t);
         let img = gpu.check(&s.prepare().unwrap(), &format!("Marschner-Lobb τ = {t}"));

@@ -66,9 +66,9 @@ pub fn speed_vs_error(rows: &[Row], methods: &[String], title: &str, path: &Path
             let mut pts: Vec<&Row> = rows.iter().filter(|r| &r.method == m).collect();
             let key = |r: &Row| (r.importance, r.error_model.clone(), r.max_error + r.tolerance);
             pts.sort_by(|a, b| key(a).partial_cmp(&key(b)).expect("finite settings"));
-            let mut legend = true;
+            let mut legend = [true, true];
             for imp in [false, true] {
-                for model in ["optical", "paper"] {
+                for (k, model) in ["optical", "paper"].into_iter().enumerate() {
                     let line: Vec<(f64, f64)> = pts
                         .iter()
                         .filter(|r| r.importance == imp && r.error_model == model)
@@ -77,11 +77,14 @@ pub fn speed_vs_error(rows: &[Row], methods: &[String], title: &str, path: &Path
                     if line.is_empty() {
                         continue;
                     }
-                    let style = if imp { colour.stroke_width(1) } else { colour.stroke_width(2) };
+                    // The paper's rule in a paler line than the optical model's.
+                    let shade = if model == "paper" { colour.mix(0.4) } else { colour };
+                    let style = if imp { shade.stroke_width(1) } else { shade.stroke_width(2) };
                     let series = chart.draw_series(LineSeries::new(line, style))?;
-                    if legend {
-                        series.label(m.as_str()).legend(move |(a, b)| PathElement::new([(a, b), (a + 20, b)], colour));
-                        legend = false;
+                    if legend[k] {
+                        let name = if model == "paper" { format!("{m} (paper rule)") } else { m.clone() };
+                        series.label(name).legend(move |(a, b)| PathElement::new([(a, b), (a + 20, b)], shade));
+                        legend[k] = false;
                     }
                 }
             }

@@ -299,9 +299,12 @@ fn gpu_options(a: &RenderArgs) -> Result<bonvol::gpu::ContextOptions> {
     Ok(bonvol::gpu::ContextOptions { budget_mib: a.gpu_budget, ..bonvol::gpu::ContextOptions::from_env() })
 }
 
+/// The most CPU threads `--threads` accepts: more only costs thread starts.
+const MAX_THREADS: usize = 256;
+
 pub fn run(a: &RenderArgs) -> Result<()> {
-    if a.threads == Some(0) {
-        return Err(InputError("--threads must be at least 1".into()).into());
+    if a.threads.is_some_and(|n| n == 0 || n > MAX_THREADS) {
+        return Err(InputError(format!("--threads must be in 1..={MAX_THREADS}")).into());
     }
     let ext = a.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     if !matches!(ext.as_deref(), Some("png" | "exr")) {

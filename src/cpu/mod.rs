@@ -48,16 +48,12 @@ impl std::ops::AddAssign for Counts {
 
 const TILE: u32 = 16;
 
-/// Renders the prepared scene; `threads` = None uses rayon's global pool.
-pub fn render(
-    p: &Prepared,
-    method: CpuMethod,
-    threads: Option<usize>,
-) -> Result<(Framebuffer, Counts, f64), rayon::ThreadPoolBuildError> {
-    let run = || render_in_pool(p, method);
-    match threads {
-        None => Ok(run()),
-        Some(n) => Ok(rayon::ThreadPoolBuilder::new().num_threads(n.max(1)).build()?.install(run)),
+/// Renders the prepared scene on `pool` (None: rayon's global pool); the caller keeps the pool
+/// between frames, since building one costs a thread start per worker.
+pub fn render(p: &Prepared, method: CpuMethod, pool: Option<&rayon::ThreadPool>) -> (Framebuffer, Counts, f64) {
+    match pool {
+        None => render_in_pool(p, method),
+        Some(pool) => pool.install(|| render_in_pool(p, method)),
     }
 }
 

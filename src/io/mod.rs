@@ -129,9 +129,34 @@ pub fn load(path: &Path) -> Result<Volume, LoadError> {
     }
 }
 
-/// Reads a whole file.
+/// The largest file [`read_all`] reads: the biggest volume a header can describe (every sample an
+/// `f64`) plus room for a header.
+const MAX_FILE_BYTES: u64 = crate::volume::MAX_SAMPLES * 8 + (64 << 20);
+
+/// Reads a whole regular file. Devices, FIFOs and folders are refused by what they are — reading
+/// `/dev/zero` behind a volume's extension would never end — and so is a file larger than any
+/// volume could be.
 pub(crate) fn read_all(path: &Path) -> Result<Vec<u8>, LoadError> {
+    regular_file(path)?;
     std::fs::read(path).map_err(|e| Problem::Io(e).at(path))
+}
+
+/// The length of `path`, when it is a regular file no larger than any volume could be.
+pub(crate) fn regular_file(path: &Path) -> Result<u64, LoadError> {
+    let meta = std::fs::metadata(path).map_err(|e| Problem::Io(e).at(path))?;
+    if !meta.is_file() {
+        let what = if meta.is_dir() { "a folder" } else { "not a regular file (a device, socket or FIFO)" };
+        return Err(Problem::Unsupported(format!("{what}: volumes are read from regular files")).at(path));
+    }
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(Problem::Unsupported(format!(
+            "{} bytes: larger than any volume of at most {} samples",
+            meta.len(),
+            crate::volume::MAX_SAMPLES
+        ))
+        .at(path));
+    }
+    Ok(meta.len())
 }
 
 /// Inflates a gzip stream, refusing to produce more than `limit` bytes.

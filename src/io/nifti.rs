@@ -18,6 +18,7 @@ const HEADER_LEN: usize = 348;
 pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     let name = path.to_string_lossy().to_ascii_lowercase();
     let gz = name.ends_with(".gz");
+    super::regular_file(path)?;
     let file = std::fs::File::open(path).map_err(|e| Problem::Io(e).at(path))?;
     let mut reader: Box<dyn Read> = if gz {
         Box::new(flate2::read::MultiGzDecoder::new(std::io::BufReader::new(file)))
@@ -35,7 +36,7 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     let pair = &hdr.magic == b"ni1\0";
     let bytes = if pair {
         let img = sibling(path, &image_name(path));
-        let bytes = std::fs::read(&img).map_err(|e| Problem::Io(e).at(&img))?;
+        let bytes = super::read_all(&img)?;
         let off = hdr.vox_offset as u64;
         super::raw::skip(&bytes, off, need).map_err(|p| p.at(&img))?.to_vec()
     } else {
