@@ -31,6 +31,8 @@ fn info_json_on_cthead_matches_the_library() {
     assert!((j["std"].as_f64().unwrap() - s.std).abs() < 1e-9);
     assert_eq!(j["nodes"].as_u64().unwrap(), tree.nodes().len() as u64);
     assert_eq!(j["bytes"].as_u64().unwrap(), tree.bytes() as u64);
+    let total = (4 * v.frame(0).unwrap().len() + tree.bytes()) as f64 / v.frame(0).unwrap().len() as f64;
+    assert!((j["total_bytes_per_sample"].as_f64().unwrap() - total).abs() < 1e-9, "{}", j["total_bytes_per_sample"]);
     assert!(j["build_seconds"].as_f64().unwrap() > 0.0);
     let levels: u64 = j["levels"].as_array().unwrap().iter().map(|l| l["nodes"].as_u64().unwrap()).sum();
     assert_eq!(levels, tree.nodes().len() as u64);
@@ -318,4 +320,63 @@ fn a_closed_pipe_ends_quietly() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!err.contains("panicked"), "{err}");
     assert!(o.status.success() || o.status.signal() == Some(13), "{:?}: {err}", o.status);
+}
+
+/// The exit-code policy: 2 for what the user gave, 3 for what the environment lacks.
+#[test]
+fn exit_codes_follow_the_policy() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.png");
+    let o = out.to_str().unwrap();
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let nosuch = dir.path().join("nosuch.toml");
+    let n = nosuch.to_str().unwrap();
+    for (args, code) in [
+        (vec!["render", "--importance", n, "--out", o], 2),
+        (vec!["render", "--tf", n, "--out", o], 2),
+        (
+            vec![
+                "sweep",
+                "--synthetic",
+                "sphere:8",
+                "--size",
+                "8x8",
+                "--methods",
+                "cpu",
+                "--out",
+                file.to_str().unwrap(),
+            ],
+            2,
+        ),
+        (vec!["render", "--method", "gpu", "--gpu-budget", "0.01", "--size", "64x64", "--out", o], 3),
+    ] {
+        let r = bonvol(&args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(code), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+    }
+    let r = Command::new(env!("CARGO_BIN_EXE_bonvol"))
+        .args(["view", "--size", "16x16"])
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(3), "view without a display: {}", String::from_utf8_lossy(&r.stderr));
+}
+
+/// `--time-step` picks a step of a 4-D volume; one past the last is bad input.
+#[test]
+fn render_a_time_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = common::dataset("fmri_example4d");
+    let d = data.to_str().unwrap();
+    let paths: Vec<String> = (0..2).map(|t| dir.path().join(format!("t{t}.exr")).display().to_string()).collect();
+    for (t, p) in paths.iter().enumerate() {
+        json(&["render", "--data", d, "--time-step", &t.to_string(), "--size", "32x32", "--out", p, "--json"]);
+    }
+    let m = json(&["compare", &paths[0], &paths[1], "--json"]);
+    assert!(m["rms"].as_f64().unwrap() > 1e-4, "steps 0 and 1 look the same: {m}");
+    let o = bonvol(&["render", "--data", d, "--time-step", "2", "--out", &paths[0]]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -223,10 +223,11 @@ fn missing_devices_are_clear_errors() {
     };
     let o = run(&[("BONVOL_DEVICE", "no-such-gpu")], "gpu");
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("matches none") && err.contains("llvmpipe"), "{err}");
+    // A device the user named wrongly is their input (2); a machine without one is the environment (3).
+    assert!(o.status.code() == Some(2) && err.contains("matches none") && err.contains("llvmpipe"), "{err}");
     let o = run(&[("VK_DRIVER_FILES", "/nonexistent/icd.json"), ("VK_ICD_FILENAMES", "/nonexistent/icd.json")], "gpu");
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("mesa-vulkan-drivers") && err.contains("--method cpu"), "{err}");
+    assert!(o.status.code() == Some(3) && err.contains("mesa-vulkan-drivers") && err.contains("--method cpu"), "{err}");
     let o = run(&[("VK_DRIVER_FILES", "/nonexistent/icd.json"), ("VK_ICD_FILENAMES", "/nonexistent/icd.json")], "cpu");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }

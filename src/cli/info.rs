@@ -58,6 +58,9 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         "nodes": tree.nodes().len(),
         "bytes": tree.bytes(),
         "bytes_per_sample": tree.bytes() as f64 / samples as f64,
+        // What rendering holds per sample of the rendered step: its f32 samples plus the tree.
+        "total_bytes_per_sample": (std::mem::size_of_val(volume.frame(a.source.time_step)?) + tree.bytes()) as f64
+            / samples as f64,
         "build_seconds": tree.build_seconds(),
         "levels": tree.nodes_per_level(),
         "selection": selection.as_ref().map(|(s, secs)| {
@@ -89,10 +92,11 @@ pub fn run(a: &InfoArgs) -> Result<()> {
     );
     println!("values       min {} max {} mean {:.6} std {:.6}", stats.min, stats.max, stats.mean, stats.std);
     println!(
-        "tree         {} nodes, {:.1} MiB ({:.2} bytes/sample), built in {:.3} s",
+        "tree         {} nodes, {:.1} MiB ({:.2} bytes/sample; with the f32 samples {:.2}), built in {:.3} s",
         tree.nodes().len(),
         tree.bytes() as f64 / (1 << 20) as f64,
         tree.bytes() as f64 / samples as f64,
+        tree.bytes() as f64 / samples as f64 + 4.0,
         tree.build_seconds()
     );
     for l in tree.nodes_per_level().iter().rev() {

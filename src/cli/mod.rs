@@ -19,7 +19,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "bonvol", version, about = "Volume rendering with controlled error (Van Gelder, Kim & Wilhelms 1995)")]
+#[command(
+    name = "bonvol",
+    version,
+    about = "Volume rendering with controlled error (Van Gelder, Kim & Wilhelms 1995)",
+    after_help = "Exit codes: 0 done; 1 an unexpected failure (a bug); 2 bad input (a file, flag, scene or \
+                  BONVOL_DEVICE); 3 the environment lacks something (a display, a Vulkan driver or device, device memory)."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -78,9 +84,25 @@ pub fn load_importance(path: &Option<PathBuf>) -> Result<Option<PiecewiseLinear>
     path.as_ref().map(|p| PiecewiseLinear::from_toml_file(p).context("importance function")).transpose()
 }
 
-/// 2 when the error is about the user's input, 1 otherwise.
+/// The exit-code policy (README, "Exit codes"): 2 when the error is about what the user gave (files,
+/// flags, scenes, `BONVOL_DEVICE`), 3 when the environment lacks something (no display, no Vulkan
+/// driver or device, device memory, a lost device), 1 otherwise (a bug or an unexpected failure).
 fn exit_code(err: &anyhow::Error) -> u8 {
-    let input = err.chain().any(|e| {
+    use bonvol::gpu::GpuError as G;
+    use bonvol::viewer::ViewerError;
+    // A GPU error, also where a transparent wrapper hides it from the error chain.
+    fn gpu<'a>(e: &'a (dyn std::error::Error + 'static)) -> Option<&'a G> {
+        e.downcast_ref::<G>()
+            .or(match e.downcast_ref::<bonvol::render::RenderError>() {
+                Some(bonvol::render::RenderError::Gpu(g)) => Some(g),
+                _ => None,
+            })
+            .or(match e.downcast_ref::<ViewerError>() {
+                Some(ViewerError::Gpu(g)) => Some(g),
+                _ => None,
+            })
+    }
+    let input = |e: &(dyn std::error::Error + 'static)| {
         e.is::<LoadError>()
             || e.is::<SyntheticError>()
             || e.is::<PiecewiseError>()
@@ -89,9 +111,27 @@ fn exit_code(err: &anyhow::Error) -> u8 {
             || e.is::<bonvol::scene::SceneError>()
             || e.is::<bonvol::framebuffer::ImageError>()
             || e.is::<bonvol::transfer::TransferError>()
-    });
-    if input {
+            || matches!(gpu(e), Some(G::NoSuchDevice(..)))
+    };
+    let environment = |e: &(dyn std::error::Error + 'static)| {
+        matches!(e.downcast_ref::<ViewerError>(), Some(ViewerError::Window(_)))
+            || matches!(
+                gpu(e),
+                Some(
+                    G::NoLoader(_)
+                        | G::NoDevice
+                        | G::NoValidationLayer
+                        | G::Memory(_)
+                        | G::Budget { .. }
+                        | G::DeviceLost(_)
+                        | G::Unsupported(_)
+                )
+            )
+    };
+    if err.chain().any(input) {
         2
+    } else if err.chain().any(environment) {
+        3
     } else {
         1
     }

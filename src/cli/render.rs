@@ -2,7 +2,7 @@
 //! one method, saved as PNG or EXR.
 
 use super::InputError;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use bonvol::camera::Projection;
 use bonvol::optics::Integrator;
 use bonvol::render::{Frame, Renderers};
@@ -59,6 +59,9 @@ pub struct SceneSource {
 pub struct SceneArgs {
     #[command(flatten)]
     pub source: SceneSource,
+    /// Time step of a 4-D volume (0-based; `info` shows how many there are).
+    #[arg(long, value_name = "T")]
+    pub time_step: Option<usize>,
     /// The paper's selection rule: a tolerance as a fraction of σ (implies --error-model paper).
     #[arg(long, allow_negative_numbers = true, conflicts_with = "max_error")]
     pub tolerance: Option<f32>,
@@ -152,6 +155,9 @@ impl SceneArgs {
             s.data.synthetic = Some(d.clone());
             s.data.dataset = None;
         }
+        if let Some(t) = self.time_step {
+            s.data.time_step = t;
+        }
         match (self.error_model, self.tolerance, self.max_error) {
             (Some(ErrorModelArg::Optical), Some(_), _) => {
                 return Err(
@@ -173,7 +179,8 @@ impl SceneArgs {
             None => {}
             Some("off") => s.selection.use_importance = false,
             Some(file) => {
-                let text = std::fs::read_to_string(file).with_context(|| format!("importance file {file}"))?;
+                let text =
+                    std::fs::read_to_string(file).map_err(|e| InputError(format!("importance file {file}: {e}")))?;
                 let spec: ImportanceSpec =
                     toml::from_str(&text).map_err(|e| InputError(format!("{file}: {}", e.message())))?;
                 s.importance = Some(spec);

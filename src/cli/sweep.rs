@@ -9,7 +9,7 @@
 use super::paper::{self, Part};
 use super::render::{SceneArgs, SceneSource};
 use super::InputError;
-use anyhow::{Context as _, Result};
+use anyhow::Result;
 use bonvol::compare::compare;
 use bonvol::framebuffer::Framebuffer;
 use bonvol::render::{Method, Renderers};
@@ -46,6 +46,9 @@ pub struct SweepArgs {
     /// Image size WxH.
     #[arg(long, value_name = "WxH", default_value = "256x256")]
     pub size: String,
+    /// Time step of a 4-D volume (0-based).
+    #[arg(long, value_name = "T")]
+    pub time_step: Option<usize>,
     /// Timed frames after the first, each from a camera turned by another half degree.
     #[arg(long, default_value_t = 3)]
     pub repeats: usize,
@@ -161,7 +164,12 @@ pub fn run(a: &SweepArgs) -> Result<()> {
     };
     let mut settings = setting_list(&a.max_errors, "max-errors", ErrorModel::Optical, 1.0)?;
     settings.extend(setting_list(&a.tolerances, "tolerances", ErrorModel::Paper, f32::MAX)?);
-    let args = SceneArgs { source: a.source.clone(), size: Some(a.size.clone()), ..Default::default() };
+    let args = SceneArgs {
+        source: a.source.clone(),
+        size: Some(a.size.clone()),
+        time_step: a.time_step,
+        ..Default::default()
+    };
     let mut parts = match a.preset {
         Some(Preset::PaperHipip) => paper::hipip(),
         Some(Preset::PaperCthead) => paper::cthead(),
@@ -189,7 +197,8 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         }
         part.scene = Some(s);
     }
-    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| InputError(format!("--out {}: cannot create it: {e}", a.out.display())))?;
 
     let per_setting = methods.len() * (1 + a.repeats);
     let total: usize = parts.iter().map(|p| 1 + p.settings.len() * importance.len() * per_setting).sum();
