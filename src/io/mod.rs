@@ -141,6 +141,16 @@ pub(crate) fn read_all(path: &Path) -> Result<Vec<u8>, LoadError> {
     std::fs::read(path).map_err(|e| Problem::Io(e).at(path))
 }
 
+/// The first `max` bytes of a regular file (all of it when shorter): enough to parse a header and
+/// check the data's size against the file's before reading the rest.
+pub(crate) fn read_head(path: &Path, max: u64) -> Result<Vec<u8>, LoadError> {
+    regular_file(path)?;
+    let mut out = Vec::new();
+    let file = std::fs::File::open(path).map_err(|e| Problem::Io(e).at(path))?;
+    file.take(max).read_to_end(&mut out).map_err(|e| Problem::Io(e).at(path))?;
+    Ok(out)
+}
+
 /// The length of `path`, when it is a regular file no larger than any volume could be.
 pub(crate) fn regular_file(path: &Path) -> Result<u64, LoadError> {
     let meta = std::fs::metadata(path).map_err(|e| Problem::Io(e).at(path))?;

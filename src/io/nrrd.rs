@@ -7,7 +7,7 @@
 //! pairs, ...) are ignored as the format allows.
 
 use super::raw::Layout;
-use super::{gunzip_limited, header, read_all, sibling, text, LoadError, Problem};
+use super::{gunzip_limited, header, read_all, read_head, regular_file, sibling, text, LoadError, Problem};
 use crate::volume::{Endian, Volume, VoxelType};
 use std::path::{Path, PathBuf};
 
@@ -30,9 +30,16 @@ impl Header {
     }
 }
 
+/// The most header bytes read before the data's size is checked against the file's.
+const HEAD_BYTES: u64 = 1 << 20;
+
 pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
-    let bytes = read_all(path)?;
-    let (hdr, data_start) = parse_header(&bytes).map_err(|p| p.at(path))?;
+    let len = regular_file(path)?;
+    let head = read_head(path, HEAD_BYTES)?;
+    let (hdr, data_start) = parse_header(&head).map_err(|p| p.at(path))?;
+    if data_start == head.len() && (head.len() as u64) < len {
+        return Err(header(format!("no end of the header (a blank line) in its first {HEAD_BYTES} bytes")).at(path));
+    }
     let (layout, encoding) = layout(&hdr).map_err(|p| p.at(path))?;
     let need = layout.byte_len().map_err(|p| p.at(path))?;
     let byte_skip: i64 =
@@ -46,6 +53,8 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     let per_file = need / files.len().max(1);
     if files.is_empty() {
         // Attached: the data follows the header's blank line.
+        check_raw_size(len - data_start as u64, encoding, byte_skip, line_skip, need).map_err(|p| p.at(path))?;
+        let bytes = if head.len() as u64 == len { head } else { read_all(path)? };
         let data = extract(&bytes[data_start..], encoding, byte_skip, line_skip, need).map_err(|p| p.at(path))?;
         return decode(&layout, encoding, &data, need).map_err(|p| p.at(path));
     }
@@ -57,6 +66,7 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
         if !f.is_file() {
             return Err(header("data file listed in the NRRD header is missing").at(f));
         }
+        check_raw_size(regular_file(f)?, encoding, byte_skip, line_skip, per_file).map_err(|p| p.at(f))?;
         let raw = read_all(f)?;
         all.extend(extract(&raw, encoding, byte_skip, line_skip, per_file).map_err(|p| p.at(f))?);
     }
@@ -187,6 +197,21 @@ fn data_files(path: &Path, hdr: &Header) -> Result<Vec<PathBuf>, Problem> {
 }
 
 /// Applies line/byte skips and inflation to one data block.
+/// For raw data at a known offset, the size checks [`extract`] and the decoder make, from the file's
+/// length alone (`have`: bytes after the header), so a header over a huge or sparse file is refused
+/// before anything is read.
+fn check_raw_size(have: u64, encoding: Encoding, byte_skip: i64, line_skip: usize, need: usize) -> Result<(), Problem> {
+    if encoding != Encoding::Raw || line_skip > 0 || byte_skip < 0 {
+        return Ok(());
+    }
+    let (need, have) = (need as u64, have.saturating_sub(byte_skip as u64));
+    match have.cmp(&need) {
+        std::cmp::Ordering::Less => Err(Problem::Truncated { need, have }),
+        std::cmp::Ordering::Greater => Err(Problem::SizeMismatch { need, have }),
+        std::cmp::Ordering::Equal => Ok(()),
+    }
+}
+
 fn extract(
     bytes: &[u8],
     encoding: Encoding,
