@@ -225,16 +225,20 @@ fn unknown_extensions_and_missing_files() {
     rejects(&d.write("z.raw", [0u8; 8]), "name like");
 }
 
-/// A NRRD header is checked against the file's length before its data is read: a header over a
-/// sparse 2 GB file and a 64³ header followed by 2 GB of padding are refused at once.
+/// NRRD and MetaImage headers are checked against the file's length before their data is read: a
+/// header over a sparse 2 GB file and a 64³ header followed by 2 GB of padding are refused at once.
 #[test]
-fn nrrd_sizes_are_checked_before_reading() {
+fn header_sizes_are_checked_before_reading() {
     let dir = tempfile::tempdir().unwrap();
-    for (name, sizes, what) in
-        [("huge.nrrd", "2048 2048 1024", "over the limit"), ("padded.nrrd", "64 64 64", "size mismatch")]
-    {
+    let nrrd = |sizes: &str| format!("NRRD0004\ntype: uint8\ndimension: 3\nsizes: {sizes}\nencoding: raw\n\n");
+    let mha = |sizes: &str| format!("NDims = 3\nDimSize = {sizes}\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n");
+    for (name, head, what) in [
+        ("huge.nrrd", nrrd("2048 2048 1024"), "over the limit"),
+        ("padded.nrrd", nrrd("64 64 64"), "size mismatch"),
+        ("huge.mha", mha("2048 2048 1024"), "over the limit"),
+        ("padded.mha", mha("64 64 64"), "size mismatch"),
+    ] {
         let path = dir.path().join(name);
-        let head = format!("NRRD0004\ntype: uint8\ndimension: 3\nsizes: {sizes}\nencoding: raw\n\n");
         std::fs::write(&path, head).unwrap();
         std::fs::OpenOptions::new().write(true).open(&path).unwrap().set_len(2 << 30).unwrap();
         let start = std::time::Instant::now();

@@ -7,13 +7,19 @@
 //! `LIST` of slice files, or a `%d` pattern `FORMAT MIN MAX STEP`.
 
 use super::raw::Layout;
-use super::{header, read_all, sibling, text, unzlib_limited, LoadError, Problem};
+use super::{
+    check_raw_length, header, read_all, read_head, regular_file, sibling, text, unzlib_limited, LoadError, Problem,
+};
 use crate::volume::{Endian, Volume, VoxelType};
 use std::path::{Path, PathBuf};
 
+/// The most header bytes read before the data's size is checked against the file's.
+const HEAD_BYTES: u64 = 1 << 20;
+
 pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
-    let bytes = read_all(path)?;
-    let (fields, data_start, list) = parse_header(&bytes).map_err(|p| p.at(path))?;
+    let len = regular_file(path)?;
+    let head = read_head(path, HEAD_BYTES)?;
+    let (fields, data_start, list) = parse_header(&head).map_err(|p| p.at(path))?;
     let get = |k: &str| fields.iter().find(|(f, _)| f.eq_ignore_ascii_case(k)).map(|(_, v)| v.as_str());
     let (layout, compressed) = layout(&get).map_err(|p| p.at(path))?;
     let need = layout.byte_len().map_err(|p| p.at(path))?;
@@ -25,8 +31,15 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     let spec = get("ElementDataFile").ok_or_else(|| header("ElementDataFile missing").at(path))?;
     let files = data_files(path, spec, &list).map_err(|p| p.at(path))?;
     let data = if files.is_empty() {
+        if !compressed {
+            check_raw_length(len - data_start as u64, header_size, need).map_err(|p| p.at(path))?;
+        }
+        let bytes = if head.len() as u64 == len { head } else { read_all(path)? };
         payload(&bytes[data_start..], header_size, compressed, need).map_err(|p| p.at(path))?
     } else if files.len() == 1 {
+        if !compressed {
+            check_raw_length(regular_file(&files[0])?, header_size, need).map_err(|p| p.at(&files[0]))?;
+        }
         payload(&read_all(&files[0])?, header_size, compressed, need).map_err(|p| p.at(&files[0]))?
     } else {
         if compressed || need % files.len() != 0 {

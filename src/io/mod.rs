@@ -151,6 +151,20 @@ pub(crate) fn read_head(path: &Path, max: u64) -> Result<Vec<u8>, LoadError> {
     Ok(out)
 }
 
+/// The size checks an uncompressed payload gets when it is decoded, made from lengths alone so a
+/// header over a huge or sparse file is refused before anything is read: after skipping `skip`
+/// bytes of the `have` that follow the header exactly `need` remain (`skip` = −1: the data is the
+/// last `need` bytes).
+pub(crate) fn check_raw_length(have: u64, skip: i64, need: usize) -> Result<(), Problem> {
+    let need = need as u64;
+    let rest = if skip < 0 { have.min(need) } else { have.saturating_sub(skip as u64) };
+    match rest.cmp(&need) {
+        std::cmp::Ordering::Less => Err(Problem::Truncated { need: need + skip.max(0) as u64, have }),
+        std::cmp::Ordering::Greater => Err(Problem::SizeMismatch { need, have: rest }),
+        std::cmp::Ordering::Equal => Ok(()),
+    }
+}
+
 /// The length of `path`, when it is a regular file no larger than any volume could be.
 pub(crate) fn regular_file(path: &Path) -> Result<u64, LoadError> {
     let meta = std::fs::metadata(path).map_err(|e| Problem::Io(e).at(path))?;

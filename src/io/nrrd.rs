@@ -7,7 +7,9 @@
 //! pairs, ...) are ignored as the format allows.
 
 use super::raw::Layout;
-use super::{gunzip_limited, header, read_all, read_head, regular_file, sibling, text, LoadError, Problem};
+use super::{
+    check_raw_length, gunzip_limited, header, read_all, read_head, regular_file, sibling, text, LoadError, Problem,
+};
 use crate::volume::{Endian, Volume, VoxelType};
 use std::path::{Path, PathBuf};
 
@@ -53,7 +55,9 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     let per_file = need / files.len().max(1);
     if files.is_empty() {
         // Attached: the data follows the header's blank line.
-        check_raw_size(len - data_start as u64, encoding, byte_skip, line_skip, need).map_err(|p| p.at(path))?;
+        if encoding == Encoding::Raw && line_skip == 0 {
+            check_raw_length(len - data_start as u64, byte_skip, need).map_err(|p| p.at(path))?;
+        }
         let bytes = if head.len() as u64 == len { head } else { read_all(path)? };
         let data = extract(&bytes[data_start..], encoding, byte_skip, line_skip, need).map_err(|p| p.at(path))?;
         return decode(&layout, encoding, &data, need).map_err(|p| p.at(path));
@@ -66,7 +70,9 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
         if !f.is_file() {
             return Err(header("data file listed in the NRRD header is missing").at(f));
         }
-        check_raw_size(regular_file(f)?, encoding, byte_skip, line_skip, per_file).map_err(|p| p.at(f))?;
+        if encoding == Encoding::Raw && line_skip == 0 {
+            check_raw_length(regular_file(f)?, byte_skip, per_file).map_err(|p| p.at(f))?;
+        }
         let raw = read_all(f)?;
         all.extend(extract(&raw, encoding, byte_skip, line_skip, per_file).map_err(|p| p.at(f))?);
     }
@@ -197,21 +203,6 @@ fn data_files(path: &Path, hdr: &Header) -> Result<Vec<PathBuf>, Problem> {
 }
 
 /// Applies line/byte skips and inflation to one data block.
-/// For raw data at a known offset, the size checks [`extract`] and the decoder make, from the file's
-/// length alone (`have`: bytes after the header), so a header over a huge or sparse file is refused
-/// before anything is read.
-fn check_raw_size(have: u64, encoding: Encoding, byte_skip: i64, line_skip: usize, need: usize) -> Result<(), Problem> {
-    if encoding != Encoding::Raw || line_skip > 0 || byte_skip < 0 {
-        return Ok(());
-    }
-    let (need, have) = (need as u64, have.saturating_sub(byte_skip as u64));
-    match have.cmp(&need) {
-        std::cmp::Ordering::Less => Err(Problem::Truncated { need, have }),
-        std::cmp::Ordering::Greater => Err(Problem::SizeMismatch { need, have }),
-        std::cmp::Ordering::Equal => Ok(()),
-    }
-}
-
 fn extract(
     bytes: &[u8],
     encoding: Encoding,
