@@ -20,7 +20,6 @@ use crate::error_model::ImageErrorModel;
 use crate::piecewise::PiecewiseLinear;
 use crate::tree::{BonNode, BonTree, NodeFit};
 use glam::Vec3;
-use std::collections::BinaryHeap;
 
 /// Fits whose RMS error is below this fraction of the data's largest magnitude count as exact.
 pub const EXACT_EPS: f32 = 1e-6;
@@ -283,7 +282,7 @@ fn node_error(tree: &BonTree, i: usize, model: Model, p: &SelectionParams, m: &I
 }
 
 /// The optical error model's rule: starting from the root drawn with its constant model, refine the
-/// region with the largest error bound — constant to trilinear (when that fit is better), trilinear
+/// region with the largest error bound (to within a quarter octave, [`RefinementQueue`]) — constant to trilinear (when that fit is better), trilinear
 /// to children — until the summed bound is within the budget of `target` image RMS. The order of
 /// refinements does not depend on the target, and each target stops at the first point where the
 /// sum is within it, so a smaller target refines a superset: the selection is monotone.
@@ -301,35 +300,51 @@ fn optical_decisions(
         exact,
         decisions: vec![Decision::Unreached; tree.nodes().len()],
         errors: vec![0.0; tree.nodes().len()],
-        heap: BinaryHeap::new(),
+        queue: RefinementQueue::new(),
         total: 0.0,
         open: 0,
     };
     r.reach(0);
     let budget = model.budget(target);
     while r.open > 0 && r.total > budget {
-        let Some(Worst(_, i)) = r.heap.pop() else { break };
+        let Some(i) = r.queue.pop() else { break };
         r.refine(i);
     }
     r.decisions
 }
 
-/// A region waiting in the refinement queue: its error bound, then (for a deterministic order among
-/// equal bounds) the lower node index first.
-#[derive(PartialEq)]
-struct Worst(f64, usize);
-
-impl Eq for Worst {}
-
-impl Ord for Worst {
-    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-        self.0.total_cmp(&o.0).then(o.1.cmp(&self.1))
-    }
+/// The regions waiting for refinement, largest bound first — to within a quarter of an octave: a
+/// bucket per value of a bound's top 13 bits (exponent and 2 mantissa bits), last in first out within
+/// a bucket. The order is still fixed by the tree alone (what monotonicity needs) and a pop costs
+/// O(1), where a binary heap over a million regions spent most of the selection's time.
+struct RefinementQueue {
+    buckets: Vec<Vec<u32>>,
+    /// No bucket above this one holds anything.
+    top: usize,
 }
 
-impl PartialOrd for Worst {
-    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(o))
+impl RefinementQueue {
+    fn new() -> RefinementQueue {
+        RefinementQueue { buckets: vec![Vec::new(); 1 << 13], top: 0 }
+    }
+
+    /// Queues node `i` with bound `q` (positive and finite, so its bits order like its value).
+    fn push(&mut self, q: f64, i: usize) {
+        let b = (q.to_bits() >> 50) as usize;
+        self.buckets[b].push(i as u32);
+        self.top = self.top.max(b);
+    }
+
+    fn pop(&mut self) -> Option<usize> {
+        loop {
+            if let Some(i) = self.buckets[self.top].pop() {
+                return Some(i as usize);
+            }
+            if self.top == 0 {
+                return None;
+            }
+            self.top -= 1;
+        }
     }
 }
 
@@ -341,7 +356,7 @@ struct Refinement<'a> {
     exact: f32,
     decisions: Vec<Decision>,
     errors: Vec<f64>,
-    heap: BinaryHeap<Worst>,
+    queue: RefinementQueue,
     total: f64,
     /// Regions of the cut with a non-zero bound (the sum is exactly zero when there are none).
     open: usize,
@@ -363,7 +378,7 @@ impl Refinement<'_> {
         if q > 0.0 {
             self.total += q;
             self.open += 1;
-            self.heap.push(Worst(q, i));
+            self.queue.push(q, i);
         }
     }
 
