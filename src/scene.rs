@@ -217,12 +217,7 @@ pub struct RenderSpec {
 
 impl Default for RenderSpec {
     fn default() -> Self {
-        RenderSpec {
-            integrator: Integrator::Accurate,
-            tolerance: DEFAULT_TOLERANCE,
-            termination: 0.999,
-            depth_cue: 0.0,
-        }
+        RenderSpec { integrator: Integrator::Fast, tolerance: DEFAULT_TOLERANCE, termination: 0.999, depth_cue: 0.0 }
     }
 }
 

@@ -179,14 +179,24 @@ fn render_rejects_bad_flags_with_exit_2() {
     }
 }
 
+/// A scene file that only asks for the accurate integrator (the reference's), so a sweep's errors
+/// are the selection's alone.
+fn accurate_scene(dir: &std::path::Path) -> String {
+    let path = dir.join("accurate.toml");
+    std::fs::write(&path, "[render]\nintegrator = \"accurate\"\n").unwrap();
+    path.display().to_string()
+}
+
 /// A tiny sweep writes its three files; the zero-error cpu row has zero error, error never falls as
 /// the tolerance rises, and the plot is a real image.
 #[test]
 fn tiny_sweep_report() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sweep");
+    let scene = accurate_scene(dir.path());
     let o = bonvol(&[
         "sweep",
+        &scene,
         "--synthetic",
         "hipip-like:32",
         "--size",
@@ -238,7 +248,9 @@ fn tiny_sweep_report() {
 fn sweep_over_optical_targets() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sweep");
-    let args = ["sweep", "--synthetic", "hipip-like:32", "--size", "32x32", "--methods", "cpu", "--repeats", "1"];
+    let scene = accurate_scene(dir.path());
+    let args =
+        ["sweep", &scene, "--synthetic", "hipip-like:32", "--size", "32x32", "--methods", "cpu", "--repeats", "1"];
     let o = bonvol(&[&args[..], &["--max-errors", "0,0.003,0.03", "--out", out.to_str().unwrap()]].concat());
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let j: serde_json::Value =

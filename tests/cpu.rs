@@ -40,7 +40,7 @@ fn constant_slab_closed_form() {
     s.camera.azimuth = 0.0;
     s.camera.elevation = 0.0;
     s.image.background = [0.1, 0.1, 0.1];
-    for integrator in [Integrator::Accurate, Integrator::Paper] {
+    for integrator in [Integrator::Accurate, Integrator::Fast, Integrator::Paper] {
         s.render.integrator = integrator;
         let fb = draw(&s, CpuMethod::Tree);
         let alpha = 1.0 - 0.75f64.powi(8); // 8 cells of unit spacing
@@ -134,6 +134,7 @@ fn error_grows_with_tolerance() {
 #[test]
 fn accurate_integrator_converges() {
     let mut s = common::preset("neghip", 96);
+    s.render.integrator = Integrator::Accurate;
     let a = draw(&s, CpuMethod::Tree);
     s.render.tolerance *= 0.5;
     let b = draw(&s, CpuMethod::Tree);
@@ -142,6 +143,26 @@ fn accurate_integrator_converges() {
     // And the paper's integrator is measurably different from the reference.
     s.render.integrator = Integrator::Paper;
     assert!(compare(&a, &draw(&s, CpuMethod::Tree)).unwrap().rms > 1e-3);
+}
+
+/// The fast integrator (one extrapolated step per piece) stays within 2e−4 RMS of the accurate one and
+/// is not the accurate one (it skips bisection) — except shaded, where it bisects as accurate does.
+#[test]
+fn fast_integrator_is_close_to_accurate() {
+    for (name, shaded) in [("neghip", false), ("hipip", true), ("cthead-bone", false)] {
+        let mut s = common::preset(name, 96);
+        s.shading.enabled = shaded;
+        s.render.integrator = Integrator::Accurate;
+        let exact = draw(&s, CpuMethod::Tree);
+        s.render.integrator = Integrator::Fast;
+        let m = compare(&exact, &draw(&s, CpuMethod::Tree)).unwrap();
+        eprintln!("{name} shaded {shaded}: fast vs accurate rms {:.1e} max {:.1e}", m.rms, m.max);
+        if shaded {
+            assert_eq!(m.rms, 0.0, "{name}: shaded segments are bisected");
+        } else {
+            assert!(m.rms > 0.0 && m.rms < 2e-4, "{name}: rms {}", m.rms);
+        }
+    }
 }
 
 /// Odd dims and one-cell slabs, orthographic and perspective, shaded and unshaded.
@@ -167,6 +188,8 @@ fn odd_dims_slabs_shading_and_perspective() {
 #[test]
 fn shading_changes_the_image() {
     let mut s = common::preset("neghip", 48);
+    // The same bisection with and without shading (the fast integrator bisects only shaded pieces).
+    s.render.integrator = Integrator::Accurate;
     let plain = draw(&s, CpuMethod::Tree);
     s.shading.enabled = true;
     let lit = draw(&s, CpuMethod::Tree);

@@ -131,6 +131,7 @@ fn a_zero_target_keeps_the_exact_image() {
     for (name, shaded) in [("neghip", false), ("hipip", true), ("cthead-bone", false)] {
         let mut s = common::preset(name, 64);
         s.shading.enabled = shaded;
+        s.render.integrator = bonvol::optics::Integrator::Accurate;
         let exact = image(&s.reference().prepare().unwrap());
         s.selection.use_optical_target(0.0);
         let m = compare(&exact, &image(&s.prepare().unwrap())).unwrap();

@@ -76,6 +76,8 @@ fn gpu_matches_cpu_across_datasets_error_settings_and_options() {
             }
             for (projection, shaded, integrator) in [
                 (Projection::Persp, false, Integrator::Accurate),
+                (Projection::Ortho, false, Integrator::Fast),
+                (Projection::Persp, true, Integrator::Fast),
                 (Projection::Ortho, true, Integrator::Accurate),
                 (Projection::Persp, true, Integrator::Accurate),
                 (Projection::Ortho, false, Integrator::Paper),

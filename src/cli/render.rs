@@ -122,6 +122,9 @@ pub enum ErrorModelArg {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum IntegratorArg {
+    /// One extrapolated step per monotone piece of `accurate` (the default; within ~1e−4 of it).
+    Fast,
+    /// The reference: each piece bisected until it converges.
     Accurate,
     Paper,
 }
@@ -198,6 +201,7 @@ impl SceneArgs {
         if let Some(i) = self.integrator {
             s.render.integrator = match i {
                 IntegratorArg::Accurate => Integrator::Accurate,
+                IntegratorArg::Fast => Integrator::Fast,
                 IntegratorArg::Paper => Integrator::Paper,
             };
         }

@@ -220,8 +220,8 @@ pub fn run(a: &SweepArgs) -> Result<()> {
     let mut md = format!(
         "# Speed against error ({})\n\nSettings: `E x` is the optical error model's target image RMS, a percentage is \
          the paper rule's tolerance (a fraction of σ). Errors are against the zero-error cpu image of the same view \
-         (accurate integrator; values in [−1, 1]); predicted RMS is the selection's own estimate. Times are seconds \
-         per frame, median of {} repeats.\n",
+         (accurate integrator; values in [−1, 1]); predicted RMS is the selection's own estimate of its error (a `fast` or `paper` integrator adds \
+         its own to the measured). Times are seconds per frame, median of {} repeats.\n",
         a.size, a.repeats
     );
     for part in &parts {

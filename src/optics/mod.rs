@@ -13,6 +13,14 @@
 //!   function linear; integrate each piece adaptively until halving a step changes its RGBA by less
 //!   than `tolerance × length`. Pieces with zero opacity at both ends are exactly transparent and
 //!   skipped; pieces with a flat transfer function and no shading are integrated in closed form.
+//! - [`Integrator::Fast`], the default for `render` and `view`: `accurate`'s pieces, each integrated
+//!   with one Richardson-extrapolated step (two trapezoidal half steps against the whole) and no
+//!   bisection. Chosen by the speed–error curve (`cpu`, 512², unshaded): neghip 1.46× faster than
+//!   `accurate` at 3.3e−5 RMS from it, the CT head 1.31× at 7e−7, hipip 1.3× at 3.6e−5 — where `paper`
+//!   is 2–3× faster but 2e−3 to 2e−2 off. The cuts at turning points and breakpoints make each piece
+//!   monotone with a linear transfer function, which is what lets one extrapolated step be this close;
+//!   bisection below that mostly buys the last 1e−5. Shaded segments are still bisected
+//!   ([`Optics::max_depth`] says why).
 //!
 //! The GLSL renderers mirror this file; tests pin them to it.
 
@@ -32,6 +40,7 @@ use glam::Vec3;
 pub enum Integrator {
     Paper,
     Accurate,
+    Fast,
 }
 
 impl Integrator {
@@ -39,6 +48,7 @@ impl Integrator {
         match self {
             Integrator::Paper => "paper",
             Integrator::Accurate => "accurate",
+            Integrator::Fast => "fast",
         }
     }
 }
@@ -111,7 +121,7 @@ impl Optics {
         }
         let mut out = match self.integrator {
             Integrator::Paper => self.paper(patch, length, view),
-            Integrator::Accurate => self.accurate(patch, length, view),
+            Integrator::Accurate | Integrator::Fast => self.accurate(patch, length, view),
         };
         if depth != 1.0 {
             out.rgb = out.rgb.map(|c| c * depth);
@@ -200,6 +210,18 @@ impl Optics {
         self.bisect(p, seg, Span { ta, tb, a, b, whole: step(a, b, h) }, length, view)
     }
 
+    /// How deep [`bisect`](Self::bisect) may go: 0 (one extrapolated step) for the fast integrator
+    /// on unshaded segments. Shaded ones are bisected as `accurate` does: two-sided Blinn–Phong lighting
+    /// jumps where the gradient turns edge-on to the eye, and one midpoint would decide a whole
+    /// piece's colour by which side of the jump it falls (f32 rounding flips it between CPU and GPU).
+    pub fn max_depth(&self) -> u32 {
+        if self.integrator == Integrator::Fast && self.shading.is_none() {
+            0
+        } else {
+            MAX_DEPTH
+        }
+    }
+
     /// Adaptive bisection of one piece, depth first with an explicit stack (the GLSL does the same):
     /// a span is accepted, Richardson-extrapolated, when its two half steps agree with its whole step
     /// to `tolerance × length`; otherwise its halves are pushed, the nearer on top.
@@ -216,7 +238,7 @@ impl Optics {
             let h = (s.tb - s.ta) * length;
             let (left, right) = (step(s.a, m, 0.5 * h), step(m, s.b, 0.5 * h));
             let halves = left.over(right);
-            if depth >= MAX_DEPTH || halves.max_diff(&s.whole) <= self.tolerance * h {
+            if depth >= self.max_depth() || halves.max_diff(&s.whole) <= self.tolerance * h {
                 out = out.over(richardson(halves, s.whole));
                 if out.alpha >= self.termination {
                     break;
