@@ -426,6 +426,14 @@ impl Prepared {
             }
         };
         validate(&scene)?;
+        if let Some(c) = scene.selection.clip {
+            let cells = volume.cells();
+            if (0..3).any(|a| c[a + 3] <= 0.0 || c[a] >= cells[a] as f32) {
+                return Err(SceneError::Invalid(format!(
+                    "selection.clip {c:?} leaves nothing of the volume, which spans sample indices [0, 0, 0]–{cells:?}"
+                )));
+            }
+        }
         let world = WorldFrame::of(&volume);
         let camera = place_camera(&scene.camera, &scene.image, &world);
         let start = Instant::now();

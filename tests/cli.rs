@@ -166,6 +166,7 @@ fn render_rejects_bad_flags_with_exit_2() {
         (vec!["render", "--zoom", "0"], "zoom"),
         (vec!["render", "--threads", "0"], "threads"),
         (vec!["render", "--threads", "100000"], "threads"),
+        (vec!["render", "--clip", "100,100,100,200,200,200"], "leaves nothing"),
         (vec!["compare", "/no/a.exr", "/no/b.exr"], "/no/a.exr"),
         (vec!["view", "--script", "/no/script.txt"], "/no/script.txt"),
         (vec!["view", "--script", bad_script.to_str().unwrap()], "script line 1"),

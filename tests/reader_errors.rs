@@ -247,3 +247,26 @@ fn header_sizes_are_checked_before_reading() {
         assert!(start.elapsed().as_secs_f64() < 1.0, "{name}: {:?}", start.elapsed());
     }
 }
+
+/// A negative NRRD spacing is an axis running the other way: the volume is flipped along it, not
+/// read as if the sign were not there.
+#[test]
+fn negative_spacing_flips_the_volume() {
+    let dir = tempfile::tempdir().unwrap();
+    let data: Vec<u8> = (0..27).collect();
+    let write = |name: &str, spacings: &str| {
+        let path = dir.path().join(name);
+        let mut bytes =
+            format!("NRRD0004\ntype: uint8\ndimension: 3\nsizes: 3 3 3\nspacings: {spacings}\nencoding: raw\n\n")
+                .into_bytes();
+        bytes.extend(&data);
+        std::fs::write(&path, bytes).unwrap();
+        bonvol::io::load(&path).unwrap()
+    };
+    let plain = write("plain.nrrd", "1 1 1");
+    let flipped = write("flipped.nrrd", "-1 1 2");
+    assert_eq!(flipped.spacing(), [1.0, 1.0, 2.0]);
+    for (x, y, z) in (0..3).flat_map(|z| (0..3).flat_map(move |y| (0..3).map(move |x| (x, y, z)))) {
+        assert_eq!(flipped.data()[flipped.index(x, y, z)], plain.data()[plain.index(2 - x, y, z)]);
+    }
+}

@@ -112,7 +112,8 @@ fn layout(h: &NiftiHeader) -> Result<(Layout, Option<(f32, f32)>), Problem> {
         return Err(header(format!("vox_offset {} is invalid", h.vox_offset)));
     }
     let spacing: Vec<f64> = h.pixdim[1..4].iter().map(|&p| p as f64).collect();
-    let spacing = super::text::spacing(&spacing, "pixdim")?;
+    // NIfTI keeps orientation in qfac and the q/s-forms, not in pixdim's sign.
+    let spacing = super::text::spacing(&spacing, "pixdim")?.map(f32::abs);
     let endian = match h.endianness {
         Endianness::Little => Endian::Little,
         Endianness::Big => Endian::Big,

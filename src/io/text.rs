@@ -29,14 +29,16 @@ pub fn sizes(s: &str, n: usize, what: &str) -> Result<Vec<usize>, Problem> {
         .collect()
 }
 
-/// Spacing values: positive and finite (absolute value taken: a sign only encodes orientation).
+/// Spacing values: non-zero and finite. A negative one means the axis runs the other way in space;
+/// [`crate::volume::Volume::new`] flips the samples along it so every renderer sees the volume as the
+/// file places it.
 pub fn spacing(values: &[f64], what: &str) -> Result<[f32; 3], Problem> {
     let mut out = [1.0f32; 3];
     for (o, &v) in out.iter_mut().zip(values) {
         if !v.is_finite() || v == 0.0 {
             return Err(header(format!("{what}: spacing {v} must be non-zero and finite")));
         }
-        *o = v.abs() as f32;
+        *o = v as f32;
     }
     Ok(out)
 }

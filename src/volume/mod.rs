@@ -78,7 +78,8 @@ pub struct Volume {
 }
 
 impl Volume {
-    /// Builds a volume, validating dims, spacing, length and finiteness.
+    /// Builds a volume, validating dims, spacing, length and finiteness. A negative spacing flips the
+    /// samples along its axis (index order then runs along +axis in space) and is kept positive.
     pub fn new(
         dims: [usize; 3],
         time_steps: usize,
@@ -91,9 +92,14 @@ impl Volume {
         if data.len() != expected {
             return Err(VolumeError::WrongLength { expected, got: data.len() });
         }
-        if !spacing.iter().all(|s| s.is_finite() && *s > 0.0) {
+        if !spacing.iter().all(|s| s.is_finite() && *s != 0.0) {
             return Err(VolumeError::BadSpacing { spacing });
         }
+        let mut data = data;
+        for axis in (0..3).filter(|&a| spacing[a] < 0.0) {
+            flip(&mut data, dims, axis);
+        }
+        let spacing = spacing.map(f32::abs);
         let count = data.iter().filter(|v| !v.is_finite()).count();
         if count > 0 {
             let first = data.iter().position(|v| !v.is_finite()).unwrap_or(0);
@@ -171,6 +177,27 @@ impl Volume {
     }
 }
 
+/// Reverses the samples of every time step along `axis` (x fastest).
+fn flip(data: &mut [f32], dims: [usize; 3], axis: usize) {
+    let [nx, ny, nz] = dims;
+    let at = |x: usize, y: usize, z: usize| x + nx * (y + ny * z);
+    for frame in data.chunks_exact_mut(nx * ny * nz) {
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let (i, j) = match axis {
+                        0 if x < nx / 2 => (at(x, y, z), at(nx - 1 - x, y, z)),
+                        1 if y < ny / 2 => (at(x, y, z), at(x, ny - 1 - y, z)),
+                        2 if z < nz / 2 => (at(x, y, z), at(x, y, nz - 1 - z)),
+                        _ => continue,
+                    };
+                    frame.swap(i, j);
+                }
+            }
+        }
+    }
+}
+
 /// Min, max, mean and population σ of a slice of samples.
 pub fn stats_of(samples: &[f32]) -> Stats {
     use rayon::prelude::*;
@@ -221,6 +248,22 @@ mod tests {
         assert!(matches!(e, VolumeError::BadSpacing { .. }));
         let e = Volume::new([2, 2, 2], 1, [1.0; 3], VoxelType::F32, vec![0.0; 7]).unwrap_err();
         assert_eq!(e, VolumeError::WrongLength { expected: 8, got: 7 });
+    }
+
+    /// A negative spacing flips its axis: the sample at index 0 is the file's last along it.
+    #[test]
+    fn negative_spacing_flips_the_axis() {
+        let data: Vec<f32> = (0..24).map(|i| i as f32).collect(); // 2×3×2, two time steps
+        let v = Volume::new([2, 3, 2], 2, [1.0, -2.0, 1.0], VoxelType::F32, data.clone()).unwrap();
+        assert_eq!(v.spacing(), [1.0, 2.0, 1.0]);
+        for t in 0..2 {
+            for (z, y, x) in (0..2).flat_map(|z| (0..3).flat_map(move |y| (0..2).map(move |x| (z, y, x)))) {
+                let want = data[12 * t + x + 2 * ((2 - y) + 3 * z)];
+                assert_eq!(v.frame(t).unwrap()[v.index(x, y, z)], want, "t {t} ({x}, {y}, {z})");
+            }
+        }
+        let back = Volume::new([2, 3, 2], 2, [-1.0, 1.0, -1.0], VoxelType::F32, data.clone()).unwrap();
+        assert_eq!(back.frame(0).unwrap()[0], data[1 + 2 * 3]); // (x, y, z) = (1, 0, 1)
     }
 
     #[test]
