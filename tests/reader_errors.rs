@@ -121,9 +121,12 @@ fn nifti() {
                 be16(b, off, 32767);
             }
             be16(b, 70, 64);
+            be16(b, 72, 64);
         }),
         "over the limit",
     );
+    // bitpix must agree with the datatype (64 bits claimed for 16-bit voxels).
+    rejects(&nifti_patched(&d, "t.nii", |b| be16(b, 72, 64)), "bitpix 64 disagrees");
     // float32 data (datatype 16) with a NaN in it.
     rejects(
         &nifti_patched(&d, "t.nii", |b| {
@@ -269,4 +272,20 @@ fn negative_spacing_flips_the_volume() {
     for (x, y, z) in (0..3).flat_map(|z| (0..3).flat_map(move |y| (0..3).map(move |x| (x, y, z)))) {
         assert_eq!(flipped.data()[flipped.index(x, y, z)], plain.data()[plain.index(2 - x, y, z)]);
     }
+}
+
+/// A NRRD axis whose kind holds components (an RGB or vector axis) is refused, not read as x or time.
+#[test]
+fn nrrd_component_axes_are_refused() {
+    let d = Dir::new();
+    let mut bytes =
+        b"NRRD0004\ntype: uint8\ndimension: 4\nsizes: 3 4 4 4\nkinds: RGB-color domain domain domain\nencoding: raw\n\n"
+            .to_vec();
+    bytes.extend([0u8; 192]);
+    rejects(&d.write("rgb.nrrd", bytes), "holds components");
+    let mut plain =
+        b"NRRD0004\ntype: uint8\ndimension: 4\nsizes: 3 4 4 4\nkinds: domain domain domain time\nencoding: raw\n\n"
+            .to_vec();
+    plain.extend([0u8; 192]);
+    assert_eq!(load(&d.write("t.nrrd", plain)).unwrap().time_steps(), 4);
 }

@@ -108,6 +108,14 @@ fn layout(h: &NiftiHeader) -> Result<(Layout, Option<(f32, f32)>), Problem> {
             )))
         }
     };
+    if h.bitpix as usize != 8 * voxel_type.size() {
+        return Err(header(format!(
+            "bitpix {} disagrees with datatype {} ({} bits per voxel)",
+            h.bitpix,
+            h.datatype,
+            8 * voxel_type.size()
+        )));
+    }
     if !h.vox_offset.is_finite() || h.vox_offset < 0.0 {
         return Err(header(format!("vox_offset {} is invalid", h.vox_offset)));
     }

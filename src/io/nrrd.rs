@@ -129,6 +129,16 @@ fn layout(hdr: &Header) -> Result<(Layout, Encoding), Problem> {
         )));
     }
     let sizes = text::sizes(req("sizes")?, dimension, "sizes")?;
+    // Axes whose kind says they hold a sample's components, not a position or a time: bonvol
+    // reads scalar volumes, and such an axis read as x (or time) gives a wrong image.
+    if let Some(kinds) = hdr.get("kinds") {
+        let spatial = ["domain", "space", "time", "none", "???", "stub", "scalar"];
+        if let Some(k) = kinds.split_whitespace().find(|k| !spatial.contains(&k.to_ascii_lowercase().as_str())) {
+            return Err(Problem::Unsupported(format!(
+                "kinds '{kinds}': an axis of kind '{k}' holds components; bonvol reads scalar volumes"
+            )));
+        }
+    }
     let endian = match hdr.get("endian") {
         Some("little") => Endian::Little,
         Some("big") => Endian::Big,
