@@ -363,6 +363,7 @@ fn exit_codes_follow_the_policy() {
             2,
         ),
         (vec!["render", "--method", "gpu", "--gpu-budget", "0.01", "--size", "64x64", "--out", o], 3),
+        (vec!["render", "--method", "slicing", "--shading", "on", "--size", "8x8", "--out", o], 2),
     ] {
         let r = bonvol(&args);
         let err = String::from_utf8_lossy(&r.stderr);

@@ -289,3 +289,12 @@ fn nrrd_component_axes_are_refused() {
     plain.extend([0u8; 192]);
     assert_eq!(load(&d.write("t.nrrd", plain)).unwrap().time_steps(), 4);
 }
+
+/// A detached header whose data file names a folder says so (not "missing").
+#[test]
+fn nrrd_data_file_naming_a_folder() {
+    let d = Dir::new();
+    std::fs::create_dir(d.0.path().join("sub")).unwrap();
+    let h = d.write("d.nhdr", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: sub\n");
+    rejects(&h, "a folder");
+}

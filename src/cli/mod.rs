@@ -85,7 +85,7 @@ pub fn load_importance(path: &Option<PathBuf>) -> Result<Option<PiecewiseLinear>
 }
 
 /// The exit-code policy (README, "Exit codes"): 2 when the error is about what the user gave (files,
-/// flags, scenes, `BONVOL_DEVICE`), 3 when the environment lacks something (no display, no Vulkan
+/// flags, scenes, a method that cannot draw the scene as asked, `BONVOL_DEVICE`), 3 when the environment lacks something (no display, no Vulkan
 /// driver or device, device memory, a lost device), 1 otherwise (a bug or an unexpected failure).
 fn exit_code(err: &anyhow::Error) -> u8 {
     use bonvol::gpu::GpuError as G;
@@ -111,7 +111,7 @@ fn exit_code(err: &anyhow::Error) -> u8 {
             || e.is::<bonvol::scene::SceneError>()
             || e.is::<bonvol::framebuffer::ImageError>()
             || e.is::<bonvol::transfer::TransferError>()
-            || matches!(gpu(e), Some(G::NoSuchDevice(..)))
+            || matches!(gpu(e), Some(G::NoSuchDevice(..) | G::Refused(_)))
     };
     let environment = |e: &(dyn std::error::Error + 'static)| {
         matches!(e.downcast_ref::<ViewerError>(), Some(ViewerError::Window(_)))

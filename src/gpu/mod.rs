@@ -37,6 +37,9 @@ pub enum GpuError {
     DeviceLost(&'static str),
     #[error("unsupported on this device: {0}")]
     Unsupported(String),
+    /// The method cannot draw this scene as asked (a user's choice, not the device's limit).
+    #[error("{0}")]
+    Refused(String),
 }
 
 /// Attaches the Vulkan call's name to its error.

@@ -208,13 +208,13 @@ pub fn render(ctx: &Context, p: &Prepared, preint: bool) -> Result<(Framebuffer,
 fn check(p: &Prepared, preint: bool) -> Result<(), GpuError> {
     if let Some(s) = &p.optics.shading {
         if preint {
-            return Err(GpuError::Unsupported(
+            return Err(GpuError::Refused(
                 "projection-preint does not shade (its table has no gradient); use --method projection or a ray caster"
                     .into(),
             ));
         }
         if s.gradient == GradientSource::CentralDifference {
-            return Err(GpuError::Unsupported(
+            return Err(GpuError::Refused(
                 "projection shades with the model's gradient; set shading.gradient = \"trilinear\" or use a ray caster"
                     .into(),
             ));
@@ -224,7 +224,7 @@ fn check(p: &Prepared, preint: bool) -> Result<(), GpuError> {
         let (lo, hi) = p.clipped_box();
         let e = p.world.to_index(p.camera.eye);
         if (0..3).all(|a| e[a] >= lo[a] && e[a] <= hi[a]) {
-            return Err(GpuError::Unsupported(
+            return Err(GpuError::Refused(
                 "perspective projection needs the eye outside the volume; move the camera back (camera.distance) or use a ray caster".into(),
             ));
         }

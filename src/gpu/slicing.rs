@@ -106,9 +106,7 @@ struct Brick {
 /// Renders the scene by slicing; returns the image and its timings.
 pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Framebuffer, SliceTimes), GpuError> {
     if p.optics.shading.is_some() {
-        return Err(GpuError::Unsupported(
-            "slicing does not shade (paper §6); use --shading off or a ray caster".into(),
-        ));
+        return Err(GpuError::Refused("slicing does not shade (paper §6); use --shading off or a ray caster".into()));
     }
     let dev = &ctx.device;
     let mut times = SliceTimes::default();

@@ -67,11 +67,12 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     }
     let mut all = Vec::new();
     for f in &files {
-        if !f.is_file() {
+        if !f.exists() {
             return Err(header("data file listed in the NRRD header is missing").at(f));
         }
+        let len = regular_file(f)?; // a folder or a device is named as such
         if encoding == Encoding::Raw && line_skip == 0 {
-            check_raw_length(regular_file(f)?, byte_skip, per_file).map_err(|p| p.at(f))?;
+            check_raw_length(len, byte_skip, per_file).map_err(|p| p.at(f))?;
         }
         let raw = read_all(f)?;
         all.extend(extract(&raw, encoding, byte_skip, line_skip, per_file).map_err(|p| p.at(f))?);
