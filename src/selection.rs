@@ -282,10 +282,11 @@ fn node_error(tree: &BonTree, i: usize, model: Model, p: &SelectionParams, m: &I
 }
 
 /// The optical error model's rule: starting from the root drawn with its constant model, refine the
-/// region with the largest error bound (to within a quarter octave, [`RefinementQueue`]) — constant to trilinear (when that fit is better), trilinear
-/// to children — until the summed bound is within the budget of `target` image RMS. The order of
-/// refinements does not depend on the target, and each target stops at the first point where the
-/// sum is within it, so a smaller target refines a superset: the selection is monotone.
+/// region with the largest error bound (to within a quarter octave, [`RefinementQueue`]) — constant
+/// to trilinear (when that fit is better), trilinear to children — until the summed bound is within
+/// the budget of `target` image RMS. The order of refinements does not depend on the target, and
+/// each target stops at the first point where the sum is within it, so a smaller target refines a
+/// superset: the selection is monotone.
 fn optical_decisions(
     tree: &BonTree,
     params: &SelectionParams,

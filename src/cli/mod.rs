@@ -84,9 +84,10 @@ pub fn load_importance(path: &Option<PathBuf>) -> Result<Option<PiecewiseLinear>
     path.as_ref().map(|p| PiecewiseLinear::from_toml_file(p).context("importance function")).transpose()
 }
 
-/// The exit-code policy (README, "Exit codes"): 2 when the error is about what the user gave (files,
-/// flags, scenes, a method that cannot draw the scene as asked, `BONVOL_DEVICE`), 3 when the environment lacks something (no display, no Vulkan
-/// driver or device, device memory, a lost device), 1 otherwise (a bug or an unexpected failure).
+/// The exit-code policy (the README's table): 2 when the error is about what the user gave (files,
+/// flags, scenes, a method that cannot draw the scene as asked, `BONVOL_DEVICE`), 3 when the
+/// environment lacks something (no display, no Vulkan driver or device, device memory, a lost
+/// device), 1 otherwise (a bug or an unexpected failure).
 fn exit_code(err: &anyhow::Error) -> u8 {
     use bonvol::gpu::GpuError as G;
     use bonvol::viewer::ViewerError;

@@ -1,7 +1,8 @@
 //! `bonvol sweep`: speed against error, laid out like the paper's Tables 2–4. For every method ×
-//! setting (the optical model's target RMS, or the paper rule's tolerance) × importance: the median frame time over repeats (the camera turned by half a degree
-//! each time so nothing is reused), the first frame and its setup apart, the regions drawn, and the
-//! RMS and max error against the zero-error `cpu` reference (accurate integrator) of the same view.
+//! setting (the optical model's target RMS, or the paper rule's tolerance) × importance: the median
+//! frame time over repeats (the camera turned by half a degree each time so nothing is reused), the
+//! first frame and its setup apart, the regions drawn, the selection's predicted RMS, and the RMS and
+//! max error against the zero-error `cpu` reference (accurate integrator) of the same view.
 //! Writes `report.md`, `report.json` and `speed_vs_error.png`; `--matrix` adds every method against
 //! every other; `--preset paper-hipip|paper-cthead` runs the paper's own grid with its 1995 figures
 //! beside ours ([`super::paper`]).
