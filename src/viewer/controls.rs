@@ -3,7 +3,7 @@
 //! without a display.
 //!
 //! Script lines (blank lines and `#` comments ignored):
-//! `key K` (K as on the keyboard: `1`–`6`, `[`, `]`, `e`, `i`, `l`, `p`, `s`, `r`, `h`, `esc`),
+//! `key K` (K as on the keyboard: `1`–`6`, `[`, `]`, `,`, `.`, `e`, `i`, `l`, `p`, `s`, `r`, `h`, `esc`),
 //! `drag DX DY` (pixels, as a mouse drag), `wheel N` (notches), `resize W H` (asks the window system
 //! for that inner size and waits for it), `wait MS`, `touch PATH` (writes the window's X11 id, or 0,
 //! to PATH once everything before it is on screen), `quit`.
@@ -20,6 +20,8 @@ pub enum Action {
     Tolerance(bool),
     /// Switch between the optical error model and the paper's rule.
     ToggleErrorModel,
+    /// The next (`true`) or previous time step of a 4-D volume.
+    TimeStep(bool),
     ToggleImportance,
     ToggleShading,
     TogglePerspective,
@@ -64,6 +66,8 @@ pub fn key(k: &str) -> Option<Action> {
         "[" => Action::Tolerance(false),
         "]" => Action::Tolerance(true),
         "e" => Action::ToggleErrorModel,
+        "," => Action::TimeStep(false),
+        "." => Action::TimeStep(true),
         "i" => Action::ToggleImportance,
         "l" => Action::ToggleShading,
         "p" => Action::TogglePerspective,
@@ -81,7 +85,8 @@ pub fn help() -> String {
     format!(
         "mouse drag: orbit   wheel: zoom   {}\n\
          [ / ]: lower / raise the target RMS ({:?}) or, under the paper's rule, the tolerance ({:?})\n\
-         E: optical error model / the paper's rule   I: importance on/off   L: shading on/off\n\
+         E: optical error model / the paper's rule   , / .: previous / next time step\n\
+         I: importance on/off   L: shading on/off\n\
          P: perspective/orthographic   S: save the framebuffer (PNG + EXR) and its scene (TOML)\n\
          R: render the zero-error CPU reference for this view and show RMS/max against it\n\
          H: this help   Esc: quit",
@@ -145,6 +150,7 @@ mod tests {
         assert_eq!(step_ladder(&TOLERANCES, 0.0, false), 0.0);
         assert_eq!(step_ladder(&MAX_ERRORS, 0.0, true), 0.001);
         assert_eq!(step_ladder(&MAX_ERRORS, 0.003, false), 0.001);
+        assert_eq!((key(","), key(".")), (Some(Action::TimeStep(false)), Some(Action::TimeStep(true))));
     }
 
     #[test]

@@ -201,6 +201,15 @@ impl App {
                 }
                 self.request(Change::Selection, false);
             }
+            Action::TimeStep(next) => {
+                let steps = self.last.as_ref().map_or(1, |d| d.time_steps);
+                let t = &mut self.scene.data.time_step;
+                let want = if next { (*t + 1).min(steps - 1) } else { t.saturating_sub(1) };
+                if want != *t {
+                    *t = want;
+                    self.request(Change::All, false);
+                }
+            }
             Action::ToggleImportance => {
                 if self.scene.importance.is_none() {
                     println!("this scene has no importance function");
@@ -260,9 +269,13 @@ impl App {
     fn set_title(&self) -> String {
         let s = &self.scene;
         let mut t = format!(
-            "bonvol — {} — {} — importance {} — ",
+            "bonvol — {} — {}{} — importance {} — ",
             Method::NAMES[self.method],
             s.selection.label(),
+            match self.last.as_ref().map_or(1, |d| d.time_steps) {
+                1 => String::new(),
+                n => format!(" — t {}/{n}", s.data.time_step + 1),
+            },
             // As the selection uses it: only where the scene has an importance function.
             if s.selection.use_importance && s.importance.is_some() { "on" } else { "off" }
         );

@@ -42,6 +42,8 @@ pub struct Done {
     pub method: usize,
     pub seconds: f64,
     pub regions: u64,
+    /// Time steps of the volume shown (1 for a 3-D one).
+    pub time_steps: usize,
     pub against_reference: Option<Metrics>,
 }
 
@@ -99,6 +101,7 @@ fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job)
         method: job.method,
         seconds: 0.0,
         regions: 0,
+        time_steps: 1,
         against_reference: None,
     };
     let fail = |mut d: Done, e: String| {
@@ -118,6 +121,7 @@ fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job)
         },
     }
     let p = prepared.as_ref().expect("prepared above");
+    done.time_steps = p.volume.time_steps();
     let method = Method::parse(Method::NAMES[job.method]).expect("a known method");
     match renderers.render(p, &method) {
         Ok(frame) => {
