@@ -125,6 +125,7 @@ fn nifti() {
         }),
         "over the limit",
     );
+    rejects(&nifti_patched(&d, "t.nii", |b| be16(b, 40, 9)), "dim[0] = 9");
     // bitpix must agree with the datatype (64 bits claimed for 16-bit voxels).
     rejects(&nifti_patched(&d, "t.nii", |b| be16(b, 72, 64)), "bitpix 64 disagrees");
     // float32 data (datatype 16) with a NaN in it.

@@ -15,6 +15,25 @@ use std::path::Path;
 
 const HEADER_LEN: usize = 348;
 
+/// The header's byte order is told by which reading of `sizeof_hdr` is 348; a `dim[0]` outside 1–7 in
+/// that order is named as such (the NIfTI crate would guess the other order from it and report a
+/// wrong `sizeof_hdr`).
+fn check_dim0(head: &[u8]) -> Result<(), Problem> {
+    let size = [head[0], head[1], head[2], head[3]];
+    let dim0 = [head[40], head[41]];
+    let d = if i32::from_le_bytes(size) == HEADER_LEN as i32 {
+        i16::from_le_bytes(dim0)
+    } else if i32::from_be_bytes(size) == HEADER_LEN as i32 {
+        i16::from_be_bytes(dim0)
+    } else {
+        return Ok(()); // not a NIfTI-1 header: the crate says why
+    };
+    if !(1..=7).contains(&d) {
+        return Err(header(format!("dim[0] = {d}: the number of dimensions must be 1 to 7")));
+    }
+    Ok(())
+}
+
 pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     let name = path.to_string_lossy().to_ascii_lowercase();
     let gz = name.ends_with(".gz");
@@ -29,6 +48,7 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     reader
         .read_exact(&mut head)
         .map_err(|e| header(format!("cannot read the {HEADER_LEN}-byte header: {e}")).at(path))?;
+    check_dim0(&head).map_err(|p| p.at(path))?;
     let hdr = NiftiHeader::from_reader(&head[..]).map_err(|e| header(format!("{e}")).at(path))?;
     let (layout, scale) = layout(&hdr).map_err(|p| p.at(path))?;
     let need = layout.byte_len().map_err(|p| p.at(path))?;
