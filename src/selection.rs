@@ -133,15 +133,18 @@ impl Selection {
     pub fn new(tree: &BonTree, samples: &[f32], dims: [usize; 3], params: SelectionParams) -> Selection {
         let stats = tree.stats();
         let exact = EXACT_EPS * stats.min.abs().max(stats.max.abs());
-        let decisions = match (params.max_error, &params.image_error) {
+        // The optical rule has every drawn region's bound already; the paper's gets them here.
+        let (decisions, bounds) = match (params.max_error, &params.image_error) {
             (Some(target), Some(model)) => optical_decisions(tree, &params, model, target, exact),
-            _ => paper_decisions(tree, &params, exact),
+            _ => (paper_decisions(tree, &params, exact), None),
         };
         let counts = tally(tree, samples, dims, &params, &decisions);
         let predicted_rms = params.image_error.as_ref().map(|m| {
-            let total: f64 = (0..decisions.len())
-                .filter_map(|i| model_of(decisions[i]).map(|model| node_error(tree, i, model, &params, m, exact)))
-                .sum();
+            let bound = |i: usize, model| {
+                bounds.as_ref().map_or_else(|| node_error(tree, i, model, &params, m, exact), |b| b[i])
+            };
+            let total: f64 =
+                (0..decisions.len()).filter_map(|i| model_of(decisions[i]).map(|model| bound(i, model))).sum();
             m.rms(total)
         });
         Selection { params, decisions, counts, predicted_rms }
@@ -286,14 +289,14 @@ fn node_error(tree: &BonTree, i: usize, model: Model, p: &SelectionParams, m: &I
 /// to trilinear (when that fit is better), trilinear to children — until the summed bound is within
 /// the budget of `target` image RMS. The order of refinements does not depend on the target, and
 /// each target stops at the first point where the sum is within it, so a smaller target refines a
-/// superset: the selection is monotone.
+/// superset: the selection is monotone. Returns the decisions and each drawn region's bound.
 fn optical_decisions(
     tree: &BonTree,
     params: &SelectionParams,
     model: &ImageErrorModel,
     target: f32,
     exact: f32,
-) -> Vec<Decision> {
+) -> (Vec<Decision>, Option<Vec<f64>>) {
     let mut r = Refinement {
         tree,
         params,
@@ -311,7 +314,7 @@ fn optical_decisions(
         let Some(i) = r.queue.pop() else { break };
         r.refine(i);
     }
-    r.decisions
+    (r.decisions, Some(r.errors))
 }
 
 /// The regions waiting for refinement, largest bound first — to within a quarter of an octave: a

@@ -8,17 +8,14 @@
 
 use super::raw::Layout;
 use super::{
-    check_raw_length, header, read_all, read_head, regular_file, sibling, text, unzlib_limited, LoadError, Problem,
+    check_raw_length, header, read_all, read_head, read_rest, regular_file, sibling, text, unzlib_limited, LoadError,
+    Problem,
 };
 use crate::volume::{Endian, Volume, VoxelType};
 use std::path::{Path, PathBuf};
 
-/// The most header bytes read before the data's size is checked against the file's.
-const HEAD_BYTES: u64 = 1 << 20;
-
 pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
-    let len = regular_file(path)?;
-    let head = read_head(path, HEAD_BYTES)?;
+    let (len, head) = read_head(path)?;
     let (fields, data_start, list) = parse_header(&head).map_err(|p| p.at(path))?;
     let get = |k: &str| fields.iter().find(|(f, _)| f.eq_ignore_ascii_case(k)).map(|(_, v)| v.as_str());
     let (layout, compressed) = layout(&get).map_err(|p| p.at(path))?;
@@ -34,7 +31,7 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
         if !compressed {
             check_raw_length(len - data_start as u64, header_size, need).map_err(|p| p.at(path))?;
         }
-        let bytes = if head.len() as u64 == len { head } else { read_all(path)? };
+        let bytes = read_rest(path, len, head)?;
         payload(&bytes[data_start..], header_size, compressed, need).map_err(|p| p.at(path))?
     } else if files.len() == 1 {
         if !compressed {

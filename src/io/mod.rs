@@ -141,14 +141,26 @@ pub(crate) fn read_all(path: &Path) -> Result<Vec<u8>, LoadError> {
     std::fs::read(path).map_err(|e| Problem::Io(e).at(path))
 }
 
-/// The first `max` bytes of a regular file (all of it when shorter): enough to parse a header and
-/// check the data's size against the file's before reading the rest.
-pub(crate) fn read_head(path: &Path, max: u64) -> Result<Vec<u8>, LoadError> {
-    regular_file(path)?;
+/// The most header bytes [`read_head`] reads before a reader checks the data's size.
+pub(crate) const HEAD_BYTES: u64 = 1 << 20;
+
+/// A regular file's length and its first [`HEAD_BYTES`] (all of it when shorter): enough to parse a
+/// header and check the data's size against the file's before reading the rest.
+pub(crate) fn read_head(path: &Path) -> Result<(u64, Vec<u8>), LoadError> {
+    let len = regular_file(path)?;
     let mut out = Vec::new();
     let file = std::fs::File::open(path).map_err(|e| Problem::Io(e).at(path))?;
-    file.take(max).read_to_end(&mut out).map_err(|e| Problem::Io(e).at(path))?;
-    Ok(out)
+    file.take(HEAD_BYTES).read_to_end(&mut out).map_err(|e| Problem::Io(e).at(path))?;
+    Ok((len, out))
+}
+
+/// The whole file whose `head` [`read_head`] read (the head itself when that was all of it).
+pub(crate) fn read_rest(path: &Path, len: u64, head: Vec<u8>) -> Result<Vec<u8>, LoadError> {
+    if head.len() as u64 == len {
+        Ok(head)
+    } else {
+        read_all(path)
+    }
 }
 
 /// The size checks an uncompressed payload gets when it is decoded, made from lengths alone so a

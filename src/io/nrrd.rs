@@ -8,7 +8,8 @@
 
 use super::raw::Layout;
 use super::{
-    check_raw_length, gunzip_limited, header, read_all, read_head, regular_file, sibling, text, LoadError, Problem,
+    check_raw_length, gunzip_limited, header, read_all, read_head, read_rest, regular_file, sibling, text, LoadError,
+    Problem, HEAD_BYTES,
 };
 use crate::volume::{Endian, Volume, VoxelType};
 use std::path::{Path, PathBuf};
@@ -32,12 +33,8 @@ impl Header {
     }
 }
 
-/// The most header bytes read before the data's size is checked against the file's.
-const HEAD_BYTES: u64 = 1 << 20;
-
 pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
-    let len = regular_file(path)?;
-    let head = read_head(path, HEAD_BYTES)?;
+    let (len, head) = read_head(path)?;
     let (hdr, data_start) = parse_header(&head).map_err(|p| p.at(path))?;
     if data_start == head.len() && (head.len() as u64) < len {
         return Err(header(format!("no end of the header (a blank line) in its first {HEAD_BYTES} bytes")).at(path));
@@ -58,7 +55,7 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
         if encoding == Encoding::Raw && line_skip == 0 {
             check_raw_length(len - data_start as u64, byte_skip, need).map_err(|p| p.at(path))?;
         }
-        let bytes = if head.len() as u64 == len { head } else { read_all(path)? };
+        let bytes = read_rest(path, len, head)?;
         let data = extract(&bytes[data_start..], encoding, byte_skip, line_skip, need).map_err(|p| p.at(path))?;
         return decode(&layout, encoding, &data, need).map_err(|p| p.at(path));
     }
