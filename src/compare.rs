@@ -1,5 +1,5 @@
 //! Pixel-by-pixel comparison of framebuffers, as the paper measures (§7.2): each channel's difference
-//! lies in [−1, 1]; RMS over all pixels and channels, the maximum absolute difference, PSNR, per-channel
+//! lies in [−1, 1]; RMS over all pixels and channels (colour only when one image has no alpha), the maximum absolute difference, PSNR, per-channel
 //! figures, and a false-colour image of where the images differ.
 
 use crate::framebuffer::Framebuffer;
@@ -24,15 +24,25 @@ pub struct Metrics {
 #[error("images differ in size: {0}x{1} and {2}x{3}")]
 pub struct SizeMismatch(pub u32, pub u32, pub u32, pub u32);
 
-/// Compares `a` and `b` (same size).
+/// Compares `a` and `b` (same size), all four channels.
 pub fn compare(a: &Framebuffer, b: &Framebuffer) -> Result<Metrics, SizeMismatch> {
+    compare_channels(a, b, 4)
+}
+
+/// Compares colour only (r, g, b; alpha's figures are 0): for an image that has no alpha, such as
+/// a PNG, whose alpha reads back as 1 everywhere.
+pub fn compare_colour(a: &Framebuffer, b: &Framebuffer) -> Result<Metrics, SizeMismatch> {
+    compare_channels(a, b, 3)
+}
+
+fn compare_channels(a: &Framebuffer, b: &Framebuffer, channels: usize) -> Result<Metrics, SizeMismatch> {
     if (a.width, a.height) != (b.width, b.height) {
         return Err(SizeMismatch(a.width, a.height, b.width, b.height));
     }
     let mut ss = [0.0f64; 4];
     let mut mx = [0.0f64; 4];
     for (p, q) in a.pixels.iter().zip(&b.pixels) {
-        for c in 0..4 {
+        for c in 0..channels {
             let d = (p[c] as f64 - q[c] as f64).abs();
             ss[c] += d * d;
             mx[c] = mx[c].max(d);
@@ -40,7 +50,7 @@ pub fn compare(a: &Framebuffer, b: &Framebuffer) -> Result<Metrics, SizeMismatch
     }
     let n = a.pixels.len().max(1) as f64;
     let rms_channel = ss.map(|s| (s / n).sqrt());
-    let rms = (ss.iter().sum::<f64>() / (4.0 * n)).sqrt();
+    let rms = (ss.iter().sum::<f64>() / (channels as f64 * n)).sqrt();
     let max = mx.iter().cloned().fold(0.0, f64::max);
     let psnr = if rms > 0.0 { -20.0 * rms.log10() } else { f64::INFINITY };
     Ok(Metrics { rms, max, psnr, rms_channel, max_channel: mx })

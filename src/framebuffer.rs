@@ -50,6 +50,19 @@ impl Framebuffer {
         }
     }
 
+    /// Undoes what blending's rounding pushes past the physical range of premultiplied colour:
+    /// opacity into [0, 1], colour ≥ 0 and, when `unshaded` (emitted colour ≤ 1, so premultiplied
+    /// colour ≤ opacity), colour ≤ opacity. Shading's highlights may exceed that, so are left alone.
+    pub fn clamp_blending(&mut self, unshaded: bool) {
+        for px in &mut self.pixels {
+            px[3] = px[3].clamp(0.0, 1.0);
+            let top = if unshaded { px[3] } else { f32::INFINITY };
+            for c in px.iter_mut().take(3) {
+                *c = c.clamp(0.0, top);
+            }
+        }
+    }
+
     /// Puts a background colour under the premultiplied colour: `rgb += (1 − α)·background`.
     pub fn composite_over(&mut self, background: [f32; 3]) {
         for px in &mut self.pixels {
@@ -65,12 +78,14 @@ impl Framebuffer {
         self.pixels.iter().map(|p| [0, 1, 2].map(|c| (p[c].clamp(0.0, 1.0) * 255.0).round() as u8)).collect()
     }
 
-    /// Reads a PNG (alpha 1 unless stored) or EXR written by [`save`](Self::save) or any other tool.
-    pub fn load(path: &Path) -> Result<Framebuffer, ImageError> {
+    /// Reads a PNG or EXR written by [`save`](Self::save) or any other tool, and whether the file
+    /// stores alpha (when not, alpha reads as 1 everywhere).
+    pub fn load(path: &Path) -> Result<(Framebuffer, bool), ImageError> {
         let img = image::open(path).map_err(|e| ImageError { path: path.display().to_string(), msg: e.to_string() })?;
+        let has_alpha = img.color().has_alpha();
         let float = img.to_rgba32f();
         let (width, height) = float.dimensions();
-        Ok(Framebuffer { width, height, pixels: float.pixels().map(|p| p.0).collect() })
+        Ok((Framebuffer { width, height, pixels: float.pixels().map(|p| p.0).collect() }, has_alpha))
     }
 
     /// True when every channel of every pixel is finite.

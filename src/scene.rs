@@ -209,7 +209,8 @@ pub struct RenderSpec {
     pub integrator: Integrator,
     /// Accurate integrator tolerance (RGBA per voxel unit).
     pub tolerance: f32,
-    /// Early ray termination at this accumulated opacity.
+    /// Early ray termination at this accumulated opacity: what is behind is dropped, so a pixel is
+    /// off by at most `1 − termination` per channel (premultiplied colour and opacity in [0, 1]).
     pub termination: f32,
     /// Depth attenuation: emitted colour × (1 − depth_cue · relative depth in the bounding sphere).
     pub depth_cue: f32,
@@ -282,13 +283,15 @@ impl Scene {
     }
 
     /// The same view with zero error: the paper's rule at τ = 0 (only exact fits are coarse), no
-    /// importance, the accurate integrator — what the `cpu` method renders as the reference every
-    /// comparison (sweep, viewer) is measured against.
+    /// importance, the accurate integrator, no early ray termination (a ray stops only when its
+    /// opacity rounds to 1 in f32, transmittance below 6e−8) — what the `cpu` method renders as the
+    /// reference every comparison (sweep, viewer, tests) is measured against.
     pub fn reference(&self) -> Scene {
         let mut s = self.clone();
         s.selection.use_paper_rule(0.0);
         s.selection.use_importance = false;
         s.render.integrator = crate::optics::Integrator::Accurate;
+        s.render.termination = 1.0;
         s
     }
 

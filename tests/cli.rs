@@ -136,14 +136,21 @@ fn render_and_compare_round_trip() {
     let diff = dir.path().join("d.png");
     let m = json(&["compare", a.to_str().unwrap(), c.to_str().unwrap(), "--diff", diff.to_str().unwrap(), "--json"]);
     assert!(m["rms"].as_f64().unwrap() > 1e-3 && m["psnr"].as_f64().unwrap().is_finite());
-    assert_eq!(bonvol::framebuffer::Framebuffer::load(&diff).unwrap().width, 40);
-    // The EXR holds exactly what the library renders.
-    let saved = bonvol::framebuffer::Framebuffer::load(&a).unwrap();
+    assert_eq!(bonvol::framebuffer::Framebuffer::load(&diff).unwrap().0.width, 40);
+    // The EXR holds exactly what the library renders, alpha included.
+    let (saved, has_alpha) = bonvol::framebuffer::Framebuffer::load(&a).unwrap();
+    assert!(has_alpha);
     let mut s = bonvol::scene::Scene::load("default").unwrap();
     s.image.width = 40;
     s.image.height = 30;
     let (fb, _, _) = bonvol::cpu::render(&s.prepare().unwrap(), bonvol::cpu::CpuMethod::Tree, None);
     assert_eq!(saved, fb);
+    // A PNG has no alpha: against the EXR of the same render only colour is compared, and said so.
+    let png = dir.path().join("a.png");
+    json(&["render", "--size", "40x30", "--out", png.to_str().unwrap(), "--json"]);
+    let m = json(&["compare", a.to_str().unwrap(), png.to_str().unwrap(), "--json"]);
+    assert_eq!(m["channels"], "rgb");
+    assert!(m["rms"].as_f64().unwrap() < 0.5 / 255.0 * 1.01, "8-bit rounding only: {m}");
 }
 
 #[test]

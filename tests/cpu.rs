@@ -145,8 +145,8 @@ fn accurate_integrator_converges() {
     assert!(compare(&a, &draw(&s, CpuMethod::Tree)).unwrap().rms > 1e-3);
 }
 
-/// The fast integrator (one extrapolated step per piece) stays within 2e−4 RMS of the accurate one and
-/// is not the accurate one (it skips bisection) — except shaded, where it bisects as accurate does.
+/// The fast integrator (table lookups per piece, unshaded) stays within 2e−4 RMS of the accurate one
+/// and is not the accurate one — except shaded, where it bisects as accurate does.
 #[test]
 fn fast_integrator_is_close_to_accurate() {
     for (name, shaded) in [("neghip", false), ("hipip", true), ("cthead-bone", false)] {
@@ -163,6 +163,31 @@ fn fast_integrator_is_close_to_accurate() {
             assert!(m.rms > 0.0 && m.rms < 2e-4, "{name}: rms {}", m.rms);
         }
     }
+}
+
+/// The reference has no early termination; the default's (0.999) changes a pixel by at most its
+/// documented bound, 1 − termination per channel, and does change some (it is not a no-op here).
+#[test]
+fn early_termination_error_is_bounded() {
+    let mut moved = 0.0f32;
+    for name in ["cthead-bone", "neghip"] {
+        let s = common::preset(name, 96).reference();
+        assert_eq!(s.render.termination, 1.0);
+        let exact = draw(&s, CpuMethod::Tree);
+        let mut t = s.clone();
+        t.render.termination = 0.999;
+        let cut = draw(&t, CpuMethod::Tree);
+        let worst = exact
+            .pixels
+            .iter()
+            .zip(&cut.pixels)
+            .flat_map(|(a, b)| (0..4).map(|c| (a[c] - b[c]).abs()))
+            .fold(0.0, f32::max);
+        eprintln!("{name}: termination 0.999 moves a channel by {worst:.2e}");
+        assert!(worst <= 1e-3 + 1e-6, "{name}: {worst}");
+        moved = moved.max(worst);
+    }
+    assert!(moved > 0.0, "no ray terminated early: the bound was not exercised");
 }
 
 /// Odd dims and one-cell slabs, orthographic and perspective, shaded and unshaded.

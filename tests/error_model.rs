@@ -131,8 +131,9 @@ fn a_zero_target_keeps_the_exact_image() {
     for (name, shaded) in [("neghip", false), ("hipip", true), ("cthead-bone", false)] {
         let mut s = common::preset(name, 64);
         s.shading.enabled = shaded;
-        s.render.integrator = bonvol::optics::Integrator::Accurate;
-        let exact = image(&s.reference().prepare().unwrap());
+        // The reference's integrator and termination, with the optical rule instead of the paper's.
+        let mut s = s.reference();
+        let exact = image(&s.prepare().unwrap());
         s.selection.use_optical_target(0.0);
         let m = compare(&exact, &image(&s.prepare().unwrap())).unwrap();
         assert!(m.rms < 1e-6 && m.max < 1e-5, "{name}: rms {} max {}", m.rms, m.max);

@@ -28,6 +28,11 @@ use bonvol::scene::{Prepared, Scene, TransferSpec};
 fn project(ctx: &Context, p: &Prepared, preint: bool) -> Framebuffer {
     let (fb, _) = projection::render(ctx, p, preint).unwrap_or_else(|e| panic!("{e}"));
     assert!(fb.all_finite());
+    if p.optics.shading.is_none() {
+        // Blending's rounding must not leave the physical range (backgrounds are in [0, 1]).
+        let out = fb.pixels.iter().flatten().find(|c| !(0.0..=1.0).contains(*c));
+        assert!(out.is_none(), "a channel at {out:?}, outside [0, 1]");
+    }
     fb
 }
 

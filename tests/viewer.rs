@@ -130,14 +130,14 @@ fn scripted_session_saves_what_render_makes_and_shows_what_it_saves() {
         .output()
         .unwrap();
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    let saved = Framebuffer::load(&stem.with_extension("exr")).unwrap();
-    let m = compare(&saved, &Framebuffer::load(&rendered).unwrap()).unwrap();
+    let saved = Framebuffer::load(&stem.with_extension("exr")).unwrap().0;
+    let m = compare(&saved, &Framebuffer::load(&rendered).unwrap().0).unwrap();
     assert!(m.rms <= 1e-5, "saved vs render: rms {}", m.rms);
     assert!(saved.pixels.iter().any(|p| p[3] > 0.1), "the saved frame is empty");
 
     // The window shows the saved PNG.
     let (w, h, screen) = read_xwd(&shot.stdout);
-    let png = Framebuffer::load(&stem.with_extension("png")).unwrap();
+    let png = Framebuffer::load(&stem.with_extension("png")).unwrap().0;
     assert_eq!((png.width, png.height), (112, 84), "the frame is rendered at the resized window's size");
     assert_eq!((w, h), (png.width, png.height), "window size");
     let worst = screen

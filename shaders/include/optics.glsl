@@ -256,7 +256,7 @@ vec4 bisect(uint seg, Span piece, float len, vec3 view) {
         float h = (s.tb - s.ta) * len;
         vec4 left = step2(s.a, m, 0.5 * h), right = step2(m, s.b, 0.5 * h);
         vec4 halves = over(left, right);
-        // P.optics.w: the deepest bisection allowed (0 for the fast integrator).
+        // P.optics.w: the deepest bisection allowed (MAX_DEPTH; the GPU integrates fast as accurate).
         if (s.depth >= uint(P.optics.w) || max_diff(halves, s.whole) <= P.optics.x * h) {
             outc = over(outc, richardson(halves, s.whole));
             if (outc.a >= P.optics.y) break;

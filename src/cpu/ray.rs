@@ -3,7 +3,7 @@
 
 use super::Counts;
 use crate::camera::Ray;
-use crate::optics::{GradientSource, Patch, Rgba};
+use crate::optics::{GradientSource, Lookup, Patch, Rgba};
 use crate::piecewise::ZeroTable;
 use crate::scene::Prepared;
 use glam::Vec3;
@@ -16,6 +16,8 @@ pub(crate) struct Frame<'a> {
     pub cells: [u32; 3],
     pub zero: ZeroTable,
     pub central_gradients: bool,
+    /// Segments go through the optics' table (the fast integrator, unshaded).
+    pub tabulated: bool,
 }
 
 impl<'a> Frame<'a> {
@@ -25,7 +27,8 @@ impl<'a> Frame<'a> {
         let zero = ZeroTable::new(&p.optics.tf.opacity(), lo, hi, 4096);
         let central_gradients =
             p.optics.shading.as_ref().is_some_and(|s| s.gradient == GradientSource::CentralDifference);
-        Frame { p, samples, dims: p.volume.dims(), cells: p.tree.cells(), zero, central_gradients }
+        let tabulated = p.optics.tabulates();
+        Frame { p, samples, dims: p.volume.dims(), cells: p.tree.cells(), zero, central_gradients, tabulated }
     }
 
     #[inline]
@@ -76,6 +79,9 @@ pub(crate) struct RayState {
     pub counts: Counts,
     /// When set, every leaf segment `[ta, tb]` walked (drawn or skipped) is recorded (tests).
     pub record: Option<Vec<(f32, f32)>>,
+    /// The table lookup where the last integrated cell was left, and at which `t`: the next cell
+    /// entered there starts with it (the sampled field is continuous across cell faces).
+    carry: Option<(f32, Lookup)>,
 }
 
 impl RayState {
@@ -90,6 +96,7 @@ impl RayState {
             acc: Rgba::default(),
             counts: Counts { rays: 1, ..Default::default() },
             record: None,
+            carry: None,
         }
     }
 
@@ -147,15 +154,32 @@ impl RayState {
 
     /// Integrates one region's patch over `[ta, tb]` and composites it behind what is there.
     pub fn integrate(&mut self, f: &Frame, patch: &Patch, ta: f32, tb: f32) {
-        let cam = &f.p.camera;
+        self.carry = None;
+        let seg = f.p.optics.integrate(patch, tb - ta, self.view, 1.0);
+        self.composite(f, seg, ta, tb);
+    }
+
+    /// A cell's patch over `[ta, tb]`, continuing from the cell before when the ray left it at `ta`.
+    fn integrate_cell(&mut self, f: &Frame, patch: &Patch, ta: f32, tb: f32) {
+        if !f.tabulated {
+            return self.integrate(f, patch, ta, tb);
+        }
+        let front = self.carry.filter(|c| c.0 == ta).map(|c| c.1);
+        let (seg, back) = f.p.optics.integrate_tabulated(patch, tb - ta, front);
+        self.carry = Some((tb, back));
+        self.composite(f, seg, ta, tb);
+    }
+
+    /// Composites a segment's own colour behind what is there, with the depth cue.
+    #[inline]
+    fn composite(&mut self, f: &Frame, mut seg: Rgba, ta: f32, tb: f32) {
         let cue = f.p.scene.render.depth_cue;
-        let depth = if cue > 0.0 {
+        if cue > 0.0 {
+            let cam = &f.p.camera;
             let rel = (0.5 * (ta + tb) - cam.near) / (cam.far - cam.near);
-            1.0 - cue * rel.clamp(0.0, 1.0)
-        } else {
-            1.0
-        };
-        let seg = f.p.optics.integrate(patch, tb - ta, self.view, depth);
+            let depth = 1.0 - cue * rel.clamp(0.0, 1.0);
+            seg.rgb = seg.rgb.map(|c| c * depth);
+        }
         self.acc = self.acc.over(seg);
         self.counts.segments += 1;
     }
@@ -176,6 +200,12 @@ impl RayState {
             [0, 1, 2, 3, 4, 5, 6, 7]
                 .map(|k: u32| f.central_gradient(c[0] + (k & 1), c[1] + ((k >> 1) & 1), c[2] + (k >> 2)))
         });
-        self.integrate_box(f, corners, (c, [c[0] + 1, c[1] + 1, c[2] + 1]), (ta, tb), grads);
+        // A cell is one voxel unit along each index axis: local coordinates are index offsets.
+        let lo = Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32);
+        let u0 = self.o + self.d * ta - lo;
+        let u1 = self.o + self.d * tb - lo;
+        let mut patch = Patch::new(corners, u0, u1 - u0, Vec3::ONE / f.p.world.scale);
+        patch.corner_gradients = grads;
+        self.integrate_cell(f, &patch, ta, tb);
     }
 }

@@ -9,6 +9,7 @@
 
 use super::ray::{Frame, RayState};
 use crate::selection::Decision;
+use crate::tree::BonNode;
 
 /// Rank of each octant among the octants a split mask allows (`RANK[mask][octant]`).
 const RANK: [[u8; 8]; 8] = {
@@ -36,71 +37,86 @@ pub(crate) fn node(f: &Frame, r: &mut RayState, i: usize, ta: f32, tb: f32) {
     }
     r.counts.regions += 1;
     let tree = &f.p.tree;
-    let n = tree.nodes()[i];
-    let fit = &tree.fits()[i];
+    let n = &tree.nodes()[i];
     match f.p.selection.decisions()[i] {
         Decision::Empty | Decision::Clipped | Decision::Unreached => r.leaf(ta, tb),
         Decision::Constant => {
             r.leaf(ta, tb);
-            r.integrate(f, &crate::optics::Patch::constant(fit.mean), ta, tb)
+            r.integrate(f, &crate::optics::Patch::constant(tree.fits()[i].mean), ta, tb)
         }
         Decision::Trilinear => {
             r.leaf(ta, tb);
-            r.integrate_box(f, fit.corners, (n.lo, n.hi), (ta, tb), None)
+            r.integrate_box(f, tree.fits()[i].corners, (n.lo, n.hi), (ta, tb), None)
         }
         Decision::Cell => {
             r.counts.regions -= 1;
             r.cell(f, n.lo, ta, tb)
         }
-        Decision::Descend => {
-            let half = 1u32 << (n.level() - 1);
-            let mask = n.split_mask();
-            // Split-plane crossings inside (ta, tb), and the octant at ta.
-            let mut crossings = [(0.0f32, 0usize); 3];
-            let mut nc = 0;
-            let mut octant = 0u32;
-            for a in 0..3 {
-                if mask & (1 << a) == 0 {
-                    continue;
-                }
-                let plane = n.lo[a] + half;
-                let ts = r.t_plane(a, plane);
-                let above = if r.d[a] > 0.0 {
-                    ta >= ts
-                } else if r.d[a] < 0.0 {
-                    ta < ts
+        Decision::Descend => descend(f, r, n, ta, tb),
+    }
+}
+
+/// A refined node: its children (or, at level 1, its cells) in the order the ray meets them.
+#[inline]
+fn descend(f: &Frame, r: &mut RayState, n: &BonNode, ta: f32, tb: f32) {
+    let half = 1u32 << (n.level() - 1);
+    let mask = n.split_mask();
+    // Where the ray crosses each split plane inside (ta, tb) (∞ if it does not), and the octant at ta.
+    let mut cross = [f32::INFINITY; 3];
+    let mut octant = 0u32;
+    for (a, cross_a) in cross.iter_mut().enumerate() {
+        if mask & (1 << a) == 0 {
+            continue;
+        }
+        let plane = n.lo[a] + half;
+        let ts = r.t_plane(a, plane);
+        let above = if r.d[a] > 0.0 {
+            ta >= ts
+        } else if r.d[a] < 0.0 {
+            ta < ts
+        } else {
+            r.o[a] >= plane as f32
+        };
+        octant |= (above as u32) << a;
+        if ts > ta && ts < tb {
+            *cross_a = ts;
+        }
+    }
+    let decisions = f.p.selection.decisions();
+    let mut t = ta;
+    loop {
+        // The nearest crossing left; ties are taken one axis at a time (the child between is empty).
+        let a = if cross[0] <= cross[1] && cross[0] <= cross[2] {
+            0
+        } else if cross[1] <= cross[2] {
+            1
+        } else {
+            2
+        };
+        let t_next = cross[a].min(tb);
+        if t_next > t {
+            if n.level() == 1 {
+                let c = [0, 1, 2].map(|k| n.lo[k] + ((octant >> k) & 1));
+                r.cell(f, c, t, t_next);
+            } else {
+                let child = n.first_child as usize + RANK[mask as usize][octant as usize] as usize;
+                if matches!(decisions[child], Decision::Empty | Decision::Clipped | Decision::Unreached) {
+                    // Skipped without the call: the same count and record as `node` would leave.
+                    r.counts.regions += 1;
+                    r.leaf(t, t_next);
                 } else {
-                    r.o[a] >= plane as f32
-                };
-                if above {
-                    octant |= 1 << a;
-                }
-                if ts > ta && ts < tb {
-                    crossings[nc] = (ts, a);
-                    nc += 1;
+                    node(f, r, child, t, t_next);
                 }
             }
-            crossings[..nc].sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
-            let mut t = ta;
-            let ends = crossings[..nc].iter().map(|&(t, a)| (t, Some(a))).chain(std::iter::once((tb, None)));
-            for (t_next, axis) in ends {
-                if t_next > t {
-                    if n.level() == 1 {
-                        let c = [0, 1, 2].map(|a| n.lo[a] + ((octant >> a) & 1));
-                        r.cell(f, c, t, t_next);
-                    } else {
-                        let child = n.first_child as usize + RANK[mask as usize][octant as usize] as usize;
-                        node(f, r, child, t, t_next);
-                    }
-                    if r.done(f) {
-                        return;
-                    }
-                }
-                if let Some(a) = axis {
-                    octant ^= 1 << a;
-                }
-                t = t_next;
+            if r.done(f) {
+                return;
             }
         }
+        if t_next >= tb {
+            return;
+        }
+        octant ^= 1 << a;
+        cross[a] = f32::INFINITY;
+        t = t_next;
     }
 }

@@ -77,7 +77,12 @@ impl Params {
             clip_hi: v4(clip_hi, 0.0),
             background: [p.background[0], p.background[1], p.background[2], 0.0],
             cam: [c.half_height, c.near, c.far, c.width as f32 / c.height.max(1) as f32],
-            optics: [p.optics.tolerance, p.optics.termination, p.scene.render.depth_cue, p.optics.max_depth() as f32],
+            optics: [
+                p.optics.tolerance,
+                p.optics.termination,
+                p.scene.render.depth_cue,
+                crate::optics::MAX_DEPTH as f32,
+            ],
             dims: [d[0] as u32, d[1] as u32, d[2] as u32, 0],
             cells: [cells[0], cells[1], cells[2], 0],
             counts: [tf.points, tf.splits_len, 0, 0],

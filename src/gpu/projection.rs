@@ -197,6 +197,7 @@ pub fn render(ctx: &Context, p: &Prepared, preint: bool) -> Result<(Framebuffer,
         times.chunks += 1;
     }
     let mut fb = readback.framebuffer()?;
+    fb.clamp_blending(p.optics.shading.is_none());
     fb.composite_over(p.background);
     times.templates = shapes.templates;
     times.template_seconds = template_seconds;

@@ -338,6 +338,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
     readback.record(dev, cmds.cmd, &target.image);
     cmds.submit_and_wait()?;
     let mut fb = readback.framebuffer()?;
+    fb.clamp_blending(true);
     fb.composite_over(p.background);
     times.draw_seconds = t_draw.elapsed().as_secs_f64();
     Ok((fb, times))

@@ -13,22 +13,31 @@
 //!   function linear; integrate each piece adaptively until halving a step changes its RGBA by less
 //!   than `tolerance × length`. Pieces with zero opacity at both ends are exactly transparent and
 //!   skipped; pieces with a flat transfer function and no shading are integrated in closed form.
-//! - [`Integrator::Fast`], the default for `render` and `view`: `accurate`'s pieces, each integrated
-//!   with one Richardson-extrapolated step (two trapezoidal half steps against the whole) and no
-//!   bisection. Chosen by the speed–error curve (`cpu`, 512², unshaded): neghip 1.46× faster than
-//!   `accurate` at 3.3e−5 RMS from it, the CT head 1.31× at 7e−7, hipip 1.3× at 3.6e−5 — where `paper`
-//!   is 2–3× faster but 2e−3 to 2e−2 off. The cuts at turning points and breakpoints make each piece
-//!   monotone with a linear transfer function, which is what lets one extrapolated step be this close;
-//!   bisection below that mostly buys the last 1e−5. Shaded segments are still bisected
-//!   ([`Optics::max_depth`] says why).
+//! - [`Integrator::Fast`], the default for `render` and `view`: `accurate`'s pieces, each looked up
+//!   in the transfer function's running integrals ([`SegmentTable`]: exact optical depth and
+//!   colour to second order for a value linear along the piece, at any length) and halved, with
+//!   Richardson extrapolation, only where the field's bend or a fast change of extinction makes one
+//!   lookup too coarse. Its cost per piece does not grow with length, so a coarse region is one
+//!   segment's work. Chosen by the speed–error curve (`cpu`, 512², one thread, against
+//!   `accurate`): on the neghip preset (a 4-unit opacity ramp) 1.0e−4 RMS at 0.86× the time of the
+//!   integrator it replaced (one Richardson step per piece, 1.5e−4); on the VTK comparison views
+//!   (`../shared/peers`) 5e−5 from exact at the same time. One lookup per piece without halving is
+//!   1.5× faster on smooth transfer functions but 1.2e−3 off on the sharp one. Shaded segments are
+//!   integrated as `accurate` does: lighting follows the gradient, not the value, so no table holds
+//!   it, and two-sided Blinn–Phong lighting jumps where the gradient turns edge-on to the eye, which
+//!   one midpoint would decide for a whole piece.
 //!
-//! The GLSL renderers mirror this file; tests pin them to it.
+//! The GLSL renderers mirror this file and tests pin them to it, with one exception: the table has
+//! no device copy yet, so the GPU integrates `fast` as `accurate` (within 1e−4 RMS of the CPU's
+//! `fast`, inside the GPU-against-CPU bounds).
 
 pub mod patch;
 mod preint;
+mod segment_table;
 mod shading;
 
 pub use patch::{Cubic, Patch};
+pub use segment_table::{Lookup, SegmentTable};
 pub use shading::{GradientSource, Shading};
 
 use crate::transfer::{extinction, TransferFunction};
@@ -90,6 +99,8 @@ pub struct Optics {
     pub termination: f32,
     /// Breakpoints of the transfer function plus the shading range ends, sorted.
     splits: Vec<f32>,
+    /// The fast integrator's running integrals of `tf`, built on first use (shared by clones).
+    segment_table: std::sync::Arc<std::sync::OnceLock<SegmentTable>>,
 }
 
 /// The accurate integrator's default tolerance (RGBA per unit length).
@@ -110,7 +121,15 @@ impl Optics {
         }
         splits.sort_by(f32::total_cmp);
         splits.dedup();
-        Optics { tf, integrator, tolerance: DEFAULT_TOLERANCE, shading, termination: 0.999, splits }
+        Optics {
+            tf,
+            integrator,
+            tolerance: DEFAULT_TOLERANCE,
+            shading,
+            termination: 0.999,
+            splits,
+            segment_table: Default::default(),
+        }
     }
 
     /// The segment's own premultiplied colour and opacity (`view`: unit vector toward the eye;
@@ -121,6 +140,7 @@ impl Optics {
         }
         let mut out = match self.integrator {
             Integrator::Paper => self.paper(patch, length, view),
+            Integrator::Fast if self.shading.is_none() => self.integrate_tabulated(patch, length, None).0,
             Integrator::Accurate | Integrator::Fast => self.accurate(patch, length, view),
         };
         if depth != 1.0 {
@@ -159,39 +179,111 @@ impl Optics {
     }
 
     fn accurate(&self, p: &Patch, length: f32, view: Vec3) -> Rgba {
-        // Cut points in τ: ends, turning points, crossings of breakpoints. At most 2 + 3·splits.
-        let (ext, n_ext) = p.cubic.extrema();
-        let mut cuts: [f32; 4] = [0.0, 0.0, 0.0, 1.0];
-        cuts[1..1 + n_ext].copy_from_slice(&ext[..n_ext]);
-        cuts[1 + n_ext] = 1.0;
         let mut acc = Rgba::default();
-        for w in 0..=n_ext {
-            let (ta, tb) = (cuts[w], cuts[w + 1]);
+        self.for_each_piece(p, |ta, tb| {
+            acc = acc.over(self.piece(p, ta, tb, length, view));
+            acc.alpha < self.termination
+        });
+        acc
+    }
+
+    /// The transfer function's running integrals (built on first use).
+    pub fn segment_table(&self) -> &SegmentTable {
+        self.segment_table.get_or_init(|| SegmentTable::new(&self.tf))
+    }
+
+    /// True when segments go through [`integrate_tabulated`](Self::integrate_tabulated) (the fast
+    /// integrator, unshaded).
+    pub fn tabulates(&self) -> bool {
+        self.integrator == Integrator::Fast && self.shading.is_none()
+    }
+
+    /// The fast integrator, unshaded: `accurate`'s pieces (monotone, inside one linear part of the
+    /// transfer function), each taken as linear between its end values and looked up in the
+    /// [`SegmentTable`], refined by [`table_piece`](Self::table_piece) where that is not enough.
+    /// `front` is the lookup at `τ = 0` when the caller has it (the exit of the cell before, whose
+    /// field is continuous with this one); the lookup at `τ = 1` is returned for the next.
+    pub fn integrate_tabulated(&self, p: &Patch, length: f32, front: Option<Lookup>) -> (Rgba, Lookup) {
+        let table = self.segment_table();
+        let mut acc = Rgba::default();
+        let mut front = front.unwrap_or_else(|| table.lookup(p.value(0.0)));
+        // |s''| on [0, 1] is at most this: a piece h long strays from its chord by ≤ curvature·h²/8.
+        let [_, _, c2, c3] = p.cubic.0;
+        let curvature = 2.0 * c2.abs() + 6.0 * c3.abs();
+        self.for_each_piece(p, |ta, tb| {
+            let back = table.lookup(p.value(tb));
+            acc = acc.over(self.table_piece(p, (ta, tb), (front, back), curvature, length, 0));
+            front = back;
+            true
+        });
+        (acc, front)
+    }
+
+    /// One monotone piece `[ta, tb]` from its end lookups. Looked up whole where the estimated error
+    /// of doing so is within [`REFINE`];
+    /// otherwise also as two halves, Richardson-extrapolated when the halves agree with the whole to
+    /// [`FAST_TOLERANCE`] per unit length (as `accurate` accepts a step, 20× looser), else each half
+    /// judged the same way, down to [`REFINE_DEPTH`].
+    fn table_piece(
+        &self,
+        p: &Patch,
+        (ta, tb): (f32, f32),
+        (front, back): (Lookup, Lookup),
+        curvature: f32,
+        length: f32,
+        depth: u32,
+    ) -> Rgba {
+        let table = self.segment_table();
+        let h = tb - ta;
+        let whole = table.segment(&front, &back, h * length);
+        // What a lookup gets wrong grows with how far the field strays from its chord (bend) and,
+        // through colour weighted by optical depth, with how much extinction or emission changes
+        // across the piece; both scale with the table's slope and the piece's length.
+        let bend = 0.125 * curvature * h * h;
+        let change = (front.value() - back.value()).abs();
+        if (bend + change) * table.slope(&front, &back) * h * length <= REFINE {
+            return whole;
+        }
+        let tm = 0.5 * (ta + tb);
+        let mid = table.lookup(p.value(tm));
+        let (near, far) = (table.segment(&front, &mid, 0.5 * h * length), table.segment(&mid, &back, 0.5 * h * length));
+        let halves = near.over(far);
+        if depth >= REFINE_DEPTH || halves.max_diff(&whole) <= FAST_TOLERANCE * h * length {
+            return richardson(halves, whole);
+        }
+        let near = self.table_piece(p, (ta, tm), (front, mid), curvature, length, depth + 1);
+        near.over(self.table_piece(p, (tm, tb), (mid, back), curvature, length, depth + 1))
+    }
+
+    /// Calls `piece(ta, tb)` for each piece of `[0, 1]` in ray order, while it returns true: cut at
+    /// the cubic's turning points and where the field crosses a transfer-function breakpoint or a
+    /// shading-range end, so on each piece the field is monotone and the transfer function linear.
+    #[inline]
+    fn for_each_piece(&self, p: &Patch, mut piece: impl FnMut(f32, f32) -> bool) {
+        let (ext, n_ext) = p.cubic.extrema();
+        let mut ta = 0.0;
+        for tb in ext[..n_ext].iter().copied().chain(std::iter::once(1.0)) {
             let (sa, sb) = (p.value(ta), p.value(tb));
             let (lo, hi) = (sa.min(sb), sa.max(sb));
             // Breakpoints strictly inside the monotone piece, in ray order.
             let first = self.splits.partition_point(|&x| x <= lo);
             let last = self.splits.partition_point(|&x| x < hi);
-            let mut t_prev = ta;
-            let count = last.saturating_sub(first);
-            for k in 0..=count {
-                let t_next = if k == count {
-                    tb
-                } else {
-                    let x = if sb >= sa { self.splits[first + k] } else { self.splits[last - 1 - k] };
-                    p.cubic.solve_monotone(x, t_prev, tb)
-                };
-                if t_next > t_prev {
-                    let piece = self.piece(p, t_prev, t_next, length, view);
-                    acc = acc.over(piece);
-                    if acc.alpha >= self.termination {
-                        return acc;
+            let mut t = ta;
+            for k in 0..last.saturating_sub(first) {
+                let x = if sb >= sa { self.splits[first + k] } else { self.splits[last - 1 - k] };
+                let cut = p.cubic.solve_monotone(x, t, tb);
+                if cut > t {
+                    if !piece(t, cut) {
+                        return;
                     }
+                    t = cut;
                 }
-                t_prev = t_next;
             }
+            if tb > t && !piece(t, tb) {
+                return;
+            }
+            ta = tb;
         }
-        acc
     }
 
     /// One piece: field monotone, transfer function linear on it.
@@ -210,18 +302,6 @@ impl Optics {
         self.bisect(p, seg, Span { ta, tb, a, b, whole: step(a, b, h) }, length, view)
     }
 
-    /// How deep [`bisect`](Self::bisect) may go: 0 (one extrapolated step) for the fast integrator
-    /// on unshaded segments. Shaded ones are bisected as `accurate` does: two-sided Blinn–Phong lighting
-    /// jumps where the gradient turns edge-on to the eye, and one midpoint would decide a whole
-    /// piece's colour by which side of the jump it falls (f32 rounding flips it between CPU and GPU).
-    pub fn max_depth(&self) -> u32 {
-        if self.integrator == Integrator::Fast && self.shading.is_none() {
-            0
-        } else {
-            MAX_DEPTH
-        }
-    }
-
     /// Adaptive bisection of one piece, depth first with an explicit stack (the GLSL does the same):
     /// a span is accepted, Richardson-extrapolated, when its two half steps agree with its whole step
     /// to `tolerance × length`; otherwise its halves are pushed, the nearer on top.
@@ -238,7 +318,7 @@ impl Optics {
             let h = (s.tb - s.ta) * length;
             let (left, right) = (step(s.a, m, 0.5 * h), step(m, s.b, 0.5 * h));
             let halves = left.over(right);
-            if depth >= self.max_depth() || halves.max_diff(&s.whole) <= self.tolerance * h {
+            if depth >= MAX_DEPTH || halves.max_diff(&s.whole) <= self.tolerance * h {
                 out = out.over(richardson(halves, s.whole));
                 if out.alpha >= self.termination {
                     break;
@@ -264,8 +344,20 @@ pub fn segment_opacity(tau: f32) -> f32 {
     }
 }
 
-/// Deepest bisection of one piece (2¹² sub-steps).
-const MAX_DEPTH: u32 = 12;
+/// The fast integrator's estimated error of one table lookup (bend × slope × length: optical depth
+/// or emission) above which a piece is also looked up in halves.
+const REFINE: f32 = 1e-3;
+
+/// The fast integrator's acceptance of a split piece (RGBA per unit length). Chosen on the neghip
+/// preset at 512²: 2e−3 gives 3e−5 RMS from `accurate` at 0.94× the time of one-step pieces (1.5e−4);
+/// 1e−3 gives 2.6e−5 at 0.98×; no split at all, 1.2e−3 RMS.
+const FAST_TOLERANCE: f32 = 2e-3;
+
+/// How many times the fast integrator may halve a piece.
+const REFINE_DEPTH: u32 = 6;
+
+/// Deepest bisection of one piece (2¹² sub-steps); the GPU's traversal stack is sized by it.
+pub const MAX_DEPTH: u32 = 12;
 
 /// A sub-interval of a piece: its end states and its one-step estimate.
 #[derive(Clone, Copy, Default)]

@@ -1,0 +1,332 @@
+//! Running integrals of the transfer function, so that a segment whose value runs linearly from `s_f`
+//! to `s_b` gets its colour and opacity from a few lookups, at any length — pre-integration made
+//! independent of the segment's thickness (the idea of Lum, Ma & Clyne 2004, carried one moment
+//! further here so colour, not only opacity, is right on thick segments).
+//!
+//! With `T(s) = ∫κ ds`, `K(s) = ∫c·κ ds` and `M(s) = ∫c·κ·T ds` (per colour channel), a segment of
+//! length `L` with `s` linear along it has, exactly, optical depth `τ = L·ΔT/Δs`, mean emitted colour
+//! (weighted by optical depth) `c̄ = ΔK/ΔT`, and first moment `∫c·u` over `u = τ(x)/τ ∈ [0, 1]` equal to
+//! `(ΔM − T(s_f)·ΔK)/ΔT²`. A colour linear in `u` with that mean and moment integrates in closed form
+//! through `e^{−τ}` ([`Segment::rgba`]): exact when colour is linear in optical depth, and in general
+//! the self-attenuation of the segment to second order (the first order is what the one-table
+//! "average colour × opacity" approximation misses on thick segments).
+//!
+//! Each transfer-function segment (breakpoints are bin edges, so opacity steps are exact) is cut into
+//! `BINS` uniform bins, and in each bin extinction and colour are replaced by their averages (from
+//! f64 quadrature); flat segments are one bin. The sums are exact integrals of that binned transfer
+//! function, so a lookup is one bin's closed form and both ends of a segment see one consistent
+//! function — which is what keeps the first moment, a small difference of large sums, meaningful for
+//! short segments. Sums are global and f64: nearby ends cancel digits, which f64 has to spare.
+
+use super::Rgba;
+use crate::transfer::{extinction, TransferFunction};
+
+/// Bins per non-flat transfer-function segment.
+const BINS: usize = 512;
+
+/// One bin of the binned transfer function: from `x0`, extinction `kappa` and emission `kc = c·κ`;
+/// the running sums at `x0`.
+#[derive(Debug, Clone, Copy, Default)]
+struct Bin {
+    x0: f64,
+    kappa: f64,
+    kc: [f64; 3],
+    t: f64,
+    k: [f64; 3],
+    m: [f64; 3],
+}
+
+/// One transfer-function segment: `bins` bins from `first`, `1 / width` of a bin (0 when one bin).
+#[derive(Debug, Clone, Copy)]
+struct Piece {
+    x0: f64,
+    inv_h: f64,
+    bins: usize,
+    first: usize,
+}
+
+/// The transfer function's running integrals.
+#[derive(Debug, Clone)]
+pub struct SegmentTable {
+    xs: Vec<f32>,
+    pieces: Vec<Piece>,
+    bins: Vec<Bin>,
+    /// Finds a value's piece without a binary search: `INDEX` uniform cells over the breakpoints'
+    /// span, each holding the number of breakpoints below it (half a cell of margin for rounding),
+    /// from which a value walks over the (usually no) breakpoints before it.
+    index: Vec<u32>,
+    index_lo: f32,
+    index_scale: f32,
+}
+
+/// Cells of [`SegmentTable::index`].
+const INDEX: usize = 1024;
+
+impl Lookup {
+    /// The value looked up.
+    #[inline]
+    pub fn value(&self) -> f32 {
+        self.value as f32
+    }
+}
+
+/// A value looked up: `T`, `K`, `M` there, and which bin it fell in.
+#[derive(Debug, Clone, Copy)]
+pub struct Lookup {
+    value: f64,
+    bin: usize,
+    t: f64,
+    k: [f64; 3],
+    m: [f64; 3],
+}
+
+impl SegmentTable {
+    pub fn new(tf: &TransferFunction) -> SegmentTable {
+        let xs = tf.breakpoints().to_vec();
+        let n = xs.len();
+        let mut pieces = Vec::with_capacity(n + 1);
+        let mut bins: Vec<Bin> = Vec::new();
+        // Sums are zero at the first breakpoint; piece 0 extends below it, piece n above the last.
+        let mut end = Bin { x0: xs[0] as f64, ..Default::default() };
+        for j in 0..=n {
+            let x0 = if j == 0 { xs[0] as f64 } else { xs[j - 1] as f64 };
+            let x1 = if j == n { x0 } else { xs[j] as f64 };
+            let count = if tf.segment_is_flat(j) || x1 <= x0 { 1 } else { BINS };
+            let h = (x1 - x0) / count as f64;
+            pieces.push(Piece { x0, inv_h: if count > 1 { 1.0 / h } else { 0.0 }, bins: count, first: bins.len() });
+            for b in 0..count {
+                let (kappa, kc) = if count == 1 { point(tf, j, x0) } else { average(tf, j, x0 + h * b as f64, h) };
+                let bin = Bin { x0: x0 + h * b as f64, kappa, kc, ..end };
+                end = bin.sums_at(x0 + h * (b + 1) as f64);
+                bins.push(bin);
+            }
+        }
+        let (index_lo, span) = (xs[0], xs[n - 1] - xs[0]);
+        let index_scale = if span > 0.0 { INDEX as f32 / span } else { 0.0 };
+        let index = (0..INDEX)
+            .map(|g| {
+                let edge = if span > 0.0 { index_lo + (g as f32 - 0.5) / index_scale } else { index_lo };
+                xs.partition_point(|&x| x < edge) as u32
+            })
+            .collect();
+        SegmentTable { xs, pieces, bins, index, index_lo, index_scale }
+    }
+
+    /// The running sums at `s`.
+    #[inline]
+    pub fn lookup(&self, s: f32) -> Lookup {
+        let g = ((s - self.index_lo) * self.index_scale).clamp(0.0, (INDEX - 1) as f32) as usize;
+        let mut j = self.index[g] as usize;
+        while j < self.xs.len() && self.xs[j] <= s {
+            j += 1;
+        }
+        let p = &self.pieces[j];
+        let s = s as f64;
+        let b = (((s - p.x0) * p.inv_h).max(0.0) as usize).min(p.bins - 1);
+        let end = self.bins[p.first + b].sums_at(s);
+        Lookup { value: s, bin: p.first + b, t: end.t, k: end.k, m: end.m }
+    }
+
+    /// How fast extinction or emission changes with value between two lookups (the largest change
+    /// between their bins, per unit value; 0 within one bin).
+    #[inline]
+    pub fn slope(&self, f: &Lookup, b: &Lookup) -> f32 {
+        let dv = (b.value - f.value).abs();
+        if f.bin == b.bin || dv == 0.0 {
+            return 0.0;
+        }
+        let (x, y) = (&self.bins[f.bin], &self.bins[b.bin]);
+        let d = (0..3).fold((y.kappa - x.kappa).abs(), |m, i| m.max((y.kc[i] - x.kc[i]).abs()));
+        (d / dv) as f32
+    }
+
+    /// The segment from front value `f` to back value `b` (value linear along it), `length` long.
+    #[inline]
+    pub fn segment(&self, f: &Lookup, b: &Lookup, length: f32) -> Rgba {
+        let length = length as f64;
+        if f.bin == b.bin {
+            let bin = &self.bins[f.bin];
+            let mean = if bin.kappa > 0.0 { bin.kc.map(|e| e / bin.kappa) } else { [0.0; 3] };
+            return Segment { tau: bin.kappa * length, mean, slope: [0.0; 3] }.rgba();
+        }
+        let dt = b.t - f.t;
+        if dt == 0.0 {
+            return Rgba::default();
+        }
+        let tau = (length * dt / (b.value - f.value)).max(0.0);
+        let inv_dt = 1.0 / dt;
+        let mut mean = [0.0; 3];
+        let mut slope = [0.0; 3];
+        for i in 0..3 {
+            let dk = b.k[i] - f.k[i];
+            mean[i] = dk * inv_dt;
+            let moment = (b.m[i] - f.m[i] - f.t * dk) * inv_dt * inv_dt;
+            slope[i] = 12.0 * (moment - 0.5 * mean[i]);
+        }
+        Segment { tau, mean, slope }.rgba()
+    }
+}
+
+impl Bin {
+    /// The running sums at `s` (in this bin, or beyond it as if the bin went on).
+    #[inline]
+    fn sums_at(&self, s: f64) -> Bin {
+        let d = s - self.x0;
+        let dt = self.kappa * d;
+        let mut out = *self;
+        out.t += dt;
+        for i in 0..3 {
+            out.k[i] += self.kc[i] * d;
+            // ∫ c·κ·T over [x0, s], with T = t + κ·(x − x0).
+            out.m[i] += self.kc[i] * (self.t * d + 0.5 * dt * d);
+        }
+        out
+    }
+}
+
+/// Extinction and emission of segment `j` at `x`.
+fn point(tf: &TransferFunction, j: usize, x: f64) -> (f64, [f64; 3]) {
+    let c = tf.eval_segment(j, x as f32);
+    let kappa = extinction(c[3]) as f64;
+    (kappa, [0, 1, 2].map(|i| c[i] as f64 * kappa))
+}
+
+/// Average extinction and emission of segment `j` over `[x, x + h]` (composite Simpson, 8 steps: the
+/// integrands are smooth inside a segment).
+fn average(tf: &TransferFunction, j: usize, x: f64, h: f64) -> (f64, [f64; 3]) {
+    const STEPS: usize = 8;
+    let (mut kappa, mut kc) = (0.0, [0.0; 3]);
+    for k in 0..=2 * STEPS {
+        let w = if k == 0 || k == 2 * STEPS {
+            1.0
+        } else if k % 2 == 1 {
+            4.0
+        } else {
+            2.0
+        };
+        let (a, e) = point(tf, j, x + h * k as f64 / (2 * STEPS) as f64);
+        kappa += w * a;
+        for i in 0..3 {
+            kc[i] += w * e[i];
+        }
+    }
+    let norm = 1.0 / (6.0 * STEPS as f64);
+    (kappa * norm, kc.map(|e| e * norm))
+}
+
+/// A segment of optical depth `tau` whose colour runs linearly in optical depth, with mean `mean` and
+/// change `slope` from front to back.
+struct Segment {
+    tau: f64,
+    mean: [f64; 3],
+    slope: [f64; 3],
+}
+
+impl Segment {
+    /// `∫₀^τ (mean + slope·(x/τ − ½))·e^{−x} dx` and `1 − e^{−τ}`.
+    fn rgba(&self) -> Rgba {
+        let tau = self.tau;
+        let alpha = -(-tau).exp_m1();
+        // φ(τ) = (1 − e^{−τ}(1 + τ))/τ − (1 − e^{−τ})/2, by its series where that cancels.
+        let phi = if tau < 1e-2 {
+            tau * tau * (-1.0 / 12.0 + tau * (1.0 / 24.0 + tau * (-1.0 / 80.0 + tau / 360.0)))
+        } else {
+            (1.0 - (1.0 - alpha) * (1.0 + tau)) / tau - 0.5 * alpha
+        };
+        let rgb = [0, 1, 2].map(|i| ((self.mean[i] * alpha + self.slope[i] * phi).clamp(0.0, alpha)) as f32);
+        Rgba { rgb, alpha: alpha as f32 }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{Integrator, Optics, Patch};
+    use super::*;
+    use glam::Vec3;
+
+    /// The neghip preset's transfer function: a faint haze, a 4-unit ramp to a dense shell.
+    fn sharp() -> TransferFunction {
+        TransferFunction::new(&[
+            [0.0, 1.0, 1.0, 1.0, 0.0],
+            [20.0, 1.0, 1.0, 1.0, 0.0],
+            [24.0, 0.9, 0.9, 1.0, 0.03],
+            [60.0, 0.5, 0.6, 1.0, 0.03],
+            [64.0, 0.1, 0.25, 1.0, 0.5],
+            [255.0, 0.05, 0.1, 1.0, 0.6],
+        ])
+        .unwrap()
+    }
+
+    fn pair(tf: TransferFunction) -> (Optics, Optics) {
+        let mut exact = Optics::new(tf.clone(), Integrator::Accurate, None);
+        exact.termination = 1.0;
+        exact.tolerance = 1e-7;
+        let mut fast = Optics::new(tf, Integrator::Fast, None);
+        fast.termination = 1.0;
+        (exact, fast)
+    }
+
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f32 {
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (self.0 >> 40) as f32 / (1u64 << 24) as f32
+        }
+    }
+
+    /// Running sums of a constant transfer function are exact linear functions, and a segment of
+    /// it is the closed-form slab at any length.
+    #[test]
+    fn constant_transfer_function_is_exact() {
+        let tf = TransferFunction::new(&[[0.0, 0.2, 0.5, 0.9, 0.4], [1.0, 0.2, 0.5, 0.9, 0.4]]).unwrap();
+        let t = SegmentTable::new(&tf);
+        for (a, b, l) in [(0.1f32, 0.9f32, 3.0f32), (0.5, 0.5, 0.25), (-2.0, 5.0, 40.0)] {
+            let r = t.segment(&t.lookup(a), &t.lookup(b), l);
+            let alpha = 1.0 - 0.6f64.powf(l as f64);
+            assert!((r.alpha as f64 - alpha).abs() < 1e-6, "{a} {b} {l}: {} vs {alpha}", r.alpha);
+            for (c, want) in r.rgb.iter().zip([0.2, 0.5, 0.9]) {
+                assert!((*c as f64 - want * alpha).abs() < 1e-6);
+            }
+        }
+    }
+
+    /// A linear ramp through a colour and opacity ramp, against the accurate integrator at 1e−7, at
+    /// lengths from 1e−3 to 64 voxels: within 1e−3 (halving is accepted per unit length, so long
+    /// segments keep the most).
+    #[test]
+    fn linear_segments_match_the_reference() {
+        let (exact, fast) = pair(sharp());
+        let mut rnd = Lcg(7);
+        let mut worst = 0.0f32;
+        for _ in 0..5000 {
+            let (a, b) = (rnd.next() * 260.0 - 2.0, rnd.next() * 260.0 - 2.0);
+            let l = 10f32.powf(rnd.next() * 4.8 - 3.0);
+            let p = Patch::new([a, b, a, b, a, b, a, b], Vec3::new(0.0, 0.5, 0.5), Vec3::X, Vec3::ONE);
+            worst = worst.max(exact.integrate(&p, l, Vec3::Z, 1.0).max_diff(&fast.integrate(&p, l, Vec3::Z, 1.0)));
+        }
+        assert!(worst < 1e-3, "worst {worst}");
+    }
+
+    /// Random cells (cubic fields, turning points, crossings of the ramp): within 1e−4 RMS and 2e−3
+    /// worst of the reference per segment (the one-step-per-piece rule `fast` was before: 1.6e−4).
+    #[test]
+    fn cubic_segments_match_the_reference() {
+        let (exact, fast) = pair(sharp());
+        let mut rnd = Lcg(1);
+        let (mut sum, mut worst) = (0.0f64, 0.0f32);
+        let n = 20000;
+        for _ in 0..n {
+            let c: [f32; 8] = std::array::from_fn(|_| rnd.next() * 120.0);
+            let u0 = Vec3::new(rnd.next(), rnd.next(), 0.0);
+            let du = Vec3::new(rnd.next() - u0.x, rnd.next() - u0.y, 1.0);
+            let p = Patch::new(c, u0, du, Vec3::ONE);
+            let l = 0.01 + rnd.next() * 1.7;
+            let x = exact.integrate(&p, l, Vec3::Z, 1.0);
+            let d = x.max_diff(&fast.integrate(&p, l, Vec3::Z, 1.0));
+            sum += (d as f64).powi(2);
+            worst = worst.max(d);
+        }
+        let rms = (sum / n as f64).sqrt();
+        assert!(rms < 1e-4 && worst < 2e-3, "rms {rms:.2e} worst {worst:.2e}");
+    }
+}
