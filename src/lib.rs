@@ -14,6 +14,7 @@ pub mod error_model;
 pub mod framebuffer;
 pub mod gpu;
 pub mod io;
+pub mod memory;
 pub mod optics;
 pub mod piecewise;
 pub mod render;

@@ -386,6 +386,23 @@ fn exit_codes_follow_the_policy() {
     assert_eq!(r.status.code(), Some(3), "view without a display: {}", String::from_utf8_lossy(&r.stderr));
 }
 
+/// A volume the machine cannot hold is refused before its samples are allocated, saying how much it
+/// needs (exit 3: the environment); a bad `BONVOL_MEMORY` is bad input (exit 2).
+#[test]
+fn a_volume_too_big_for_memory_is_refused_up_front() {
+    let neghip = common::dataset("neghip");
+    let data = neghip.to_str().unwrap();
+    for (limit, code, says) in [("1M", 3, "need about"), ("1Q", 2, "BONVOL_MEMORY"), ("1G", 0, "")] {
+        for args in [vec!["info", "--data", data], vec!["info", "--synthetic", "sphere:64"]] {
+            let r =
+                Command::new(env!("CARGO_BIN_EXE_bonvol")).args(&args).env("BONVOL_MEMORY", limit).output().unwrap();
+            let err = String::from_utf8_lossy(&r.stderr);
+            assert_eq!(r.status.code(), Some(code), "{limit} {args:?}: {err}");
+            assert!(err.contains(says) && err.trim().lines().count() == usize::from(code != 0), "{err}");
+        }
+    }
+}
+
 /// `--time-step` picks a step of a 4-D volume; one past the last is bad input.
 #[test]
 fn render_a_time_step() {

@@ -86,8 +86,8 @@ pub fn load_importance(path: &Option<PathBuf>) -> Result<Option<PiecewiseLinear>
 
 /// The exit-code policy (the README's table): 2 when the error is about what the user gave (files,
 /// flags, scenes, a method that cannot draw the scene as asked, `BONVOL_DEVICE`), 3 when the
-/// environment lacks something (no display, no Vulkan driver or device, device memory, a lost
-/// device), 1 otherwise (a bug or an unexpected failure).
+/// environment lacks something (no display, no Vulkan driver or device, host or device memory, a
+/// lost device), 1 otherwise (a bug or an unexpected failure).
 fn exit_code(err: &anyhow::Error) -> u8 {
     use bonvol::gpu::GpuError as G;
     use bonvol::viewer::ViewerError;
@@ -114,6 +114,9 @@ fn exit_code(err: &anyhow::Error) -> u8 {
             || e.is::<bonvol::transfer::TransferError>()
             || matches!(gpu(e), Some(G::NoSuchDevice(..) | G::Refused(_)))
     };
+    // Host memory first: the file that claims too big a volume is wrapped in the reader's error.
+    let host_memory =
+        |e: &(dyn std::error::Error + 'static)| matches!(volume_error(e), Some(VolumeError::OutOfMemory { .. }));
     let environment = |e: &(dyn std::error::Error + 'static)| {
         matches!(e.downcast_ref::<ViewerError>(), Some(ViewerError::Window(_)))
             || matches!(
@@ -129,12 +132,43 @@ fn exit_code(err: &anyhow::Error) -> u8 {
                 )
             )
     };
-    if err.chain().any(input) {
+    if err.chain().any(host_memory) {
+        3
+    } else if err.chain().any(input) {
         2
     } else if err.chain().any(environment) {
         3
     } else {
         1
+    }
+}
+
+/// The volume error inside `e`, through the wrappers that hold one as a field or transparently
+/// (which an error chain does not show).
+fn volume_error<'a>(e: &'a (dyn std::error::Error + 'static)) -> Option<&'a VolumeError> {
+    use bonvol::scene::SceneError as S;
+    let load = |l: &'a LoadError| match &l.problem {
+        bonvol::io::Problem::Volume(v) => Some(v),
+        _ => None,
+    };
+    let synthetic = |s: &'a SyntheticError| match s {
+        SyntheticError::Volume(v) => Some(v),
+        _ => None,
+    };
+    if let Some(v) = e.downcast_ref::<VolumeError>() {
+        return Some(v);
+    }
+    if let Some(l) = e.downcast_ref::<LoadError>() {
+        return load(l);
+    }
+    if let Some(s) = e.downcast_ref::<SyntheticError>() {
+        return synthetic(s);
+    }
+    match e.downcast_ref::<S>()? {
+        S::Load(l) => load(l),
+        S::Synthetic(s) => synthetic(s),
+        S::Volume(v) => Some(v),
+        _ => None,
     }
 }
 

@@ -16,9 +16,11 @@ pub struct Layout {
 }
 
 impl Layout {
-    /// Bytes of sample data the layout needs, after checking dims and the sample limit.
+    /// Bytes of sample data the layout needs, after checking dims, the sample limit and the memory
+    /// the volume will take.
     pub fn byte_len(&self) -> Result<usize, Problem> {
         let n = check_dims(self.dims, self.time_steps)?;
+        crate::memory::check(self.dims, self.time_steps, self.voxel_type.size())?;
         n.checked_mul(self.voxel_type.size())
             .ok_or_else(|| header(format!("dims {:?} overflow the address space", self.dims)))
     }

@@ -91,6 +91,7 @@ fn parse(bytes: &[u8]) -> Result<Volume, Problem> {
     }
     let compression = c.int("compression")?;
     let n = check_dims(dims, 1)?;
+    crate::memory::check(dims, 1, 1)?;
     let plane = dims[0] * dims[1];
     let (iw, ih) = (size(c.int("icon width")?, "icon width")?, size(c.int("icon height")?, "icon height")?);
     c.marker("icon")?;

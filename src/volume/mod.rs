@@ -36,6 +36,17 @@ pub enum VolumeError {
     /// The data hold NaN or infinite values (rejected: no stage of the pipeline can render them).
     #[error("{count} non-finite sample(s) (NaN or Inf), the first at index {first}; bonvol rejects them")]
     NonFinite { count: usize, first: usize },
+    /// Holding the volume needs more memory than the machine has available ([`crate::memory`]).
+    #[error(
+        "dims {dims:?} x {time_steps} time step(s) need about {} of memory (samples as f32, octree, file), {} \
+         available (BONVOL_MEMORY overrides): downsample it (data.downsample_xy = true), crop it, or use a bigger machine",
+        crate::memory::human(*need),
+        crate::memory::human(*available)
+    )]
+    OutOfMemory { dims: [usize; 3], time_steps: usize, need: u64, available: u64 },
+    /// `BONVOL_MEMORY` is not a byte count.
+    #[error("BONVOL_MEMORY = {0:?}: expected a number of bytes, optionally with a K, M or G suffix")]
+    BadMemoryLimit(String),
     /// A time step was asked for that the volume does not have.
     #[error("time step {step} out of range: the volume has {time_steps}")]
     NoSuchTimeStep { step: usize, time_steps: usize },

@@ -91,6 +91,7 @@ impl Synthetic {
     /// Samples the function on the grid.
     pub fn generate(&self) -> Result<Volume, SyntheticError> {
         let n = super::check_dims(self.dims, 1)?;
+        crate::memory::check(self.dims, 1, 0)?;
         let [nx, ny, nz] = self.dims;
         let field = Field::new(self.kind, self.dims);
         let mut data = Vec::with_capacity(n);

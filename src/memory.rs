@@ -1,0 +1,112 @@
+//! What a volume will cost in memory, checked before its samples are allocated, against what the
+//! machine has: a header that claims a volume the machine cannot hold is refused with what it would
+//! need, instead of growing until the kernel kills the process.
+//!
+//! The estimate counts what every render holds: the samples as `f32` (all time steps), one time
+//! step's octree (node records and fits, closed-form node count, plus the selection's per-node
+//! state), and the file's bytes while they are decoded. Method buffers (GPU copies, textures) are
+//! checked against the device's own budget where they are made. Available memory is the kernel's
+//! `MemAvailable`; `BONVOL_MEMORY` (bytes, or with a K/M/G suffix) overrides it.
+
+use crate::tree::layout::bon_nodes_per_level;
+use crate::tree::{BonNode, NodeFit};
+use crate::volume::VolumeError;
+
+/// Selection state kept per node (decision, accepted error, queue position), bytes.
+const SELECTION_BYTES_PER_NODE: u64 = 8;
+
+/// Bytes holding a volume of `dims × time_steps` samples needs, read from a file that stores
+/// `file_bytes_per_sample` bytes per sample (0 when generated).
+pub fn needed(dims: [usize; 3], time_steps: usize, file_bytes_per_sample: usize) -> u64 {
+    let step: u64 = dims.iter().map(|&n| n as u64).product();
+    let total = step * time_steps.max(1) as u64;
+    let cells = dims.map(|n| n.saturating_sub(1) as u32);
+    let nodes: u64 = bon_nodes_per_level(cells).iter().sum();
+    let per_node = (std::mem::size_of::<BonNode>() + std::mem::size_of::<NodeFit>()) as u64 + SELECTION_BYTES_PER_NODE;
+    total * (4 + file_bytes_per_sample as u64) + nodes * per_node
+}
+
+/// Refuses a volume whose [`needed`] bytes exceed the memory available.
+pub fn check(dims: [usize; 3], time_steps: usize, file_bytes_per_sample: usize) -> Result<(), VolumeError> {
+    let Some(available) = available()? else { return Ok(()) };
+    let need = needed(dims, time_steps, file_bytes_per_sample);
+    if need > available {
+        return Err(VolumeError::OutOfMemory { dims, time_steps, need, available });
+    }
+    Ok(())
+}
+
+/// Memory available to this process: `BONVOL_MEMORY`, else the kernel's `MemAvailable` (None where
+/// neither is known: no check).
+fn available() -> Result<Option<u64>, VolumeError> {
+    if let Ok(text) = std::env::var("BONVOL_MEMORY") {
+        return parse_bytes(&text).map(Some).ok_or(VolumeError::BadMemoryLimit(text));
+    }
+    let Ok(info) = std::fs::read_to_string("/proc/meminfo") else { return Ok(None) };
+    let kib = info
+        .lines()
+        .find_map(|l| l.strip_prefix("MemAvailable:"))
+        .and_then(|v| v.trim().strip_suffix("kB"))
+        .and_then(|v| v.trim().parse::<u64>().ok());
+    Ok(kib.map(|k| k.saturating_mul(1024)))
+}
+
+/// Bytes for a person: `1.2 GB`, `340 MB`, `12 kB`.
+pub fn human(bytes: u64) -> String {
+    let b = bytes as f64;
+    if b >= 1e9 {
+        format!("{:.1} GB", b / 1e9)
+    } else if b >= 1e6 {
+        format!("{:.0} MB", b / 1e6)
+    } else {
+        format!("{:.0} kB", b / 1e3)
+    }
+}
+
+/// `123`, `64K`, `512M`, `8G` (binary multiples) as bytes.
+fn parse_bytes(text: &str) -> Option<u64> {
+    let t = text.trim();
+    let (digits, shift) = match t.char_indices().last()? {
+        (i, 'k' | 'K') => (&t[..i], 10),
+        (i, 'm' | 'M') => (&t[..i], 20),
+        (i, 'g' | 'G') => (&t[..i], 30),
+        _ => (t, 0),
+    };
+    digits.trim().parse::<u64>().ok()?.checked_mul(1 << shift)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tree::BonTree;
+    use crate::volume::synthetic::Synthetic;
+
+    #[test]
+    fn byte_suffixes() {
+        assert_eq!(parse_bytes("123"), Some(123));
+        assert_eq!(parse_bytes("64K"), Some(64 << 10));
+        assert_eq!(parse_bytes(" 3g "), Some(3 << 30));
+        assert_eq!(parse_bytes("12Q"), None);
+        assert_eq!(parse_bytes("-1M"), None);
+    }
+
+    /// The octree part of the estimate covers what a built tree holds, and not much more.
+    #[test]
+    fn the_estimate_covers_a_built_tree() {
+        for spec in ["sphere:33", "odd:17x5x129", "hipip-like:20x21x22"] {
+            let v = Synthetic::parse(spec).unwrap().generate().unwrap();
+            let tree = BonTree::build(&v, 0, None).unwrap();
+            let samples = v.dims().iter().product::<usize>() as u64;
+            let estimate = needed(v.dims(), 1, 0) - 4 * samples;
+            let built = tree.bytes() as u64 + tree.nodes().len() as u64 * SELECTION_BYTES_PER_NODE;
+            assert!(estimate >= built && estimate <= built + built / 4, "{spec}: {estimate} vs {built}");
+        }
+    }
+
+    /// A 1024³ byte volume needs about 19 GB (what the hostile-input report measured).
+    #[test]
+    fn a_gigavoxel_needs_its_gigabytes() {
+        let need = needed([1024; 3], 1, 1) as f64 / 1e9;
+        assert!((16.0..22.0).contains(&need), "{need} GB");
+    }
+}
