@@ -18,17 +18,17 @@
 //!   colour to second order for a value linear along the piece, at any length) and halved, with
 //!   Richardson extrapolation, only where the field's bend or a fast change of extinction makes one
 //!   lookup too coarse. Its cost per piece does not grow with length, so a coarse region is one
-//!   segment's work. Chosen by the speed–error curve (`cpu`, 512², one thread, against
-//!   `accurate`): on the neghip preset (a 4-unit opacity ramp) 1.0e−4 RMS at 0.86× the time of the
-//!   integrator it replaced (one Richardson step per piece, 1.5e−4); on the VTK comparison views
-//!   (`../shared/peers`) 5e−5 from exact at the same time. One lookup per piece without halving is
+//!   segment's work. Chosen by the speed–error curve ([`REFINE`] has it): against the integrator it
+//!   replaced (one Richardson step per `accurate` piece), 512², one thread, 0.86× the time on the
+//!   neghip preset (a 4-unit opacity ramp; 1.0e−4 RMS from `accurate` against 1.5e−4) and about
+//!   the same time on the VTK comparison views (`../shared/peers`, 6e−5 from exact). Never halving is
 //!   1.5× faster on smooth transfer functions but 1.2e−3 off on the sharp one. Shaded segments are
 //!   integrated as `accurate` does: lighting follows the gradient, not the value, so no table holds
 //!   it, and two-sided Blinn–Phong lighting jumps where the gradient turns edge-on to the eye, which
 //!   one midpoint would decide for a whole piece.
 //!
 //! The GLSL renderers mirror this file and tests pin them to it, with one exception: the table has
-//! no device copy yet, so the GPU integrates `fast` as `accurate` (within 1e−4 RMS of the CPU's
+//! no device copy yet, so the GPU integrates `fast` as `accurate` (about 1e−4 RMS from the CPU's
 //! `fast`, inside the GPU-against-CPU bounds).
 
 pub mod patch;
@@ -344,13 +344,16 @@ pub fn segment_opacity(tau: f32) -> f32 {
     }
 }
 
-/// The fast integrator's estimated error of one table lookup (bend × slope × length: optical depth
-/// or emission) above which a piece is also looked up in halves.
+/// The fast integrator's estimated error of one table lookup (bend and value change × slope ×
+/// length) above which a piece is also looked up in halves. The speed–error curve, 512², one
+/// thread, RMS from `accurate` on the neghip preset / from exact on the VTK views, time against
+/// 1e−3: 1e−3 gives 1.0e−4 / 5.5e−5; 1e−2, 3.1e−4 / 7.2e−5 at 0.89×; 3e−2, 4.0e−4 / 7.2e−5 at 0.82×;
+/// never halving, 1.2e−3 / 5.6e−5 at about 0.7×. 1e−3 is the one that is nowhere less accurate than
+/// the one-step rule `fast` replaced (per random segment: 8e−5 RMS against its 1.6e−4; 1e−2: 4e−4).
 const REFINE: f32 = 1e-3;
 
-/// The fast integrator's acceptance of a split piece (RGBA per unit length). Chosen on the neghip
-/// preset at 512²: 2e−3 gives 3e−5 RMS from `accurate` at 0.94× the time of one-step pieces (1.5e−4);
-/// 1e−3 gives 2.6e−5 at 0.98×; no split at all, 1.2e−3 RMS.
+/// The fast integrator's acceptance of a halved piece (RGBA per unit length); tighter costs more
+/// halving for little (1e−3: 0.96× as fast for 2.6e−5 instead of 3.5e−5 with every piece halved).
 const FAST_TOLERANCE: f32 = 2e-3;
 
 /// How many times the fast integrator may halve a piece.
