@@ -233,7 +233,10 @@ impl Segment {
         } else {
             (1.0 - (1.0 - alpha) * (1.0 + tau)) / tau - 0.5 * alpha
         };
-        let rgb = [0, 1, 2].map(|i| ((self.mean[i] * alpha + self.slope[i] * phi).clamp(0.0, alpha)) as f32);
+        let mut rgb = [0.0f32; 3];
+        for (i, c) in rgb.iter_mut().enumerate() {
+            *c = (self.mean[i] * alpha + self.slope[i] * phi).clamp(0.0, alpha) as f32;
+        }
         Rgba { rgb, alpha: alpha as f32 }
     }
 }
