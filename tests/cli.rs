@@ -173,6 +173,7 @@ fn render_rejects_bad_flags_with_exit_2() {
         (vec!["render", "--zoom", "0"], "zoom"),
         (vec!["render", "--threads", "0"], "threads"),
         (vec!["render", "--threads", "100000"], "threads"),
+        (vec!["render", "--method", "slicing", "--slices", "10000000"], "at most 16384"),
         (vec!["render", "--clip", "100,100,100,200,200,200"], "leaves nothing"),
         (vec!["compare", "/no/a.exr", "/no/b.exr"], "/no/a.exr"),
         (vec!["view", "--script", "/no/script.txt"], "/no/script.txt"),

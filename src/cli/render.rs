@@ -79,22 +79,29 @@ pub struct SceneArgs {
     /// Transfer function file (TOML points = [[value, r, g, b, opacity], ...], normalized = bool).
     #[arg(long, value_name = "FILE")]
     pub tf: Option<PathBuf>,
+    /// Segment integrator [default: fast; the reference is accurate].
     #[arg(long, value_enum)]
     pub integrator: Option<IntegratorArg>,
     /// Image size WxH.
     #[arg(long, value_name = "WxH")]
     pub size: Option<String>,
+    /// Orthographic or perspective camera [scene key camera.projection].
     #[arg(long, value_enum)]
     pub projection: Option<ProjectionArg>,
+    /// Camera orbit about the world's +z axis, degrees (counter-clockwise from above); at 0 the
+    /// camera sits on −y looking toward +y.
     #[arg(long, allow_negative_numbers = true)]
     pub azimuth: Option<f32>,
+    /// Camera lift toward +z, degrees (90 looks straight down the z axis).
     #[arg(long, allow_negative_numbers = true)]
     pub elevation: Option<f32>,
+    /// Magnification: 1 frames the volume's bounding sphere, 2 shows half the width.
     #[arg(long)]
     pub zoom: Option<f32>,
     /// Clip box in sample indices X0,Y0,Z0,X1,Y1,Z1.
     #[arg(long, value_name = "X0,Y0,Z0,X1,Y1,Z1", allow_negative_numbers = true)]
     pub clip: Option<String>,
+    /// Blinn–Phong shading on or off [scene section [shading]].
     #[arg(long, value_enum)]
     pub shading: Option<OnOff>,
 }
@@ -236,6 +243,10 @@ impl SceneArgs {
     }
 }
 
+/// Most slices `--slices` takes: far past where more slices change the image (the default is twice
+/// the samples along the long diagonal), and short of a frame that runs for minutes.
+const MAX_SLICES: u32 = 16384;
+
 #[derive(Args, Debug)]
 pub struct RenderArgs {
     #[command(flatten)]
@@ -251,7 +262,7 @@ pub struct RenderArgs {
     /// Slicing: classification — pre-classified RGBA, post-classification LUT, or pre-integrated table.
     #[arg(long, value_enum, default_value = "post")]
     pub classify: ClassifyArg,
-    /// Slicing: number of slices (default twice the samples along the long diagonal).
+    /// Slicing: number of slices, 1..=16384 (default twice the samples along the long diagonal).
     #[arg(long)]
     pub slices: Option<u32>,
     /// Slicing: largest texture per brick, MiB (bricks the volume above it).
@@ -282,6 +293,9 @@ impl RenderArgs {
             Method::Slicing => {
                 if self.slices == Some(0) || self.texture_budget.is_some_and(|b| b.is_nan() || b <= 0.0) {
                     return Err(InputError("--slices and --texture-budget must be positive".into()).into());
+                }
+                if let Some(n) = self.slices.filter(|&n| n > MAX_SLICES) {
+                    return Err(InputError(format!("--slices {n}: at most {MAX_SLICES}")).into());
                 }
                 M::Slicing(SliceOptions {
                     texture: match self.texture {
