@@ -254,3 +254,71 @@ fn exhausted_memory_is_a_clear_error() {
     drop(ctx);
     assert_eq!(messages.count(), 0, "{:#?}", messages.texts());
 }
+
+/// The GLSL optical model against the Rust one, segment by segment: 10 000 random trilinear patches
+/// (turning points, breakpoint crossings), lengths from 1e−3 to 64 voxels, through random transfer
+/// functions with steps, for the accurate and the paper integrator (the GPU's `fast` is `accurate`),
+/// to 2e−6 per channel — where image bounds (5e−4 RMS) would average a wrong term away.
+#[test]
+fn each_segment_matches_the_cpu_integrator() {
+    use bonvol::gpu::segment_pin::{PinSegment, SegmentPin};
+    use bonvol::optics::Patch;
+    use bonvol::scene::TransferSpec;
+    use glam::Vec3;
+    let ctx =
+        Context::new(&ContextOptions { validation: true, ..Default::default() }).unwrap_or_else(|e| panic!("{e}"));
+    let messages = ctx.messages();
+    {
+        let pin = SegmentPin::new(&ctx).unwrap();
+        let mut state = 99u64;
+        let mut rnd = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        for (case, integrator) in [(0, Integrator::Accurate), (1, Integrator::Accurate), (2, Integrator::Paper)] {
+            // A transfer function over [0, 1] with a step and ramps of random colour and opacity.
+            let mut points = vec![[0.0, rnd(), rnd(), rnd(), 0.0]];
+            let step = 0.3 + 0.4 * rnd();
+            for x in [0.15, step, step, 0.85, 1.0] {
+                points.push([x, rnd(), rnd(), rnd(), rnd() * [0.3, 0.9, 0.6][case]]);
+            }
+            let mut s = Scene::default();
+            s.data.synthetic = Some("sphere:9".into());
+            s.transfer = Some(TransferSpec { points, normalized: false });
+            s.render.integrator = integrator;
+            s.render.termination = 1.0;
+            let p = s.prepare().unwrap();
+            let segments: Vec<PinSegment> = (0..10_000)
+                .map(|_| {
+                    let corners = std::array::from_fn(|_| rnd() * 1.2 - 0.1);
+                    let u0 = [rnd(), rnd(), rnd()];
+                    let u1 = [rnd(), rnd(), rnd()];
+                    let length = 10f32.powf(rnd() * 4.8 - 3.0);
+                    PinSegment {
+                        corners,
+                        u0_length: [u0[0], u0[1], u0[2], length],
+                        du: [u1[0] - u0[0], u1[1] - u0[1], u1[2] - u0[2], 0.0],
+                        inv_extent: [1.0, 1.0, 1.0, 0.0],
+                    }
+                })
+                .collect();
+            let gpu = pin.integrate(&p, &segments).unwrap();
+            let mut worst = (0.0f32, 0usize);
+            for (k, (seg, g)) in segments.iter().zip(&gpu).enumerate() {
+                let u0 = Vec3::new(seg.u0_length[0], seg.u0_length[1], seg.u0_length[2]);
+                let du = Vec3::new(seg.du[0], seg.du[1], seg.du[2]);
+                let c = p.optics.integrate(&Patch::new(seg.corners, u0, du, Vec3::ONE), seg.u0_length[3], Vec3::Z, 1.0);
+                let d = (0..3).map(|i| (c.rgb[i] - g.rgb[i]).abs()).fold((c.alpha - g.alpha).abs(), f32::max);
+                if d > worst.0 {
+                    worst = (d, k);
+                }
+            }
+            eprintln!("{integrator:?} case {case}: worst per-channel difference {:.2e} (segment {})", worst.0, worst.1);
+            // 2e−6: f32 rounding of the two implementations' exp and log (Vulkan allows exp 3 + 2|x|
+            // ulp); dropping the Richardson step in the shader moves it to 1e−3.
+            assert!(worst.0 <= 2e-6, "{integrator:?} case {case}: {:.2e} at segment {}", worst.0, worst.1);
+        }
+    }
+    drop(ctx);
+    assert_eq!(messages.count(), 0, "validation messages: {:#?}", messages.texts());
+}

@@ -8,6 +8,7 @@ pub mod driver;
 mod optics_data;
 pub mod projection;
 pub mod raycast;
+pub mod segment_pin;
 pub mod shaders;
 pub mod slicing;
 

@@ -112,7 +112,6 @@ impl GpuRaycaster {
         let set = DescriptorSet::new(dev, self.pipeline.set_layout, &bindings)?;
 
         let cmds = Commands::new(dev)?;
-        let d = &dev.raw;
         use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
         image.barrier(
             cmds.cmd,
@@ -120,18 +119,7 @@ impl GpuRaycaster {
             (A::empty(), A::SHADER_WRITE),
             (S::TOP_OF_PIPE, S::COMPUTE_SHADER),
         );
-        unsafe {
-            d.cmd_bind_pipeline(cmds.cmd, vk::PipelineBindPoint::COMPUTE, self.pipeline.raw);
-            d.cmd_bind_descriptor_sets(
-                cmds.cmd,
-                vk::PipelineBindPoint::COMPUTE,
-                self.pipeline.layout,
-                0,
-                &[set.raw],
-                &[],
-            );
-            d.cmd_dispatch(cmds.cmd, w.div_ceil(8), h.div_ceil(8), 1);
-        }
+        self.pipeline.record_dispatch(cmds.cmd, &set, [w.div_ceil(8), h.div_ceil(8), 1]);
         image.barrier(
             cmds.cmd,
             (L::GENERAL, L::TRANSFER_SRC_OPTIMAL),

@@ -18,3 +18,5 @@ pub static SLICE_FRAG: &[u8] = spirv!("slice.frag");
 pub static PROJECTION_VERT: &[u8] = spirv!("projection.vert");
 pub static PROJECTION_FRAG: &[u8] = spirv!("projection.frag");
 pub static PROJECTION_PREINT_FRAG: &[u8] = spirv!("projection_preint.frag");
+/// Test harness: the optical model on one segment per invocation.
+pub static SEGMENT_PIN_COMP: &[u8] = spirv!("segment_pin.comp");

@@ -43,6 +43,18 @@ impl ComputePipeline {
         device.name(p.raw, name);
         Ok(p)
     }
+
+    /// Records binding this pipeline and `set`, then a dispatch of `groups` workgroups.
+    pub fn record_dispatch(&self, cmd: vk::CommandBuffer, set: &super::DescriptorSet, groups: [u32; 3]) {
+        let d = &self.device.raw;
+        // SAFETY: `cmd` is recording; the pipeline, its layout and the set outlive the submission
+        // (the callers wait for it before dropping them).
+        unsafe {
+            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, self.raw);
+            d.cmd_bind_descriptor_sets(cmd, vk::PipelineBindPoint::COMPUTE, self.layout, 0, &[set.raw], &[]);
+            d.cmd_dispatch(cmd, groups[0], groups[1], groups[2]);
+        }
+    }
 }
 
 /// Destroys a pipeline, then its layout, then its set layout (both pipeline kinds own the three).
