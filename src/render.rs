@@ -66,9 +66,11 @@ impl Method {
 #[derive(Debug, Clone)]
 pub struct Frame {
     pub image: Framebuffer,
-    /// Seconds for the frame itself.
+    /// Seconds for the frame: everything that recurs per frame (for the raster methods, which keep
+    /// nothing between frames yet, their uploads, tables and pipelines too).
     pub seconds: f64,
-    /// Seconds of one-off work the frame needed first (GPU pipelines, textures, tables).
+    /// Seconds of one-off work the first frame needed first and later frames reuse (the GPU context,
+    /// the ray caster's pipeline, the CPU thread pool).
     pub setup_seconds: f64,
     /// CPU work counters (zero for the GPU methods).
     pub counts: Counts,
@@ -98,11 +100,15 @@ impl Renderers {
         Renderers { gpu_options, threads, pool: None, caster: None, context: None }
     }
 
-    fn context(&mut self) -> Result<&Context, GpuError> {
+    /// The GPU context, and the seconds spent opening it now (0 when it was open).
+    fn context(&mut self) -> Result<(&Context, f64), GpuError> {
+        let mut opened = 0.0;
         if self.context.is_none() {
+            let start = std::time::Instant::now();
             self.context = Some(Context::new(&self.gpu_options)?);
+            opened = start.elapsed().as_secs_f64();
         }
-        Ok(self.context.as_ref().expect("just opened"))
+        Ok((self.context.as_ref().expect("just opened"), opened))
     }
 
     /// The validation message counter of the open GPU context; it stays readable after the
@@ -133,30 +139,34 @@ impl Renderers {
             Method::Gpu => {
                 let mut setup_seconds = 0.0;
                 if self.caster.is_none() {
-                    let caster = GpuRaycaster::new(self.context()?)?;
-                    setup_seconds = caster.setup_seconds;
+                    let (ctx, opened) = self.context()?;
+                    let caster = GpuRaycaster::new(ctx)?;
+                    setup_seconds = opened + caster.setup_seconds;
                     self.caster = Some(caster);
                 }
                 let (image, seconds) = self.caster.as_ref().expect("just made").render(p)?;
                 Ok(Frame { counts: gpu_counts(&image), image, seconds, setup_seconds })
             }
+            // Both rebuild their pipeline, targets, tables and uploads every frame (#16), so all of
+            // it is the frame's time.
             Method::Projection { preint } => {
-                let (image, t) = projection::render(self.context()?, p, *preint)?;
+                let (ctx, opened) = self.context()?;
+                let (image, t) = projection::render(ctx, p, *preint)?;
                 Ok(Frame {
                     counts: Counts { segments: t.regions, ..gpu_counts(&image) },
                     image,
-                    seconds: t.regions_seconds + t.template_seconds + t.draw_seconds,
-                    setup_seconds: t.setup_seconds,
+                    seconds: t.setup_seconds + t.regions_seconds + t.template_seconds + t.draw_seconds,
+                    setup_seconds: opened,
                 })
             }
             Method::Slicing(opts) => {
-                let (image, t) = slicing::render(self.context()?, p, opts)?;
-                let setup_seconds = t.upload_seconds + t.table_seconds + t.pipeline_seconds;
+                let (ctx, opened) = self.context()?;
+                let (image, t) = slicing::render(ctx, p, opts)?;
                 Ok(Frame {
                     counts: gpu_counts(&image),
                     image,
-                    seconds: t.draw_seconds - t.pipeline_seconds,
-                    setup_seconds,
+                    seconds: t.upload_seconds + t.table_seconds + t.draw_seconds,
+                    setup_seconds: opened,
                 })
             }
         }
