@@ -122,6 +122,8 @@ pub struct SelectionCounts {
 /// The cut through the tree that the renderers draw.
 #[derive(Debug, Clone)]
 pub struct Selection {
+    /// Unique per selection made (clones share it): what the GPU methods key their uploads on.
+    id: u64,
     params: SelectionParams,
     decisions: Vec<Decision>,
     counts: SelectionCounts,
@@ -147,7 +149,15 @@ impl Selection {
                 (0..decisions.len()).filter_map(|i| model_of(decisions[i]).map(|model| bound(i, model))).sum();
             m.rms(total)
         });
-        Selection { params, decisions, counts, predicted_rms }
+        static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+        let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        Selection { id, params, decisions, counts, predicted_rms }
+    }
+
+    /// This selection's identity: equal only for it and its clones. Every change of data, tree or
+    /// cut makes a new selection, so a renderer may keep what it uploaded while the id stays.
+    pub fn id(&self) -> u64 {
+        self.id
     }
 
     /// The image RMS the optical error model predicts for this selection against the exact one

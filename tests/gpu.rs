@@ -322,3 +322,29 @@ fn each_segment_matches_the_cpu_integrator() {
     drop(ctx);
     assert_eq!(messages.count(), 0, "validation messages: {:#?}", messages.texts());
 }
+
+/// A camera-only frame reuses the scene's buffers and draws exactly what a fresh caster draws; a
+/// new selection or another size uploads again.
+#[test]
+fn a_camera_only_frame_reuses_the_upload() {
+    with_gpu(|g| {
+        let ctx = Context::new(&ContextOptions::default()).unwrap();
+        let fresh = || GpuRaycaster::new(&ctx).unwrap();
+        let s = scene("neghip", 24);
+        let mut p = s.prepare().unwrap();
+        g.render(&p).unwrap();
+        assert!(!g.reused_scene(), "the first frame uploads");
+        let mut camera = s.camera.clone();
+        camera.azimuth += 20.0;
+        p.set_camera(camera, s.image.clone());
+        let (turned, _) = g.render(&p).unwrap();
+        assert!(g.reused_scene(), "a camera-only frame uploads nothing but its parameters");
+        assert_eq!(turned, fresh().render(&p).unwrap().0, "reuse changed the image");
+        let mut spec = p.scene.selection.clone();
+        spec.use_optical_target(0.1);
+        p.set_selection(spec);
+        let (coarse, _) = g.render(&p).unwrap();
+        assert!(!g.reused_scene(), "a new selection uploads again");
+        assert_eq!(coarse, fresh().render(&p).unwrap().0);
+    });
+}

@@ -116,16 +116,22 @@ pub(super) struct TfBuffers {
 }
 
 impl TfBuffers {
-    pub fn new(dev: &Arc<Device>, p: &Prepared) -> Result<TfBuffers, GpuError> {
-        let tf = &p.optics.tf;
-        let xs: Vec<f32> = tf.breakpoints().to_vec();
-        let rgba: Vec<[f32; 4]> = tf.points().iter().map(|q| [q[1], q[2], q[3], q[4]]).collect();
-        let mut splits: Vec<f32> = xs.clone();
+    /// The integrator's split points: the breakpoints and the shading range's ends, sorted.
+    pub fn splits_of(p: &Prepared) -> Vec<f32> {
+        let mut splits: Vec<f32> = p.optics.tf.breakpoints().to_vec();
         if let Some(s) = &p.optics.shading {
             splits.extend(s.range);
         }
         splits.sort_by(f32::total_cmp);
         splits.dedup();
+        splits
+    }
+
+    pub fn new(dev: &Arc<Device>, p: &Prepared) -> Result<TfBuffers, GpuError> {
+        let tf = &p.optics.tf;
+        let xs: Vec<f32> = tf.breakpoints().to_vec();
+        let rgba: Vec<[f32; 4]> = tf.points().iter().map(|q| [q[1], q[2], q[3], q[4]]).collect();
+        let splits = Self::splits_of(p);
         Ok(TfBuffers {
             points: xs.len() as u32,
             splits_len: splits.len() as u32,

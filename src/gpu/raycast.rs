@@ -6,7 +6,9 @@
 //! shader mirrors the CPU traversal and optical model; the image is an RGBA32F storage image read back
 //! into a [`Framebuffer`].
 
-use super::driver::{Binding, Buffer, Commands, ComputePipeline, Context, DescriptorSet, Device, Image, Readback};
+use super::driver::{
+    as_bytes, Binding, Buffer, Commands, ComputePipeline, Context, DescriptorSet, Device, Image, Readback,
+};
 use super::optics_data::{Params, TfBuffers, PATTERN};
 use super::GpuError;
 use crate::framebuffer::Framebuffer;
@@ -15,6 +17,7 @@ use crate::scene::Prepared;
 use crate::selection::Decision;
 use crate::tree::{BonNode, NodeFit};
 use ash::vk;
+use std::cell::{Cell, RefCell};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -31,12 +34,50 @@ const BINDINGS: [vk::DescriptorType; 10] = [
     vk::DescriptorType::STORAGE_IMAGE,  // output
 ];
 
-/// The compute ray caster: its pipeline, made once per context.
+/// The compute ray caster: its pipeline, made once per context, and what the last frame uploaded.
+/// A frame whose scene (selection, transfer function) and size are those of the frame before
+/// reuses every buffer, image and the descriptor set, and writes only its parameter block.
 pub struct GpuRaycaster {
+    // Field order is drop order: the set that refers to the buffers before them.
+    set: RefCell<Option<DescriptorSet>>,
+    scene: RefCell<Option<SceneBuffers>>,
+    reused: Cell<bool>,
+    target: RefCell<Option<Target>>,
     device: Arc<Device>,
     pipeline: ComputePipeline,
     /// Seconds spent creating the pipeline (the first-frame cost).
     pub setup_seconds: f64,
+}
+
+/// What identifies an upload: the selection (a new one for any change of data, tree or cut) and
+/// the transfer function with the integrator's split points.
+#[derive(PartialEq)]
+struct SceneKey {
+    selection: u64,
+    tf: Vec<[f32; 5]>,
+    splits: Vec<f32>,
+}
+
+/// The scene's device buffers.
+struct SceneBuffers {
+    key: SceneKey,
+    /// Nodes, fits, decisions, samples.
+    bufs: [Buffer; 4],
+    tf: TfBuffers,
+    zero: Buffer,
+    /// Zero table `lo`, `1 / bin width` and bins; the uploaded sample block.
+    zero_params: [f32; 2],
+    zero_bins: u32,
+    sample_lo: [u32; 3],
+    sample_dims: [u32; 3],
+}
+
+/// The frame's image, readback and parameter block, for one image size.
+struct Target {
+    size: (u32, u32),
+    image: Image,
+    readback: Readback,
+    params: Buffer,
 }
 
 /// The selection, packed for upload.
@@ -53,10 +94,19 @@ impl GpuRaycaster {
     pub fn new(ctx: &Context) -> Result<GpuRaycaster, GpuError> {
         let start = Instant::now();
         let pipeline = ComputePipeline::new(&ctx.device, super::shaders::RAYCAST_COMP, &BINDINGS, "raycast.comp")?;
-        Ok(GpuRaycaster { device: ctx.device.clone(), pipeline, setup_seconds: start.elapsed().as_secs_f64() })
+        Ok(GpuRaycaster {
+            set: RefCell::new(None),
+            scene: RefCell::new(None),
+            reused: Cell::new(false),
+            target: RefCell::new(None),
+            device: ctx.device.clone(),
+            pipeline,
+            setup_seconds: start.elapsed().as_secs_f64(),
+        })
     }
 
-    /// Renders the scene; returns the image and the seconds from upload to readback.
+    /// Renders the scene; returns the image and the seconds from upload (when the scene changed) to
+    /// readback.
     pub fn render(&self, p: &Prepared) -> Result<(Framebuffer, f64), GpuError> {
         self.run(p, 0)
     }
@@ -64,6 +114,11 @@ impl GpuRaycaster {
     /// Writes each pixel's own coordinates `(i, j, 0, 1)`: proves alignment and orientation.
     pub fn test_pattern(&self, p: &Prepared) -> Result<Framebuffer, GpuError> {
         Ok(self.run(p, PATTERN)?.0)
+    }
+
+    /// Whether the last frame reused the scene's buffers (tests: a camera-only frame uploads none).
+    pub fn reused_scene(&self) -> bool {
+        self.reused.get()
     }
 
     fn run(&self, p: &Prepared, extra_flags: u32) -> Result<(Framebuffer, f64), GpuError> {
@@ -76,59 +131,98 @@ impl GpuRaycaster {
                 "image {w}x{h} exceeds the device's 2-D limit {max2d}; use --method cpu"
             )));
         }
-        let packed = pack(p);
-        let tf = TfBuffers::new(dev, p)?;
-        let (lo, hi) = p.volume.range();
-        let zero = ZeroTable::new(&p.optics.tf.opacity(), lo, hi, 4096);
-        let (zlo, zinv, prefix) = zero.parts();
-        let mut params = Params::new(p, &tf);
-        params.zero = [zlo, zinv, 0.0, 0.0];
-        params.sample_lo = [packed.sample_lo[0], packed.sample_lo[1], packed.sample_lo[2], 0];
-        params.sample_dims = [packed.sample_dims[0], packed.sample_dims[1], packed.sample_dims[2], 0];
-        params.counts[2] = (prefix.len() - 1) as u32;
+        let key = SceneKey { selection: p.selection.id(), tf: p.optics.tf.points(), splits: TfBuffers::splits_of(p) };
+        let mut scene = self.scene.borrow_mut();
+        let reuse = scene.as_ref().is_some_and(|s| s.key == key);
+        self.reused.set(reuse);
+        if !reuse {
+            self.set.replace(None);
+            *scene = Some(SceneBuffers::new(dev, p, key)?);
+        }
+        let scene = scene.as_ref().expect("just made");
+        let mut target = self.target.borrow_mut();
+        if target.as_ref().is_none_or(|t| t.size != (w, h)) {
+            self.set.replace(None);
+            *target = Some(Target::new(dev, w, h)?);
+        }
+        let target = target.as_mut().expect("just made");
+
+        let mut params = Params::new(p, &scene.tf);
+        params.zero = [scene.zero_params[0], scene.zero_params[1], 0.0, 0.0];
+        params.sample_lo = [scene.sample_lo[0], scene.sample_lo[1], scene.sample_lo[2], 0];
+        params.sample_dims = [scene.sample_dims[0], scene.sample_dims[1], scene.sample_dims[2], 0];
+        params.counts[2] = scene.zero_bins;
         params.counts[3] |= extra_flags;
-        let bufs = [
-            Buffer::storage(dev, &packed.nodes, "nodes")?,
-            Buffer::storage(dev, &packed.fits, "fits")?,
-            Buffer::storage(dev, &packed.decisions, "decisions")?,
-            Buffer::storage(dev, &packed.samples, "samples")?,
-        ];
-        let zero_buf = Buffer::storage(dev, prefix, "zero table")?;
-        let ubo = Buffer::uniform(dev, &params, "params")?;
-        let extent = vk::Extent3D { width: w, height: h, depth: 1 };
-        let image = Image::new(
-            dev,
-            vk::ImageType::TYPE_2D,
-            extent,
-            vk::Format::R32G32B32A32_SFLOAT,
-            vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC,
-            "raycast image",
-        )?;
-        let readback = Readback::new(dev, w, h)?;
-        let mut bindings: Vec<Binding> = bufs.iter().map(Binding::Storage).collect();
-        bindings.extend([&tf.x, &tf.rgba, &tf.splits, &zero_buf].map(Binding::Storage));
-        bindings.push(Binding::Uniform(&ubo));
-        bindings.push(Binding::StorageImage(&image));
-        let set = DescriptorSet::new(dev, self.pipeline.set_layout, &bindings)?;
+        target.params.write(as_bytes(std::slice::from_ref(&params)))?;
+
+        let mut set = self.set.borrow_mut();
+        if set.is_none() {
+            let mut bindings: Vec<Binding> = scene.bufs.iter().map(Binding::Storage).collect();
+            bindings.extend([&scene.tf.x, &scene.tf.rgba, &scene.tf.splits, &scene.zero].map(Binding::Storage));
+            bindings.push(Binding::Uniform(&target.params));
+            bindings.push(Binding::StorageImage(&target.image));
+            *set = Some(DescriptorSet::new(dev, self.pipeline.set_layout, &bindings)?);
+        }
+        let set = set.as_ref().expect("just made");
 
         let cmds = Commands::new(dev)?;
         use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+        let image = &target.image;
         image.barrier(
             cmds.cmd,
             (L::UNDEFINED, L::GENERAL),
             (A::empty(), A::SHADER_WRITE),
             (S::TOP_OF_PIPE, S::COMPUTE_SHADER),
         );
-        self.pipeline.record_dispatch(cmds.cmd, &set, [w.div_ceil(8), h.div_ceil(8), 1]);
+        self.pipeline.record_dispatch(cmds.cmd, set, [w.div_ceil(8), h.div_ceil(8), 1]);
         image.barrier(
             cmds.cmd,
             (L::GENERAL, L::TRANSFER_SRC_OPTIMAL),
             (A::SHADER_WRITE, A::TRANSFER_READ),
             (S::COMPUTE_SHADER, S::TRANSFER),
         );
-        readback.record(dev, cmds.cmd, &image);
+        target.readback.record(dev, cmds.cmd, image);
         cmds.submit_and_wait()?;
-        Ok((readback.framebuffer()?, start.elapsed().as_secs_f64()))
+        Ok((target.readback.framebuffer()?, start.elapsed().as_secs_f64()))
+    }
+}
+
+impl SceneBuffers {
+    fn new(dev: &Arc<Device>, p: &Prepared, key: SceneKey) -> Result<SceneBuffers, GpuError> {
+        let packed = pack(p);
+        let (lo, hi) = p.volume.range();
+        let zero = ZeroTable::new(&p.optics.tf.opacity(), lo, hi, 4096);
+        let (zlo, zinv, prefix) = zero.parts();
+        Ok(SceneBuffers {
+            key,
+            bufs: [
+                Buffer::storage(dev, &packed.nodes, "nodes")?,
+                Buffer::storage(dev, &packed.fits, "fits")?,
+                Buffer::storage(dev, &packed.decisions, "decisions")?,
+                Buffer::storage(dev, &packed.samples, "samples")?,
+            ],
+            tf: TfBuffers::new(dev, p)?,
+            zero: Buffer::storage(dev, prefix, "zero table")?,
+            zero_params: [zlo, zinv],
+            zero_bins: (prefix.len() - 1) as u32,
+            sample_lo: packed.sample_lo,
+            sample_dims: packed.sample_dims,
+        })
+    }
+}
+
+impl Target {
+    fn new(dev: &Arc<Device>, w: u32, h: u32) -> Result<Target, GpuError> {
+        let image = Image::new(
+            dev,
+            vk::ImageType::TYPE_2D,
+            vk::Extent3D { width: w, height: h, depth: 1 },
+            vk::Format::R32G32B32A32_SFLOAT,
+            vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC,
+            "raycast image",
+        )?;
+        let params = Buffer::uniform(dev, &Params::default(), "params")?;
+        Ok(Target { size: (w, h), image, readback: Readback::new(dev, w, h)?, params })
     }
 }
 
