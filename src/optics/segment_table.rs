@@ -51,23 +51,6 @@ pub struct SegmentTable {
     xs: Vec<f32>,
     pieces: Vec<Piece>,
     bins: Vec<Bin>,
-    /// Finds a value's piece without a binary search: `INDEX` uniform cells over the breakpoints'
-    /// span, each holding the number of breakpoints below it (half a cell of margin for rounding),
-    /// from which a value walks over the (usually no) breakpoints before it.
-    index: Vec<u32>,
-    index_lo: f32,
-    index_scale: f32,
-}
-
-/// Cells of [`SegmentTable::index`].
-const INDEX: usize = 1024;
-
-impl Lookup {
-    /// The value looked up.
-    #[inline]
-    pub fn value(&self) -> f32 {
-        self.value as f32
-    }
 }
 
 /// A value looked up: `T`, `K`, `M` there, and which bin it fell in.
@@ -78,6 +61,14 @@ pub struct Lookup {
     t: f64,
     k: [f64; 3],
     m: [f64; 3],
+}
+
+impl Lookup {
+    /// The value looked up.
+    #[inline]
+    pub fn value(&self) -> f32 {
+        self.value as f32
+    }
 }
 
 impl SegmentTable {
@@ -101,26 +92,13 @@ impl SegmentTable {
                 bins.push(bin);
             }
         }
-        let (index_lo, span) = (xs[0], xs[n - 1] - xs[0]);
-        let index_scale = if span > 0.0 { INDEX as f32 / span } else { 0.0 };
-        let index = (0..INDEX)
-            .map(|g| {
-                let edge = if span > 0.0 { index_lo + (g as f32 - 0.5) / index_scale } else { index_lo };
-                xs.partition_point(|&x| x < edge) as u32
-            })
-            .collect();
-        SegmentTable { xs, pieces, bins, index, index_lo, index_scale }
+        SegmentTable { xs, pieces, bins }
     }
 
     /// The running sums at `s`.
     #[inline]
     pub fn lookup(&self, s: f32) -> Lookup {
-        let g = ((s - self.index_lo) * self.index_scale).clamp(0.0, (INDEX - 1) as f32) as usize;
-        let mut j = self.index[g] as usize;
-        while j < self.xs.len() && self.xs[j] <= s {
-            j += 1;
-        }
-        let p = &self.pieces[j];
+        let p = &self.pieces[self.xs.partition_point(|&x| x <= s)];
         let s = s as f64;
         let b = (((s - p.x0) * p.inv_h).max(0.0) as usize).min(p.bins - 1);
         let end = self.bins[p.first + b].sums_at(s);
