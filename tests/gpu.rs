@@ -307,7 +307,7 @@ fn each_segment_matches_the_cpu_integrator() {
             for (k, (seg, g)) in segments.iter().zip(&gpu).enumerate() {
                 let u0 = Vec3::new(seg.u0_length[0], seg.u0_length[1], seg.u0_length[2]);
                 let du = Vec3::new(seg.du[0], seg.du[1], seg.du[2]);
-                let c = p.optics.integrate(&Patch::new(seg.corners, u0, du, Vec3::ONE), seg.u0_length[3], Vec3::Z, 1.0);
+                let c = p.optics.integrate(&Patch::new(seg.corners, u0, du, Vec3::ONE), seg.u0_length[3], Vec3::Z);
                 let d = (0..3).map(|i| (c.rgb[i] - g.rgb[i]).abs()).fold((c.alpha - g.alpha).abs(), f32::max);
                 if d > worst.0 {
                     worst = (d, k);

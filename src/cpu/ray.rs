@@ -155,7 +155,7 @@ impl RayState {
     /// Integrates one region's patch over `[ta, tb]` and composites it behind what is there.
     pub fn integrate(&mut self, f: &Frame, patch: &Patch, ta: f32, tb: f32) {
         self.carry = None;
-        let seg = f.p.optics.integrate(patch, tb - ta, self.view, 1.0);
+        let seg = f.p.optics.integrate(patch, tb - ta, self.view);
         self.composite(f, seg, ta, tb);
     }
 

@@ -116,28 +116,17 @@ pub(super) struct TfBuffers {
 }
 
 impl TfBuffers {
-    /// The integrator's split points: the breakpoints and the shading range's ends, sorted.
-    pub fn splits_of(p: &Prepared) -> Vec<f32> {
-        let mut splits: Vec<f32> = p.optics.tf.breakpoints().to_vec();
-        if let Some(s) = &p.optics.shading {
-            splits.extend(s.range);
-        }
-        splits.sort_by(f32::total_cmp);
-        splits.dedup();
-        splits
-    }
-
     pub fn new(dev: &Arc<Device>, p: &Prepared) -> Result<TfBuffers, GpuError> {
         let tf = &p.optics.tf;
         let xs: Vec<f32> = tf.breakpoints().to_vec();
         let rgba: Vec<[f32; 4]> = tf.points().iter().map(|q| [q[1], q[2], q[3], q[4]]).collect();
-        let splits = Self::splits_of(p);
+        let splits = p.optics.splits();
         Ok(TfBuffers {
             points: xs.len() as u32,
             splits_len: splits.len() as u32,
             x: Buffer::storage(dev, &xs, "tf x")?,
             rgba: Buffer::storage(dev, &rgba, "tf rgba")?,
-            splits: Buffer::storage(dev, &splits, "splits")?,
+            splits: Buffer::storage(dev, splits, "splits")?,
         })
     }
 }

@@ -131,7 +131,8 @@ impl GpuRaycaster {
                 "image {w}x{h} exceeds the device's 2-D limit {max2d}; use --method cpu"
             )));
         }
-        let key = SceneKey { selection: p.selection.id(), tf: p.optics.tf.points(), splits: TfBuffers::splits_of(p) };
+        let key =
+            SceneKey { selection: p.selection.id(), tf: p.optics.tf.points(), splits: p.optics.splits().to_vec() };
         let mut scene = self.scene.borrow_mut();
         let reuse = scene.as_ref().is_some_and(|s| s.key == key);
         self.reused.set(reuse);

@@ -132,21 +132,23 @@ impl Optics {
         }
     }
 
-    /// The segment's own premultiplied colour and opacity (`view`: unit vector toward the eye;
-    /// `depth`: the depth-cue factor applied to emitted colour).
-    pub fn integrate(&self, patch: &Patch, length: f32, view: Vec3, depth: f32) -> Rgba {
+    /// The segment's own premultiplied colour and opacity (`view`: unit vector toward the eye). The
+    /// depth cue is the renderers' (it scales what they composite).
+    pub fn integrate(&self, patch: &Patch, length: f32, view: Vec3) -> Rgba {
         if length <= 0.0 {
             return Rgba::default();
         }
-        let mut out = match self.integrator {
+        match self.integrator {
             Integrator::Paper => self.paper(patch, length, view),
             Integrator::Fast if self.shading.is_none() => self.integrate_tabulated(patch, length, None).0,
             Integrator::Accurate | Integrator::Fast => self.accurate(patch, length, view),
-        };
-        if depth != 1.0 {
-            out.rgb = out.rgb.map(|c| c * depth);
         }
-        out
+    }
+
+    /// Breakpoints of the transfer function plus the shading range's ends, sorted: where the
+    /// integrators cut a segment (the GPU uploads the same list).
+    pub fn splits(&self) -> &[f32] {
+        &self.splits
     }
 
     /// A constant slab: exact.
@@ -404,7 +406,7 @@ mod tests {
         let t = tf(&[[0.0, 0.2, 0.4, 0.8, 0.3], [1.0, 0.2, 0.4, 0.8, 0.3]]);
         for integ in [Integrator::Paper, Integrator::Accurate] {
             let o = Optics::new(t.clone(), integ, None);
-            let r = o.integrate(&Patch::constant(0.5), 7.5, Vec3::Z, 1.0);
+            let r = o.integrate(&Patch::constant(0.5), 7.5, Vec3::Z);
             let alpha = 1.0 - (1.0f64 - 0.3).powf(7.5);
             assert!((r.alpha as f64 - alpha).abs() < 1e-6, "{integ:?}: {} vs {alpha}", r.alpha);
             for (c, want) in r.rgb.iter().zip([0.2, 0.4, 0.8]) {
@@ -422,7 +424,7 @@ mod tests {
         let corners = [0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0];
         let p = Patch::new(corners, Vec3::new(0.0, 0.5, 0.5), Vec3::X, Vec3::ONE);
         let length = 4.0;
-        let got = o.integrate(&p, length, Vec3::Z, 1.0);
+        let got = o.integrate(&p, length, Vec3::Z);
         // Exact: κ(s) = −ln(1 − s/2), c(s) = (1 − s, 0, s), s = x / L.
         let n = 200_000;
         let (mut tr, mut r, mut b) = (1.0f64, 0.0f64, 0.0f64);
@@ -453,9 +455,9 @@ mod tests {
         let corners = [0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0];
         let p = Patch::new(corners, Vec3::new(0.0, 0.5, 0.5), Vec3::X, Vec3::ONE);
         let exact = 1.0 - (0.1f64).powf(0.2); // opaque part: the last 20 % of a unit cell
-        let acc = Optics::new(t.clone(), Integrator::Accurate, None).integrate(&p, 1.0, Vec3::Z, 1.0);
+        let acc = Optics::new(t.clone(), Integrator::Accurate, None).integrate(&p, 1.0, Vec3::Z);
         assert!((acc.alpha as f64 - exact).abs() < 1e-4, "accurate {} vs {exact}", acc.alpha);
-        let pap = Optics::new(t, Integrator::Paper, None).integrate(&p, 1.0, Vec3::Z, 1.0);
+        let pap = Optics::new(t, Integrator::Paper, None).integrate(&p, 1.0, Vec3::Z);
         assert!((pap.alpha as f64 - exact).abs() > 0.05, "paper {} should miss {exact}", pap.alpha);
     }
 

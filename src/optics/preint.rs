@@ -23,7 +23,7 @@ impl Optics {
                 let sf = lo + span * i as f32 / (n - 1) as f32;
                 let sb = lo + span * j as f32 / (n - 1) as f32;
                 let patch = Patch::new([sf, sb, sf, sb, sf, sb, sf, sb], Vec3::new(0.0, 0.5, 0.5), Vec3::X, Vec3::ONE);
-                let r = o.integrate(&patch, length, Vec3::Z, 1.0);
+                let r = o.integrate(&patch, length, Vec3::Z);
                 [r.rgb[0], r.rgb[1], r.rgb[2], r.alpha]
             })
             .collect()

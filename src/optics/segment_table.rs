@@ -283,7 +283,7 @@ mod tests {
             let (a, b) = (rnd.next() * 260.0 - 2.0, rnd.next() * 260.0 - 2.0);
             let l = 10f32.powf(rnd.next() * 4.8 - 3.0);
             let p = Patch::new([a, b, a, b, a, b, a, b], Vec3::new(0.0, 0.5, 0.5), Vec3::X, Vec3::ONE);
-            worst = worst.max(exact.integrate(&p, l, Vec3::Z, 1.0).max_diff(&fast.integrate(&p, l, Vec3::Z, 1.0)));
+            worst = worst.max(exact.integrate(&p, l, Vec3::Z).max_diff(&fast.integrate(&p, l, Vec3::Z)));
         }
         assert!(worst < 1e-3, "worst {worst}");
     }
@@ -302,8 +302,8 @@ mod tests {
             let du = Vec3::new(rnd.next() - u0.x, rnd.next() - u0.y, 1.0);
             let p = Patch::new(c, u0, du, Vec3::ONE);
             let l = 0.01 + rnd.next() * 1.7;
-            let x = exact.integrate(&p, l, Vec3::Z, 1.0);
-            let d = x.max_diff(&fast.integrate(&p, l, Vec3::Z, 1.0));
+            let x = exact.integrate(&p, l, Vec3::Z);
+            let d = x.max_diff(&fast.integrate(&p, l, Vec3::Z));
             sum += (d as f64).powi(2);
             worst = worst.max(d);
         }
