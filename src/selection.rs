@@ -425,31 +425,47 @@ fn tally(
     params: &SelectionParams,
     decisions: &[Decision],
 ) -> SelectionCounts {
+    use rayon::prelude::*;
     let nodes = tree.nodes();
     let levels = nodes.first().map_or(0, |n| n.level()) as usize + 1;
-    let mut counts = SelectionCounts {
-        by_level: (0..levels).map(|l| LevelRegions { level: l as u32, ..Default::default() }).collect(),
-        ..Default::default()
+    let empty = || {
+        let by_level = (0..levels).map(|l| LevelRegions { level: l as u32, ..Default::default() }).collect();
+        SelectionCounts { by_level, ..Default::default() }
     };
-    for (n, &d) in nodes.iter().zip(decisions) {
-        let lvl = &mut counts.by_level[n.level() as usize];
-        if matches!(d, Decision::Constant | Decision::Trilinear) {
-            counts.coarse_cells += n.cell_count();
-        }
-        match d {
-            Decision::Constant => lvl.constant += 1,
-            Decision::Trilinear => lvl.trilinear += 1,
-            Decision::Cell => lvl.cells += 1,
-            Decision::Empty | Decision::Clipped => lvl.skipped += 1,
-            Decision::Descend if n.level() == 1 => {
-                let (drawn, skipped) = count_cells(n, samples, dims, params);
-                let l0 = &mut counts.by_level[0];
-                l0.cells += drawn;
-                l0.skipped += skipped;
+    // Per node in parallel (a refined level-1 node tests each of its cells), summed per level.
+    let mut counts = nodes
+        .par_iter()
+        .zip(decisions.par_iter())
+        .fold(empty, |mut counts, (n, &d)| {
+            let lvl = &mut counts.by_level[n.level() as usize];
+            if matches!(d, Decision::Constant | Decision::Trilinear) {
+                counts.coarse_cells += n.cell_count();
             }
-            Decision::Descend | Decision::Unreached => {}
-        }
-    }
+            match d {
+                Decision::Constant => lvl.constant += 1,
+                Decision::Trilinear => lvl.trilinear += 1,
+                Decision::Cell => lvl.cells += 1,
+                Decision::Empty | Decision::Clipped => lvl.skipped += 1,
+                Decision::Descend if n.level() == 1 => {
+                    let (drawn, skipped) = count_cells(n, samples, dims, params);
+                    let l0 = &mut counts.by_level[0];
+                    l0.cells += drawn;
+                    l0.skipped += skipped;
+                }
+                Decision::Descend | Decision::Unreached => {}
+            }
+            counts
+        })
+        .reduce(empty, |mut a, b| {
+            a.coarse_cells += b.coarse_cells;
+            for (x, y) in a.by_level.iter_mut().zip(&b.by_level) {
+                x.constant += y.constant;
+                x.trilinear += y.trilinear;
+                x.cells += y.cells;
+                x.skipped += y.skipped;
+            }
+            a
+        });
     for l in &counts.by_level {
         counts.constant += l.constant;
         counts.trilinear += l.trilinear;
