@@ -34,6 +34,10 @@ fn info_json_on_cthead_matches_the_library() {
     let total = (4 * v.frame(0).unwrap().len() + tree.bytes()) as f64 / v.frame(0).unwrap().len() as f64;
     assert!((j["total_bytes_per_sample"].as_f64().unwrap() - total).abs() < 1e-9, "{}", j["total_bytes_per_sample"]);
     assert!(j["build_seconds"].as_f64().unwrap() > 0.0);
+    // The memory check's estimate covers what is held (f32 samples and tree) plus the 2-byte file.
+    let held = (4 * v.frame(0).unwrap().len() + tree.bytes()) as u64;
+    let estimate = j["memory_estimate_bytes"].as_u64().unwrap();
+    assert!(estimate >= held && estimate <= held + held / 2, "{estimate} vs {held}");
     let levels: u64 = j["levels"].as_array().unwrap().iter().map(|l| l["nodes"].as_u64().unwrap()).sum();
     assert_eq!(levels, tree.nodes().len() as u64);
     let sel =

@@ -43,6 +43,7 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         let sel = Selection::new(&tree, frame, volume.dims(), params);
         (sel, start.elapsed().as_secs_f64())
     });
+    let memory_estimate = bonvol::memory::needed(volume.dims(), volume.time_steps(), volume.voxel_type().size());
     let out = json!({
         "source": label,
         "dims": volume.dims(),
@@ -62,6 +63,8 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         "total_bytes_per_sample": (std::mem::size_of_val(volume.frame(a.source.time_step)?) + tree.bytes()) as f64
             / samples as f64,
         "build_seconds": tree.build_seconds(),
+        // What the check before loading estimated (samples, octree, file bytes; bonvol::memory).
+        "memory_estimate_bytes": memory_estimate,
         "levels": tree.nodes_per_level(),
         "selection": selection.as_ref().map(|(s, secs)| {
             let c = s.counts();
@@ -102,6 +105,10 @@ pub fn run(a: &InfoArgs) -> Result<()> {
     for l in tree.nodes_per_level().iter().rev() {
         println!("  level {:2}   {} nodes", l.level, l.nodes);
     }
+    println!(
+        "memory       about {} to hold and render (checked before loading)",
+        bonvol::memory::human(memory_estimate)
+    );
     if let Some((s, secs)) = &selection {
         let c = s.counts();
         println!(
