@@ -51,6 +51,22 @@ pub enum SceneError {
     Importance(#[from] crate::piecewise::PiecewiseError),
 }
 
+/// Rewrites every float (all scene numbers are `f32`, widened to f64 by serialisation) as the f64
+/// of the f32's shortest decimal, which prints as that decimal and parses back to the same f32.
+fn shortest_floats(v: &mut toml::Value) {
+    match v {
+        toml::Value::Float(f) => {
+            let narrow = *f as f32;
+            if narrow as f64 == *f {
+                *f = narrow.to_string().parse().unwrap_or(*f);
+            }
+        }
+        toml::Value::Array(a) => a.iter_mut().for_each(shortest_floats),
+        toml::Value::Table(t) => t.iter_mut().for_each(|(_, v)| shortest_floats(v)),
+        _ => {}
+    }
+}
+
 /// A scene as written.
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
@@ -275,11 +291,13 @@ impl Scene {
         Ok(scene)
     }
 
-    /// A preset by name, or a scene file by path.
     /// The scene as TOML that [`Scene::parse`] reads back to the same scene (`bonvol view` saves it
-    /// beside a framebuffer, so `bonvol render` can redo the view).
+    /// beside a framebuffer, so `bonvol render` can redo the view). Numbers are written as the
+    /// shortest decimal that reads back to the same `f32` (0.9, not 0.8999999761581421).
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).expect("a scene is plain data")
+        let mut value = toml::Value::try_from(self).expect("a scene is plain data");
+        shortest_floats(&mut value);
+        toml::to_string(&value).expect("a scene is plain data")
     }
 
     /// The same view with zero error: the paper's rule at τ = 0 (only exact fits are coarse), no
@@ -649,4 +667,28 @@ fn validate(s: &Scene) -> Result<(), SceneError> {
         return bad(format!("shading.light {:?} must be a non-zero direction", sh.light));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Saved scenes carry short numbers and read back to the same scene, number for number.
+    #[test]
+    fn saved_scenes_are_short_and_exact() {
+        for name in ["default", "neghip", "hipip", "cthead", "cthead-bone"] {
+            let mut s = Scene::load(name).unwrap();
+            s.camera.azimuth = 0.9;
+            s.camera.zoom = 1.3;
+            s.shading.specular = 0.1;
+            let text = s.to_toml();
+            assert!(!text.contains("9999") && !text.contains("0000001"), "{name}: long numbers in\n{text}");
+            assert!(text.contains("azimuth = 0.9"), "{name}:\n{text}");
+            let back = Scene::parse(&text, "saved").unwrap();
+            assert_eq!(back.to_toml(), text, "{name}: not a fixed point");
+            assert_eq!((back.camera.azimuth, back.camera.zoom, back.shading.specular), (0.9, 1.3, 0.1));
+            let points = |s: &Scene| s.transfer.as_ref().map(|t| t.points.clone());
+            assert_eq!(points(&back), points(&s), "{name}: transfer function changed");
+        }
+    }
 }
