@@ -129,10 +129,12 @@ pub enum ErrorModelArg {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum IntegratorArg {
-    /// One extrapolated step per monotone piece of `accurate` (the default; within ~1e−4 of it).
+    /// The default: `accurate`'s pieces looked up in the transfer function's running integrals
+    /// (within ~1e−4 of `accurate`; shaded segments integrate as `accurate`).
     Fast,
     /// The reference: each piece bisected until it converges.
     Accurate,
+    /// The paper's: colour and opacity of entry and exit averaged (2e−3 to 2e−2 off).
     Paper,
 }
 
