@@ -39,11 +39,11 @@ pub enum SceneError {
     Parse { path: String, msg: String },
     #[error("scene: {0}")]
     Invalid(String),
-    #[error(transparent)]
+    #[error("{0}")]
     Load(#[from] io::LoadError),
-    #[error(transparent)]
+    #[error("{0}")]
     Synthetic(#[from] crate::volume::synthetic::SyntheticError),
-    #[error(transparent)]
+    #[error("{0}")]
     Volume(#[from] crate::volume::VolumeError),
     #[error(transparent)]
     Transfer(#[from] crate::transfer::TransferError),

@@ -114,9 +114,10 @@ fn exit_code(err: &anyhow::Error) -> u8 {
             || e.is::<bonvol::transfer::TransferError>()
             || matches!(gpu(e), Some(G::NoSuchDevice(..) | G::Refused(_)))
     };
-    // Host memory first: the file that claims too big a volume is wrapped in the reader's error.
-    let host_memory =
-        |e: &(dyn std::error::Error + 'static)| matches!(volume_error(e), Some(VolumeError::OutOfMemory { .. }));
+    // Host memory first: the volume too big for it is wrapped in the reader's or the scene's error.
+    let host_memory = |e: &(dyn std::error::Error + 'static)| {
+        matches!(e.downcast_ref::<VolumeError>(), Some(VolumeError::OutOfMemory { .. }))
+    };
     let environment = |e: &(dyn std::error::Error + 'static)| {
         matches!(e.downcast_ref::<ViewerError>(), Some(ViewerError::Window(_)))
             || matches!(
@@ -140,35 +141,6 @@ fn exit_code(err: &anyhow::Error) -> u8 {
         3
     } else {
         1
-    }
-}
-
-/// The volume error inside `e`, through the wrappers that hold one as a field or transparently
-/// (which an error chain does not show).
-fn volume_error<'a>(e: &'a (dyn std::error::Error + 'static)) -> Option<&'a VolumeError> {
-    use bonvol::scene::SceneError as S;
-    let load = |l: &'a LoadError| match &l.problem {
-        bonvol::io::Problem::Volume(v) => Some(v),
-        _ => None,
-    };
-    let synthetic = |s: &'a SyntheticError| match s {
-        SyntheticError::Volume(v) => Some(v),
-        _ => None,
-    };
-    if let Some(v) = e.downcast_ref::<VolumeError>() {
-        return Some(v);
-    }
-    if let Some(l) = e.downcast_ref::<LoadError>() {
-        return load(l);
-    }
-    if let Some(s) = e.downcast_ref::<SyntheticError>() {
-        return synthetic(s);
-    }
-    match e.downcast_ref::<S>()? {
-        S::Load(l) => load(l),
-        S::Synthetic(s) => synthetic(s),
-        S::Volume(v) => Some(v),
-        _ => None,
     }
 }
 

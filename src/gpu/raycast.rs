@@ -15,6 +15,7 @@ use crate::framebuffer::Framebuffer;
 use crate::piecewise::ZeroTable;
 use crate::scene::Prepared;
 use crate::selection::Decision;
+use crate::transfer::TransferFunction;
 use crate::tree::{BonNode, NodeFit};
 use ash::vk;
 use std::cell::{Cell, RefCell};
@@ -51,11 +52,21 @@ pub struct GpuRaycaster {
 
 /// What identifies an upload: the selection (a new one for any change of data, tree or cut) and
 /// the transfer function with the integrator's split points.
-#[derive(PartialEq)]
 struct SceneKey {
     selection: u64,
-    tf: Vec<[f32; 5]>,
+    tf: TransferFunction,
     splits: Vec<f32>,
+}
+
+impl SceneKey {
+    fn of(p: &Prepared) -> SceneKey {
+        SceneKey { selection: p.selection.id(), tf: p.optics.tf.clone(), splits: p.optics.splits().to_vec() }
+    }
+
+    /// Whether `p` draws what this key uploaded (compared in place: a reused frame allocates nothing).
+    fn matches(&self, p: &Prepared) -> bool {
+        self.selection == p.selection.id() && self.tf == p.optics.tf && self.splits == p.optics.splits()
+    }
 }
 
 /// The scene's device buffers.
@@ -131,14 +142,12 @@ impl GpuRaycaster {
                 "image {w}x{h} exceeds the device's 2-D limit {max2d}; use --method cpu"
             )));
         }
-        let key =
-            SceneKey { selection: p.selection.id(), tf: p.optics.tf.points(), splits: p.optics.splits().to_vec() };
         let mut scene = self.scene.borrow_mut();
-        let reuse = scene.as_ref().is_some_and(|s| s.key == key);
+        let reuse = scene.as_ref().is_some_and(|s| s.key.matches(p));
         self.reused.set(reuse);
         if !reuse {
             self.set.replace(None);
-            *scene = Some(SceneBuffers::new(dev, p, key)?);
+            *scene = Some(SceneBuffers::new(dev, p, SceneKey::of(p))?);
         }
         let scene = scene.as_ref().expect("just made");
         let mut target = self.target.borrow_mut();

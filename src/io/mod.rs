@@ -27,6 +27,7 @@ use thiserror::Error;
 #[error("{}: {problem}", path.display())]
 pub struct LoadError {
     pub path: PathBuf,
+    #[source]
     pub problem: Problem,
 }
 

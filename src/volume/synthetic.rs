@@ -63,7 +63,7 @@ pub enum SyntheticError {
     UnknownName(String),
     #[error("bad dims '{0}': expected N or NXxNYxNZ with positive integers, e.g. 64 or 17x5x129")]
     BadDims(String),
-    #[error(transparent)]
+    #[error("{0}")]
     Volume(#[from] VolumeError),
 }
 
