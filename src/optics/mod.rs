@@ -16,13 +16,15 @@
 //! - [`Integrator::Fast`], the default for `render` and `view`: `accurate`'s pieces, each looked up
 //!   in the transfer function's running integrals ([`SegmentTable`]: exact optical depth and
 //!   colour to second order for a value linear along the piece, at any length) and halved, with
-//!   Richardson extrapolation, only where the field's bend or a fast change of extinction makes one
-//!   lookup too coarse. Its cost per piece does not grow with length, so a coarse region is one
-//!   segment's work. Chosen by the speed–error curve ([`REFINE`] has it): against the integrator it
-//!   replaced (one Richardson step per `accurate` piece), 512², one thread, 0.86× the time on the
-//!   neghip preset (a 4-unit opacity ramp; 1.0e−4 RMS from `accurate` against 1.5e−4) and about
-//!   the same time on the VTK comparison views (`../shared/peers`, 6e−5 from exact). Never halving is
-//!   1.5× faster on smooth transfer functions but 1.2e−3 off on the sharp one. Shaded segments are
+//!   Richardson extrapolation, only where a bound on one lookup's error
+//!   ([`SegmentTable::lookup_error`]: the field's bend, and colour's change on optically thick
+//!   pieces) exceeds [`REFINE`]. Its cost per piece does not grow with length, so a coarse region is
+//!   one segment's work. Chosen by the speed–error curve ([`REFINE`] has it): against the
+//!   integrator it replaced (one Richardson step per `accurate` piece), 512², one thread, 0.86× the
+//!   time on the neghip preset (a 4-unit opacity ramp; 1.0e−4 RMS from `accurate` against 1.5e−4)
+//!   and about the same time on the VTK comparison views (`../shared/peers`, 6e−5 from exact); the
+//!   bound took another 0.94× and 0.82–0.84× off those. Never halving is 1.5× faster on smooth
+//!   transfer functions but 1.2e−3 off on the sharp one. Shaded segments are
 //!   integrated as `accurate` does: lighting follows the gradient, not the value, so no table holds
 //!   it, and two-sided Blinn–Phong lighting jumps where the gradient turns edge-on to the eye, which
 //!   one midpoint would decide for a whole piece.
@@ -237,13 +239,8 @@ impl Optics {
     ) -> Rgba {
         let table = self.segment_table();
         let h = tb - ta;
-        let whole = table.segment(&front, &back, h * length);
-        // What a lookup gets wrong grows with how far the field strays from its chord (bend) and,
-        // through colour weighted by optical depth, with how much extinction or emission changes
-        // across the piece; both scale with the table's slope and the piece's length.
-        let bend = 0.125 * curvature * h * h;
-        let change = (front.value() - back.value()).abs();
-        if (bend + change) * table.slope(&front, &back) * h * length <= REFINE {
+        let (whole, tau) = table.segment_depth(&front, &back, h * length);
+        if table.lookup_error(&front, &back, tau, 0.125 * curvature * h * h, h * length) <= REFINE {
             return whole;
         }
         let tm = 0.5 * (ta + tb);
@@ -346,13 +343,16 @@ pub fn segment_opacity(tau: f32) -> f32 {
     }
 }
 
-/// The fast integrator's estimated error of one table lookup (bend and value change × slope ×
-/// length) above which a piece is also looked up in halves. The speed–error curve, 512², one
-/// thread, RMS from `accurate` on the neghip preset / from exact on the VTK views, time against
-/// 1e−3: 1e−3 gives 1.0e−4 / 5.5e−5; 1e−2, 3.1e−4 / 7.2e−5 at 0.89×; 3e−2, 4.0e−4 / 7.2e−5 at 0.82×;
-/// never halving, 1.2e−3 / 5.6e−5 at about 0.7×. 1e−3 is the one that is nowhere less accurate than
-/// the one-step rule `fast` replaced (per random segment: 8e−5 RMS against its 1.6e−4; 1e−2: 4e−4).
-const REFINE: f32 = 1e-3;
+/// The bound on one table lookup's error ([`SegmentTable::lookup_error`]) above which a piece is
+/// also looked up in halves. Before the bound, a cruder estimate (value change and bend × slope ×
+/// length, blind to optical depth) had this curve (512², one thread, RMS from `accurate` on the
+/// neghip preset / from exact on the VTK views, time against 1e−3): 1e−3 gave 1.0e−4 / 5.5e−5;
+/// 1e−2, 3.1e−4 / 7.2e−5 at 0.89×; never halving, 1.2e−3 / 5.6e−5 at about 0.7×. The bound is
+/// tight (within 0.8× of the error where it matters), so it needs a tolerance 10× lower for the
+/// same accuracy: at 1e−4 every preset and VTK view is within 2e−6 RMS of the estimate's image
+/// (termination off: neghip 1.7e−5, hipip 1.6e−5, cthead 1e−6 from `accurate`), per random cubic
+/// segment within the 1e−4 RMS the estimate met, at 0.82–0.94× the time; 3e−4 misses that (1.3e−4).
+const REFINE: f32 = 1e-4;
 
 /// The fast integrator's acceptance of a halved piece (RGBA per unit length); tighter costs more
 /// halving for little (1e−3: 0.96× as fast for 2.6e−5 instead of 3.5e−5 with every piece halved).

@@ -31,6 +31,8 @@ struct Bin {
     x0: f64,
     kappa: f64,
     kc: [f64; 3],
+    /// The transfer function's colour at the bin's centre (defined where `kappa` is 0 too).
+    rgb: [f32; 3],
     t: f64,
     k: [f64; 3],
     m: [f64; 3],
@@ -87,7 +89,8 @@ impl SegmentTable {
             pieces.push(Piece { x0, inv_h: if count > 1 { 1.0 / h } else { 0.0 }, bins: count, first: bins.len() });
             for b in 0..count {
                 let (kappa, kc) = if count == 1 { point(tf, j, x0) } else { average(tf, j, x0 + h * b as f64, h) };
-                let bin = Bin { x0: x0 + h * b as f64, kappa, kc, ..end };
+                let c = tf.eval_segment(j, (x0 + h * (b as f64 + 0.5)) as f32);
+                let bin = Bin { x0: x0 + h * b as f64, kappa, kc, rgb: [c[0], c[1], c[2]], ..end };
                 end = bin.sums_at(x0 + h * (b + 1) as f64);
                 bins.push(bin);
             }
@@ -118,18 +121,38 @@ impl SegmentTable {
         (d / dv) as f32
     }
 
+    /// A bound on what [`SegmentTable::segment`] gets wrong on a piece from `f` to `b` (one
+    /// transfer-function segment, the field monotone) of optical depth `tau`, `length` long, whose
+    /// field strays from its chord by up to `bend`. Two terms: extinction and emission are off by
+    /// up to the table's slope times the bend, along the piece; colour, exact in its mean and
+    /// first moment over optical depth, is off only where e^{−x} departs from its tangent — by at
+    /// most its change between the ends (linear on one segment) times 2∫₀^τ x²/2 dx = τ³/3.
+    #[inline]
+    pub fn lookup_error(&self, f: &Lookup, b: &Lookup, tau: f32, bend: f32, length: f32) -> f32 {
+        let (x, y) = (&self.bins[f.bin].rgb, &self.bins[b.bin].rgb);
+        let colour_change = (0..3).fold(0.0f32, |m, i| m.max((y[i] - x[i]).abs()));
+        bend * self.slope(f, b) * length + colour_change * tau.powi(3) / 3.0
+    }
+
     /// The segment from front value `f` to back value `b` (value linear along it), `length` long.
     #[inline]
     pub fn segment(&self, f: &Lookup, b: &Lookup, length: f32) -> Rgba {
+        self.segment_depth(f, b, length).0
+    }
+
+    /// [`SegmentTable::segment`] and the segment's optical depth.
+    #[inline]
+    pub fn segment_depth(&self, f: &Lookup, b: &Lookup, length: f32) -> (Rgba, f32) {
         let length = length as f64;
         if f.bin == b.bin {
             let bin = &self.bins[f.bin];
             let mean = if bin.kappa > 0.0 { bin.kc.map(|e| e / bin.kappa) } else { [0.0; 3] };
-            return Segment { tau: bin.kappa * length, mean, slope: [0.0; 3] }.rgba();
+            let tau = bin.kappa * length;
+            return (Segment { tau, mean, slope: [0.0; 3] }.rgba(), tau as f32);
         }
         let dt = b.t - f.t;
         if dt == 0.0 {
-            return Rgba::default();
+            return (Rgba::default(), 0.0);
         }
         let tau = (length * dt / (b.value - f.value)).max(0.0);
         let inv_dt = 1.0 / dt;
@@ -141,7 +164,7 @@ impl SegmentTable {
             let moment = (b.m[i] - f.m[i] - f.t * dk) * inv_dt * inv_dt;
             slope[i] = 12.0 * (moment - 0.5 * mean[i]);
         }
-        Segment { tau, mean, slope }.rgba()
+        (Segment { tau, mean, slope }.rgba(), tau as f32)
     }
 }
 
@@ -286,6 +309,35 @@ mod tests {
             worst = worst.max(exact.integrate(&p, l, Vec3::Z).max_diff(&fast.integrate(&p, l, Vec3::Z)));
         }
         assert!(worst < 1e-3, "worst {worst}");
+    }
+
+    /// The refinement gate's bound holds: on every piece of random cells, one lookup is off from
+    /// the reference by no more than [`SegmentTable::lookup_error`], plus the binning's floor (a
+    /// bin holds colour at its average: the 24–60 segment's 0.4 colour change over 512 bins).
+    #[test]
+    fn the_lookup_error_bound_holds() {
+        let (exact, _) = pair(sharp());
+        let table = SegmentTable::new(&sharp());
+        let mut rnd = Lcg(3);
+        let (mut pieces, mut worst) = (0, 0.0f32);
+        for _ in 0..5000 {
+            let c: [f32; 8] = std::array::from_fn(|_| rnd.next() * 120.0);
+            let u0 = Vec3::new(rnd.next(), rnd.next(), 0.0);
+            let p = Patch::new(c, u0, Vec3::new(rnd.next() - u0.x, rnd.next() - u0.y, 1.0), Vec3::ONE);
+            let l = 10f32.powf(rnd.next() * 2.0 - 1.0);
+            let [_, _, c2, c3] = p.cubic.0;
+            let curvature = 2.0 * c2.abs() + 6.0 * c3.abs();
+            exact.for_each_piece(&p, |ta, tb| {
+                let (f, b, h) = (table.lookup(p.value(ta)), table.lookup(p.value(tb)), tb - ta);
+                let (one, tau) = table.segment_depth(&f, &b, h * l);
+                let err = one.max_diff(&exact.piece(&p, ta, tb, l, Vec3::Z));
+                let bound = table.lookup_error(&f, &b, tau, 0.125 * curvature * h * h, h * l);
+                worst = worst.max(err - bound);
+                pieces += 1;
+                true
+            });
+        }
+        assert!(pieces > 10000 && worst < 1e-4, "{pieces} pieces, exceeded by {worst:.2e}");
     }
 
     /// Random cells (cubic fields, turning points, crossings of the ramp): within 1e−4 RMS and 2e−3
