@@ -86,6 +86,8 @@ pub struct Scene {
 #[serde(deny_unknown_fields, default)]
 pub struct DataSpec {
     pub dataset: Option<String>,
+    /// The DICOM series (SeriesInstanceUID) to read where the dataset folder holds several.
+    pub series: Option<String>,
     pub synthetic: Option<String>,
     pub time_step: usize,
     /// Average 2×2 in-plane (x, y) before use, as the paper made its 128×128×113 CT head.
@@ -336,7 +338,7 @@ impl Scene {
             (Some(_), Some(_)) => return Err(SceneError::Invalid("[data] has both dataset and synthetic".into())),
             (Some(d), None) => {
                 let path: PathBuf = io::resolve(d)?;
-                (io::load(&path)?, d.clone())
+                (io::load_series(&path, self.data.series.as_deref())?, d.clone())
             }
             (None, s) => {
                 let syn = Synthetic::parse(s.as_deref().unwrap_or("hipip-like"))?;

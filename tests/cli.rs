@@ -423,3 +423,29 @@ fn render_a_time_step() {
     let o = bonvol(&["render", "--data", d, "--time-step", "2", "--out", &paths[0]]);
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// DICOM from the command line: `info` lists a folder's series and reads one by `--series`; what is
+/// not a volume exits 2 with one line; `render --series` reads the chosen series.
+#[test]
+fn dicom_series_from_the_command_line() {
+    let root = common::dataset("dicom_pcir");
+    let r = root.to_str().unwrap();
+    let listing = json(&["info", "--data", r, "--json"]);
+    let uids: Vec<&str> = listing["series"].as_array().unwrap().iter().map(|s| s["uid"].as_str().unwrap()).collect();
+    assert_eq!(uids.len(), 2, "{listing}");
+    let dose = json(&["info", "--data", r, "--series", uids[0], "--json"]);
+    assert_eq!(dose["dims"], serde_json::json!([10, 10, 15]));
+    assert_eq!(dose["series"][0]["modality"], "RTDOSE");
+    for p in [root.join("MR700"), root.join("MR_small.dcm")] {
+        let o = bonvol(&["info", "--data", p.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{}: {err}", p.display());
+        assert!(err.contains("not a regular volume") && err.trim_end().lines().count() == 1, "{err}");
+    }
+    let out = tempfile::tempdir().unwrap();
+    let png = out.path().join("dose.png");
+    let o = bonvol(&["render", "--data", r, "--series", uids[0], "--size", "16x16", "--out", png.to_str().unwrap()]);
+    assert!(o.status.success() && png.is_file(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = bonvol(&["render", "--data", r, "--size", "16x16", "--out", png.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+}

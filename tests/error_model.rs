@@ -12,12 +12,14 @@ use bonvol::scene::{Prepared, Scene};
 use bonvol::selection::{Decision, Selection, SelectionParams};
 use bonvol::tree::BonTree;
 
-/// Every shared volume the readers load (`dicom_pcir` is DICOM, which bonvol does not read yet).
-const DATASETS: [&str; 17] = [
+/// Every shared volume the readers load as one (of `dicom_pcir`'s, the CT series; its dose grid is
+/// a file, and the rest are refused).
+const DATASETS: [&str; 18] = [
     "anatomical_be",
     "blunt_fin",
     "bucky",
     "cthead",
+    "dicom_pcir/CT5N",
     "embryo",
     "fmri_example4d",
     "frog",

@@ -102,8 +102,83 @@ fn slc_rle_and_the_embryo_quirk() {
     }
 }
 
-/// Shared datasets in formats no reader handles yet: DICOM (issue #18).
-const NOT_YET_READ: [&str; 1] = ["dicom_pcir"];
+/// The `dicom_pcir` toml's entry for one of its items.
+fn dicom_entry(item: &str) -> toml::Table {
+    let text = std::fs::read_to_string(dataset("dicom_pcir").join("dicom_pcir.toml")).unwrap();
+    let t: toml::Table = text.parse().unwrap();
+    t[item].as_table().unwrap().clone()
+}
+
+fn dims_of(t: &toml::Table) -> Vec<usize> {
+    t["dims"].as_array().unwrap().iter().map(|v| v.as_integer().unwrap() as usize).collect()
+}
+
+/// CT5N: five slices sorted by position along the normal, HU after the rescale, the toml's checksums
+/// of both the rescaled and the stored values.
+#[test]
+fn dicom_ct_series_in_hounsfield_units() {
+    let e = dicom_entry("CT5N");
+    let v = load(&dataset("dicom_pcir").join("CT5N")).unwrap();
+    assert_eq!(v.dims().to_vec(), dims_of(&e));
+    assert_eq!(v.spacing(), [0.488281, 0.488281, 2.5]);
+    assert_eq!(v.range(), (-888.0, 85.0));
+    assert_eq!(v.voxel_type().name(), "f32");
+    assert_eq!(sha256_hex(&v.encode_le()), e["rescaled_f32_sha256"].as_str().unwrap());
+    // RescaleIntercept −1024, slope 1: the stored int16 values back.
+    let stored: Vec<u8> = v.data().iter().flat_map(|&x| ((x + 1024.0) as i16).to_le_bytes()).collect();
+    assert_eq!(sha256_hex(&stored), e["stored_sha256"].as_str().unwrap());
+}
+
+/// The slice order comes from positions, not names: the same slices under names in the reverse
+/// order of their positions load to the same volume.
+#[test]
+fn dicom_slices_are_ordered_by_position_not_name() {
+    let e = dicom_entry("CT5N");
+    let dir = tempfile::tempdir().unwrap();
+    let order: Vec<&str> = e["files_in_order"].as_array().unwrap().iter().map(|f| f.as_str().unwrap()).collect();
+    for (k, name) in order.iter().enumerate() {
+        let renamed = format!("{:02}.dcm", order.len() - k);
+        std::fs::copy(dataset("dicom_pcir").join("CT5N").join(name), dir.path().join(renamed)).unwrap();
+    }
+    let v = load(dir.path()).unwrap();
+    assert_eq!(sha256_hex(&v.encode_le()), e["rescaled_f32_sha256"].as_str().unwrap());
+}
+
+/// RT dose: one multi-frame file placed by GridFrameOffsetVector, values in Gy (× DoseGridScaling).
+#[test]
+fn dicom_multi_frame_dose_grid() {
+    let e = dicom_entry("rtdose");
+    let v = load(&dataset("dicom_pcir").join("rtdose.dcm")).unwrap();
+    assert_eq!(v.dims().to_vec(), dims_of(&e));
+    assert_eq!(v.spacing(), [10.0, 10.0, 5.0]);
+    let scale = 1e-6;
+    let (lo, hi) = v.range();
+    assert!((lo as f64 - e["stored_min"].as_integer().unwrap() as f64 * scale).abs() < 1e-6, "{lo}");
+    assert!((hi as f64 - e["stored_max"].as_integer().unwrap() as f64 * scale).abs() < 1e-6, "{hi}");
+    let stored: Vec<u8> = v.data().iter().flat_map(|&x| ((x as f64 / scale).round() as u32).to_le_bytes()).collect();
+    assert_eq!(sha256_hex(&stored), e["stored_sha256"].as_str().unwrap());
+}
+
+/// What is not one regular volume is refused with one line: MR700's oblique, unevenly spaced
+/// images, one lone slice, and a folder of two series until one is chosen.
+#[test]
+fn dicom_refusals_and_series_choice() {
+    let root = dataset("dicom_pcir");
+    for (p, why) in [(root.join("MR700"), "not a regular volume"), (root.join("MR_small.dcm"), "one 64×64 image")] {
+        let e = load(&p).expect_err("not a volume").to_string();
+        assert!(e.contains(why) && !e.contains('\n'), "{}: {e}", p.display());
+    }
+    let e = load(&root).expect_err("two series").to_string();
+    assert!(e.contains("2 series here") && e.contains("1.2.777.777.77.7.7777.7777"), "{e}");
+    let series = bonvol::io::dicom_series(&root).unwrap().unwrap();
+    assert_eq!(series.iter().map(|s| (s.modality.as_str(), s.frames)).collect::<Vec<_>>(), [("RTDOSE", 15), ("MR", 1)]);
+    let v = bonvol::io::load_series(&root, Some("1.2.777.777.77.7.7777.7777")).unwrap();
+    assert_eq!(v.dims(), [10, 10, 15]);
+    let e = bonvol::io::load_series(&root, Some("9.9")).expect_err("no such series").to_string();
+    assert!(e.contains("no series 9.9"), "{e}");
+    let e = bonvol::io::load_series(&dataset("neghip"), Some("9.9")).expect_err("not DICOM").to_string();
+    assert!(e.contains("only DICOM"), "{e}");
+}
 
 #[test]
 fn every_shared_dataset_loads_from_its_folder() {
@@ -114,10 +189,10 @@ fn every_shared_dataset_loads_from_its_folder() {
         let p = entry.unwrap().path();
         if p.is_dir() {
             let name = p.file_name().unwrap().to_string_lossy().into_owned();
-            if NOT_YET_READ.contains(&name.as_str()) {
-                // Refused with a one-line reason, never loaded as something else.
-                let e = bonvol::io::load(&p).expect_err("a format bonvol does not read yet");
-                assert!(!e.to_string().contains('\n'), "{name}: {e}");
+            if name == "dicom_pcir" {
+                // Several DICOM series (tested above): refused until one is chosen.
+                let e = bonvol::io::load(&p).expect_err("several series");
+                assert!(e.to_string().contains("--series"), "{name}: {e}");
                 continue;
             }
             check_dataset(&name);
@@ -126,4 +201,43 @@ fn every_shared_dataset_loads_from_its_folder() {
     }
     assert!(n >= 17, "expected the 17 shared datasets, found {n} in {}", root.display());
     assert!(Path::new(&root).is_dir());
+}
+
+/// A DICOMDIR (written here with the dicom crates) whose image records point at CT5N's slices in a
+/// subfolder: the same volume as the folder itself.
+#[test]
+fn dicom_dicomdir_points_at_its_images() {
+    use dicom_core::value::{DataSetSequence, PrimitiveValue};
+    use dicom_core::{DataElement, VR};
+    use dicom_dictionary_std::tags;
+    use dicom_object::{FileMetaTableBuilder, InMemDicomObject};
+    let e = dicom_entry("CT5N");
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("CT")).unwrap();
+    let mut records = Vec::new();
+    for f in e["files_in_order"].as_array().unwrap().iter().rev() {
+        let name = f.as_str().unwrap();
+        std::fs::copy(dataset("dicom_pcir").join("CT5N").join(name), dir.path().join("CT").join(name)).unwrap();
+        records.push(InMemDicomObject::from_element_iter([
+            DataElement::new(tags::DIRECTORY_RECORD_TYPE, VR::CS, PrimitiveValue::from("IMAGE")),
+            DataElement::new(tags::REFERENCED_FILE_ID, VR::CS, PrimitiveValue::Strs(["CT".into(), name.into()].into())),
+        ]));
+    }
+    let dicomdir = InMemDicomObject::from_element_iter([DataElement::new(
+        tags::DIRECTORY_RECORD_SEQUENCE,
+        VR::SQ,
+        DataSetSequence::from(records),
+    )])
+    .with_meta(
+        FileMetaTableBuilder::new()
+            .transfer_syntax("1.2.840.10008.1.2.1")
+            .media_storage_sop_class_uid("1.2.840.10008.1.3.10")
+            .media_storage_sop_instance_uid("1.2.826.0.1.3680043.9.3"),
+    )
+    .unwrap();
+    dicomdir.write_to_file(dir.path().join("DICOMDIR")).unwrap();
+    for p in [dir.path().to_path_buf(), dir.path().join("DICOMDIR")] {
+        let v = load(&p).unwrap_or_else(|err| panic!("{}: {err}", p.display()));
+        assert_eq!(sha256_hex(&v.encode_le()), e["rescaled_f32_sha256"].as_str().unwrap());
+    }
 }

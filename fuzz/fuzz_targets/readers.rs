@@ -6,7 +6,7 @@
 #[path = "common.rs"]
 mod common;
 
-const EXTENSIONS: [&str; 10] = ["nrrd", "nhdr", "nii", "nii.gz", "mha", "vtk", "vti", "slc", "toml", "raw"];
+const EXTENSIONS: [&str; 11] = ["nrrd", "nhdr", "nii", "nii.gz", "mha", "vtk", "vti", "slc", "toml", "raw", "dcm"];
 
 libfuzzer_sys::fuzz_target!(|data: &[u8]| {
     let Some((&pick, body)) = data.split_first() else { return };

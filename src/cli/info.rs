@@ -32,6 +32,17 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         }
     }
     let importance = load_importance(&a.importance)?;
+    let series = a.source.dicom_series()?;
+    if let Some(list) = series.as_ref().filter(|l| l.len() > 1 && a.source.series.is_none()) {
+        // Several series and none chosen: what is here, so the user can pick one.
+        if a.json {
+            println!("{}", json!({ "series": list }));
+        } else {
+            print_series(list);
+            println!("(several series: pick one with --series UID)");
+        }
+        return Ok(());
+    }
     let (volume, label) = a.source.load()?;
     let tree = BonTree::build(&volume, a.source.time_step, importance.as_ref())?;
     let stats = tree.stats();
@@ -66,6 +77,7 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         // What the check before loading estimated (samples, octree, file bytes; bonvol::memory).
         "memory_estimate_bytes": memory_estimate,
         "levels": tree.nodes_per_level(),
+        "series": series,
         "selection": selection.as_ref().map(|(s, secs)| {
             let c = s.counts();
             json!({
@@ -86,6 +98,9 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         return Ok(());
     }
     println!("source       {label}");
+    if let Some(list) = &series {
+        print_series(list);
+    }
     println!(
         "dims         {:?} x {} time step(s), spacing {:?}, {}",
         volume.dims(),
@@ -130,4 +145,11 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The DICOM series found, one line each.
+fn print_series(list: &[bonvol::io::SeriesSummary]) {
+    for s in list {
+        println!("series       {s}, {} file(s)", s.images);
+    }
 }

@@ -57,6 +57,9 @@ pub struct SourceArgs {
     /// BONVOL_DATA and ../shared/data.
     #[arg(long, value_name = "PATH", conflicts_with = "synthetic")]
     pub data: Option<String>,
+    /// The DICOM series to read where the data folder holds several (`info --data` lists them).
+    #[arg(long, value_name = "UID", requires = "data")]
+    pub series: Option<String>,
     /// A generated dataset NAME[:DIMS] (hipip-like, marschner-lobb, sphere, linear-ramp, trilinear,
     /// constant, slab, odd, step); the default when no --data is given is hipip-like.
     #[arg(long, value_name = "NAME[:DIMS]")]
@@ -67,11 +70,17 @@ pub struct SourceArgs {
 }
 
 impl SourceArgs {
+    /// The DICOM series under `--data`, when it is a DICOM folder, file or DICOMDIR.
+    pub fn dicom_series(&self) -> Result<Option<Vec<bonvol::io::SeriesSummary>>> {
+        let Some(spec) = &self.data else { return Ok(None) };
+        Ok(bonvol::io::dicom_series(&bonvol::io::resolve(spec)?).transpose()?)
+    }
+
     /// Loads or generates the volume; returns it with a label for reports.
     pub fn load(&self) -> Result<(Volume, String)> {
         if let Some(spec) = &self.data {
             let path = bonvol::io::resolve(spec)?;
-            let v = bonvol::io::load(&path)?;
+            let v = bonvol::io::load_series(&path, self.series.as_deref())?;
             return Ok((v, path.display().to_string()));
         }
         let s = Synthetic::parse(self.synthetic.as_deref().unwrap_or("hipip-like"))?;

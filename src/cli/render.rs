@@ -49,6 +49,10 @@ pub struct SceneSource {
     /// the default transfer function derived from its histogram.
     #[arg(long, value_name = "PATH", conflicts_with = "synthetic")]
     pub data: Option<String>,
+    /// The DICOM series to read where the data folder holds several (`info --data` lists them)
+    /// [scene key data.series].
+    #[arg(long, value_name = "UID")]
+    pub series: Option<String>,
     /// A generated dataset NAME[:DIMS].
     #[arg(long, value_name = "NAME[:DIMS]")]
     pub synthetic: Option<String>,
@@ -162,6 +166,10 @@ impl SceneArgs {
         if let Some(d) = &src.data {
             s.data.dataset = Some(d.clone());
             s.data.synthetic = None;
+            s.data.series = None;
+        }
+        if let Some(uid) = &src.series {
+            s.data.series = Some(uid.clone());
         }
         if let Some(d) = &src.synthetic {
             s.data.synthetic = Some(d.clone());

@@ -47,6 +47,12 @@ pub(crate) fn find_in_folder(dir: &Path) -> Result<PathBuf, LoadError> {
     }
 }
 
+/// True when the toml at `path` has a `[volume]` table (a folder's toml may only describe its files).
+pub(crate) fn describes_volume(path: &Path) -> bool {
+    let text = read_all(path).ok().and_then(|b| String::from_utf8(b).ok());
+    text.and_then(|t| t.parse::<toml::Table>().ok()).is_some_and(|t| t.contains_key("volume"))
+}
+
 /// Loads the volume a descriptor describes.
 pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     let text = String::from_utf8(read_all(path)?).map_err(|_| header("descriptor is not UTF-8 text").at(path))?;

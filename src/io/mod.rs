@@ -8,6 +8,8 @@
 //! reader allocate more than the volume it claims.
 
 mod descriptor;
+mod dicom;
+mod dicom_guard;
 mod metaimage;
 mod nifti;
 mod nrrd;
@@ -16,6 +18,8 @@ mod slc;
 mod text;
 mod vti;
 mod vtk_legacy;
+
+pub use dicom::SeriesSummary;
 
 use crate::volume::{Volume, VolumeError};
 use std::io::Read;
@@ -44,6 +48,12 @@ pub enum Problem {
     Header(String),
     #[error("unsupported: {0}")]
     Unsupported(String),
+    /// Images that do not stack into one regular grid (DICOM).
+    #[error("not a regular volume: {0}")]
+    NotAVolume(String),
+    /// A DICOM series asked for that is not there, or none asked for where several are.
+    #[error("{0}")]
+    Series(String),
     #[error("corrupt compressed data: {0}")]
     Corrupt(String),
     #[error("{0}")]
@@ -99,6 +109,18 @@ pub fn resolve(spec: &str) -> Result<PathBuf, LoadError> {
 
 /// Loads a volume from a file, a dataset folder or a descriptor toml.
 pub fn load(path: &Path) -> Result<Volume, LoadError> {
+    load_series(path, None)
+}
+
+/// [`load`], choosing DICOM series `series` where a folder holds several (an error elsewhere).
+pub fn load_series(path: &Path, series: Option<&str>) -> Result<Volume, LoadError> {
+    let dicom = is_dicom_source(path);
+    if let Some(uid) = series.filter(|_| !dicom) {
+        return Err(Problem::Series(format!("--series {uid}: only DICOM data has series")).at(path));
+    }
+    if dicom {
+        return dicom::load(path, series);
+    }
     if path.is_dir() {
         return descriptor::load(&descriptor::find_in_folder(path)?);
     }
@@ -123,11 +145,28 @@ pub fn load(path: &Path) -> Result<Volume, LoadError> {
     } else {
         Err(Problem::Unsupported(
             "unknown format (expected .toml, .nrrd/.nhdr, .nii/.nii.gz/.hdr, .mhd/.mha, .vtk, .vti, .slc, \
-             or a raw file named NAME_XxYxZ_TYPE.raw, or a dataset folder)"
+             DICOM (a file, a folder of one series, a DICOMDIR), a raw file named NAME_XxYxZ_TYPE.raw, or a \
+             dataset folder)"
                 .into(),
         )
         .at(path))
     }
+}
+
+/// True when `path` is read as DICOM: a DICOM file (by its marker, whatever its name), a DICOMDIR,
+/// or a folder with DICOM files and no descriptor of a volume.
+fn is_dicom_source(path: &Path) -> bool {
+    if path.is_dir() {
+        let described = descriptor::find_in_folder(path).is_ok_and(|d| descriptor::describes_volume(&d));
+        !described && dicom::folder_has_dicom(path)
+    } else {
+        dicom::is_dicomdir(path) || dicom::is_dicom(path)
+    }
+}
+
+/// The DICOM series under `path` (for `info`); `None` when it is not a DICOM source.
+pub fn dicom_series(path: &Path) -> Option<Result<Vec<SeriesSummary>, LoadError>> {
+    is_dicom_source(path).then(|| dicom::series(path))
 }
 
 /// The largest file [`read_all`] reads: the biggest volume a header can describe (every sample an

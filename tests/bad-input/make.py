@@ -91,3 +91,50 @@ w('tf_nan.toml', 'points = [[0.0, 0, 0, 0, 0.1], [nan, 0, 0, 0, 0.2]]\n')
 w('tf_negative_opacity.toml', 'points = [[0.0, 0, 0, 0, -0.1]]\n')
 w('tf_unknown_key.toml', 'points = [[0.0, 0, 0, 0, 0.1]]\nnormalised = true\n')
 w('importance_negative.toml', 'points = [[0.0, -1.0]]\n')
+
+# DICOM (Part 10, explicit VR little endian), written element by element.
+def elem(group, el, vr, value):
+    if isinstance(value, str):
+        value = value.encode()
+        if len(value) % 2:
+            value += b'\0' if vr == 'UI' else b' '
+    head = struct.pack('<HH', group, el) + vr.encode()
+    if vr in ('OB', 'OW', 'SQ', 'UN', 'UT'):
+        return head + b'\0\0' + struct.pack('<I', len(value)) + value
+    return head + struct.pack('<H', len(value)) + value
+def dicom(elements, ts='1.2.840.10008.1.2.1', sop='1.2.840.10008.5.1.4.1.1.2'):
+    meta = elem(2, 1, 'OB', b'\0\1') + elem(2, 2, 'UI', sop) + elem(2, 3, 'UI', '1.2.826.0.1.3680043.9.1') + elem(2, 0x10, 'UI', ts)
+    return bytes(128) + b'DICM' + elem(2, 0, 'UL', struct.pack('<I', len(meta))) + meta + b''.join(elements)
+def slice_(z, rows=4, cols=4, series='1.2.826.0.1.3680043.9.2', spp=1, pixels=None, frames=1):
+    # frames > 1: a multi-frame grid placed by GridFrameOffsetVector, so the pixel data is decoded.
+    e = [elem(0x20, 0x0E, 'UI', series), elem(0x20, 0x32, 'DS', f'0\\0\\{z}'), elem(0x20, 0x37, 'DS', '1\\0\\0\\0\\1\\0'),
+         elem(0x28, 0x02, 'US', struct.pack('<H', spp)), elem(0x28, 0x04, 'CS', 'MONOCHROME2')]
+    if frames > 1:
+        e.append(elem(0x28, 0x08, 'IS', str(frames)))
+    e += [elem(0x28, 0x10, 'US', struct.pack('<H', rows)), elem(0x28, 0x11, 'US', struct.pack('<H', cols)),
+          elem(0x28, 0x30, 'DS', '1\\1'), elem(0x28, 0x100, 'US', struct.pack('<H', 16)), elem(0x28, 0x101, 'US', struct.pack('<H', 16)),
+          elem(0x28, 0x102, 'US', struct.pack('<H', 15)), elem(0x28, 0x103, 'US', struct.pack('<H', 1))]
+    if frames > 1:
+        e.append(elem(0x3004, 0x0C, 'DS', '\\'.join(str(k) for k in range(frames))))
+    return e + [elem(0x7FE0, 0x10, 'OW', pixels if pixels is not None else bytes(rows * cols * spp * 2 * frames))]
+w('dicom_one_slice.dcm', dicom(slice_(0)))
+w('dicom_truncated.dcm', dicom(slice_(0, frames=2))[:-20])
+lying = bytearray(dicom(slice_(0, frames=2)))
+struct.pack_into('<I', lying, len(lying) - 64 - 4, 0xFFFFFFF0)
+w('dicom_lying_length.dcm', bytes(lying))
+w('dicom_colour.dcm', dicom(slice_(0, spp=3)))
+w('dicom_short_pixels.dcm', dicom(slice_(0, pixels=bytes(6), frames=2)))
+w('dicom_no_offsets.dcm', dicom([e for e in slice_(0, frames=2) if not e.startswith(struct.pack('<HH', 0x3004, 0x0C))]))
+w('dicom_jpeg2000.dcm', dicom(slice_(0, frames=2)[:-1] + [struct.pack('<HH', 0x7FE0, 0x10) + b'OB\0\0' + b'\xff\xff\xff\xff'
+    + struct.pack('<HHI', 0xFFFE, 0xE000, 0) + struct.pack('<HHI', 0xFFFE, 0xE000, 8) + b'notj2k!!' + struct.pack('<HHI', 0xFFFE, 0xE0DD, 0)],
+    ts='1.2.840.10008.1.2.4.90'))
+for k, z in enumerate([0, 1, 1]):
+    w(f'dicom_duplicate/s{k}.dcm', dicom(slice_(z)))
+for k, z in enumerate([0, 1, 3]):
+    w(f'dicom_uneven/s{k}.dcm', dicom(slice_(z)))
+w('dicom_mixed_sizes/a.dcm', dicom(slice_(0)))
+w('dicom_mixed_sizes/b.dcm', dicom(slice_(1, rows=8)))
+# A DICOMDIR whose one image record names a file that is not there.
+record = elem(4, 0x1430, 'CS', 'IMAGE') + elem(4, 0x1500, 'CS', 'IMAGES\\NOWHERE')
+item = struct.pack('<HHI', 0xFFFE, 0xE000, len(record)) + record
+w('dicomdir_missing/DICOMDIR', dicom([elem(4, 0x1220, 'SQ', item)], sop='1.2.840.10008.1.3.10'))

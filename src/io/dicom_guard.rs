@@ -1,0 +1,180 @@
+//! The check a DICOM file gets before the `dicom` crates parse it: every element, item and fragment
+//! length it claims fits in the bytes that follow.
+//!
+//! The crates' parser reserves and zero-fills the buffer an element's length claims before reading
+//! it, so one lying length (0xFFFFFFF0 on a 200-byte file) would cost 4 GB and seconds before the
+//! read fails. This walk only follows the encoding's framing — tag, VR, length; sequences, items and
+//! encapsulated fragments — and never interprets a value; the crates still do all the parsing.
+
+use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry, VirtualVr};
+use dicom_core::{Tag, VR};
+use dicom_dictionary_std::StandardDataDictionary;
+use std::io::Read;
+use std::path::Path;
+
+/// Undefined length: the element runs to its delimiter.
+const UNDEFINED: u32 = 0xFFFF_FFFF;
+
+/// How deep sequences may nest before the file is refused (real files nest a handful).
+const MAX_DEPTH: u32 = 64;
+
+/// Checks the file at `path` (its length already known to be bounded), or says what is wrong.
+pub(crate) fn check(path: &Path) -> Result<(), String> {
+    let mut bytes = Vec::new();
+    std::fs::File::open(path).and_then(|mut f| f.read_to_end(&mut bytes)).map_err(|e| e.to_string())?;
+    let mut w = Walk { b: &bytes, pos: 132, explicit: true, big: false };
+    // The meta group is always explicit VR little endian; it names the data set's encoding.
+    let mut syntax = String::new();
+    while w.pos + 8 <= bytes.len() && w.u16(w.pos) == 0x0002 {
+        let (tag, _, len, at) = w.header()?;
+        if len == UNDEFINED || at + len as usize > bytes.len() {
+            return Err(format!(
+                "file meta element {tag} claims {len} bytes, the file has {} after it",
+                bytes.len() - at
+            ));
+        }
+        if tag == Tag(0x0002, 0x0010) {
+            syntax = String::from_utf8_lossy(&bytes[at..at + len as usize]).trim_end_matches(['\0', ' ']).to_string();
+        }
+        w.pos = at + len as usize;
+    }
+    match syntax.as_str() {
+        "1.2.840.10008.1.2" => w.explicit = false,
+        "1.2.840.10008.1.2.2" => w.big = true,
+        // Deflated data sets are inflated by the parser, so their lengths are not the file's.
+        "1.2.840.10008.1.2.1.99" => return Err("a deflated data set (transfer syntax 1.2.840.10008.1.2.1.99)".into()),
+        _ => {}
+    }
+    w.data_set(bytes.len(), 0).map(|_| ())
+}
+
+struct Walk<'a> {
+    b: &'a [u8],
+    pos: usize,
+    explicit: bool,
+    big: bool,
+}
+
+impl Walk<'_> {
+    fn u16(&self, at: usize) -> u16 {
+        let v = [self.b[at], self.b[at + 1]];
+        if self.big {
+            u16::from_be_bytes(v)
+        } else {
+            u16::from_le_bytes(v)
+        }
+    }
+
+    fn u32(&self, at: usize) -> u32 {
+        let v = [self.b[at], self.b[at + 1], self.b[at + 2], self.b[at + 3]];
+        if self.big {
+            u32::from_be_bytes(v)
+        } else {
+            u32::from_le_bytes(v)
+        }
+    }
+
+    /// Reads an element header at `pos`: tag, VR (from the dictionary when implicit), length and
+    /// where the value starts.
+    fn header(&self) -> Result<(Tag, Option<VR>, u32, usize), String> {
+        let p = self.pos;
+        let need = |n: usize| {
+            if p + n <= self.b.len() {
+                Ok(())
+            } else {
+                Err("the file ends inside an element header".to_string())
+            }
+        };
+        need(8)?;
+        let tag = Tag(self.u16(p), self.u16(p + 2));
+        // Items and delimiters have no VR in any encoding; nor has anything in implicit VR.
+        let meta = tag.group() == 0x0002;
+        if tag.group() == 0xFFFE || !(self.explicit || meta) {
+            let vr = StandardDataDictionary.by_tag(tag).and_then(|e| match e.vr() {
+                VirtualVr::Exact(vr) => Some(vr),
+                _ => None,
+            });
+            return Ok((tag, vr, self.u32(p + 4), p + 8));
+        }
+        let vr = VR::from_binary([self.b[p + 4], self.b[p + 5]]);
+        let long = vr.is_none_or(|vr| {
+            matches!(
+                vr,
+                VR::OB
+                    | VR::OD
+                    | VR::OF
+                    | VR::OL
+                    | VR::OV
+                    | VR::OW
+                    | VR::SQ
+                    | VR::SV
+                    | VR::UC
+                    | VR::UN
+                    | VR::UR
+                    | VR::UT
+                    | VR::UV
+            )
+        });
+        if long {
+            need(12)?;
+            Ok((tag, vr, self.u32(p + 8), p + 12))
+        } else {
+            Ok((tag, vr, self.u16(p + 6) as u32, p + 8))
+        }
+    }
+
+    /// Walks elements until `end` or an item or sequence delimiter; returns where it stopped.
+    fn data_set(&mut self, end: usize, depth: u32) -> Result<usize, String> {
+        if depth > MAX_DEPTH {
+            return Err(format!("sequences nested more than {MAX_DEPTH} deep"));
+        }
+        while self.pos + 8 <= end {
+            let (tag, vr, len, at) = self.header()?;
+            if tag == Tag(0xFFFE, 0xE00D) || tag == Tag(0xFFFE, 0xE0DD) {
+                self.pos = at;
+                return Ok(self.pos);
+            }
+            self.pos = at;
+            if len == UNDEFINED {
+                // A sequence of data-set items, or encapsulated pixel data: fragments of raw bytes.
+                let fragments = tag == Tag(0x7FE0, 0x0010) || vr.is_some_and(|v| v != VR::SQ && v != VR::UN);
+                self.items(end, depth, fragments)?;
+                continue;
+            }
+            if at + len as usize > end {
+                return Err(format!("element {tag} claims {len} bytes, {} are left there", end.saturating_sub(at)));
+            }
+            if vr == Some(VR::SQ) {
+                self.items(at + len as usize, depth, false)?;
+            }
+            self.pos = at + len as usize;
+        }
+        Ok(self.pos)
+    }
+
+    /// Walks the items of a sequence (data sets) or of encapsulated pixel data (raw fragments) up to
+    /// `end` or their delimiter.
+    fn items(&mut self, end: usize, depth: u32, fragments: bool) -> Result<(), String> {
+        while self.pos + 8 <= end {
+            let (tag, _, len, at) = self.header()?;
+            self.pos = at;
+            match tag {
+                Tag(0xFFFE, 0xE0DD) => return Ok(()),
+                Tag(0xFFFE, 0xE000) if len == UNDEFINED && !fragments => {
+                    self.data_set(end, depth + 1)?;
+                }
+                Tag(0xFFFE, 0xE000) if len != UNDEFINED => {
+                    if at + len as usize > end {
+                        return Err(format!("an item claims {len} bytes, {} are left there", end.saturating_sub(at)));
+                    }
+                    if !fragments {
+                        self.data_set(at + len as usize, depth + 1)?;
+                    }
+                    self.pos = at + len as usize;
+                }
+                _ => return Err(format!("{tag} where an item was expected")),
+            }
+        }
+        Ok(())
+    }
+}
