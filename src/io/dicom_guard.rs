@@ -136,9 +136,9 @@ impl Walk<'_> {
             }
             self.pos = at;
             if len == UNDEFINED {
-                // A sequence of data-set items, or encapsulated pixel data: fragments of raw bytes.
-                let fragments = tag == Tag(0x7FE0, 0x0010) || vr.is_some_and(|v| v != VR::SQ && v != VR::UN);
-                self.items(end, depth, fragments)?;
+                // Encapsulated pixel data holds fragments of raw bytes; anything else of undefined
+                // length is a sequence of data sets (the parser reads it as one whatever its VR).
+                self.items(end, depth, tag == Tag(0x7FE0, 0x0010))?;
                 continue;
             }
             if at + len as usize > end {

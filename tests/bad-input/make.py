@@ -128,6 +128,10 @@ w('dicom_no_offsets.dcm', dicom([e for e in slice_(0, frames=2) if not e.startsw
 w('dicom_jpeg2000.dcm', dicom(slice_(0, frames=2)[:-1] + [struct.pack('<HH', 0x7FE0, 0x10) + b'OB\0\0' + b'\xff\xff\xff\xff'
     + struct.pack('<HHI', 0xFFFE, 0xE000, 0) + struct.pack('<HHI', 0xFFFE, 0xE000, 8) + b'notj2k!!' + struct.pack('<HHI', 0xFFFE, 0xE0DD, 0)],
     ts='1.2.840.10008.1.2.4.90'))
+# The same fragments under a tag that is not pixel data: the parser reads them as a sequence of data
+# sets, and "notj2k!!" as an element claiming gigabytes (found by the fuzzer).
+w('dicom_undefined_ob.dcm', dicom(slice_(0, frames=2)[:-1] + [struct.pack('<HH', 0x77E0, 0x10) + b'OB\0\0' + b'\xff\xff\xff\xff'
+    + struct.pack('<HHI', 0xFFFE, 0xE000, 0) + struct.pack('<HHI', 0xFFFE, 0xE000, 8) + b'notj2k!!' + struct.pack('<HHI', 0xFFFE, 0xE0DD, 0)]))
 for k, z in enumerate([0, 1, 1]):
     w(f'dicom_duplicate/s{k}.dcm', dicom(slice_(z)))
 for k, z in enumerate([0, 1, 3]):
