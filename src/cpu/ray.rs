@@ -3,7 +3,7 @@
 
 use super::Counts;
 use crate::camera::Ray;
-use crate::optics::{GradientSource, Lookup, Patch, Rgba};
+use crate::optics::{Cubic, GradientSource, Lookup, Patch, Rgba};
 use crate::piecewise::ZeroTable;
 use crate::scene::Prepared;
 use glam::Vec3;
@@ -159,13 +159,11 @@ impl RayState {
         self.composite(f, seg, ta, tb);
     }
 
-    /// A cell's patch over `[ta, tb]`, continuing from the cell before when the ray left it at `ta`.
-    fn integrate_cell(&mut self, f: &Frame, patch: &Patch, ta: f32, tb: f32) {
-        if !f.tabulated {
-            return self.integrate(f, patch, ta, tb);
-        }
+    /// A cell's field over `[ta, tb]` through the optics' table, continuing from the cell before
+    /// when the ray left it at `ta`.
+    fn integrate_cell(&mut self, f: &Frame, field: &Cubic, ta: f32, tb: f32) {
         let front = self.carry.filter(|c| c.0 == ta).map(|c| c.1);
-        let (seg, back) = f.p.optics.integrate_tabulated(patch, tb - ta, front);
+        let (seg, back) = f.p.optics.integrate_tabulated(field, tb - ta, front);
         self.carry = Some((tb, back));
         self.composite(f, seg, ta, tb);
     }
@@ -204,8 +202,12 @@ impl RayState {
         let lo = Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32);
         let u0 = self.o + self.d * ta - lo;
         let u1 = self.o + self.d * tb - lo;
+        if f.tabulated {
+            // The table needs only the field along the ray, not a patch with gradients.
+            return self.integrate_cell(f, &Cubic::along(&corners, u0, u1 - u0), ta, tb);
+        }
         let mut patch = Patch::new(corners, u0, u1 - u0, Vec3::ONE / f.p.world.scale);
         patch.corner_gradients = grads;
-        self.integrate_cell(f, &patch, ta, tb);
+        self.integrate(f, &patch, ta, tb);
     }
 }

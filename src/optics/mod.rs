@@ -142,7 +142,7 @@ impl Optics {
         }
         match self.integrator {
             Integrator::Paper => self.paper(patch, length, view),
-            Integrator::Fast if self.shading.is_none() => self.integrate_tabulated(patch, length, None).0,
+            Integrator::Fast if self.shading.is_none() => self.integrate_tabulated(&patch.cubic, length, None).0,
             Integrator::Accurate | Integrator::Fast => self.accurate(patch, length, view),
         }
     }
@@ -184,7 +184,7 @@ impl Optics {
 
     fn accurate(&self, p: &Patch, length: f32, view: Vec3) -> Rgba {
         let mut acc = Rgba::default();
-        self.for_each_piece(p, |ta, tb| {
+        self.for_each_piece(&p.cubic, |ta, tb| {
             acc = acc.over(self.piece(p, ta, tb, length, view));
             acc.alpha < self.termination
         });
@@ -207,16 +207,16 @@ impl Optics {
     /// [`SegmentTable`], refined by [`table_piece`](Self::table_piece) where that is not enough.
     /// `front` is the lookup at `τ = 0` when the caller has it (the exit of the cell before, whose
     /// field is continuous with this one); the lookup at `τ = 1` is returned for the next.
-    pub fn integrate_tabulated(&self, p: &Patch, length: f32, front: Option<Lookup>) -> (Rgba, Lookup) {
+    pub fn integrate_tabulated(&self, field: &Cubic, length: f32, front: Option<Lookup>) -> (Rgba, Lookup) {
         let table = self.segment_table();
         let mut acc = Rgba::default();
-        let mut front = front.unwrap_or_else(|| table.lookup(p.value(0.0)));
+        let mut front = front.unwrap_or_else(|| table.lookup(field.eval(0.0)));
         // |s''| on [0, 1] is at most this: a piece h long strays from its chord by ≤ curvature·h²/8.
-        let [_, _, c2, c3] = p.cubic.0;
+        let [_, _, c2, c3] = field.0;
         let curvature = 2.0 * c2.abs() + 6.0 * c3.abs();
-        self.for_each_piece(p, |ta, tb| {
-            let back = table.lookup(p.value(tb));
-            acc = acc.over(self.table_piece(p, (ta, tb), (front, back), curvature, length, 0));
+        self.for_each_piece(field, |ta, tb| {
+            let back = table.lookup(field.eval(tb));
+            acc = acc.over(self.table_piece(field, (ta, tb), (front, back), curvature, length, 0));
             front = back;
             true
         });
@@ -230,7 +230,7 @@ impl Optics {
     /// judged the same way, down to [`REFINE_DEPTH`].
     fn table_piece(
         &self,
-        p: &Patch,
+        field: &Cubic,
         (ta, tb): (f32, f32),
         (front, back): (Lookup, Lookup),
         curvature: f32,
@@ -244,25 +244,25 @@ impl Optics {
             return whole;
         }
         let tm = 0.5 * (ta + tb);
-        let mid = table.lookup(p.value(tm));
+        let mid = table.lookup(field.eval(tm));
         let (near, far) = (table.segment(&front, &mid, 0.5 * h * length), table.segment(&mid, &back, 0.5 * h * length));
         let halves = near.over(far);
         if depth >= REFINE_DEPTH || halves.max_diff(&whole) <= FAST_TOLERANCE * h * length {
             return richardson(halves, whole);
         }
-        let near = self.table_piece(p, (ta, tm), (front, mid), curvature, length, depth + 1);
-        near.over(self.table_piece(p, (tm, tb), (mid, back), curvature, length, depth + 1))
+        let near = self.table_piece(field, (ta, tm), (front, mid), curvature, length, depth + 1);
+        near.over(self.table_piece(field, (tm, tb), (mid, back), curvature, length, depth + 1))
     }
 
     /// Calls `piece(ta, tb)` for each piece of `[0, 1]` in ray order, while it returns true: cut at
     /// the cubic's turning points and where the field crosses a transfer-function breakpoint or a
     /// shading-range end, so on each piece the field is monotone and the transfer function linear.
     #[inline]
-    fn for_each_piece(&self, p: &Patch, mut piece: impl FnMut(f32, f32) -> bool) {
-        let (ext, n_ext) = p.cubic.extrema();
+    fn for_each_piece(&self, field: &Cubic, mut piece: impl FnMut(f32, f32) -> bool) {
+        let (ext, n_ext) = field.extrema();
         let mut ta = 0.0;
         for tb in ext[..n_ext].iter().copied().chain(std::iter::once(1.0)) {
-            let (sa, sb) = (p.value(ta), p.value(tb));
+            let (sa, sb) = (field.eval(ta), field.eval(tb));
             let (lo, hi) = (sa.min(sb), sa.max(sb));
             // Breakpoints strictly inside the monotone piece, in ray order.
             let first = self.splits.partition_point(|&x| x <= lo);
@@ -270,7 +270,7 @@ impl Optics {
             let mut t = ta;
             for k in 0..last.saturating_sub(first) {
                 let x = if sb >= sa { self.splits[first + k] } else { self.splits[last - 1 - k] };
-                let cut = p.cubic.solve_monotone(x, t, tb);
+                let cut = field.solve_monotone(x, t, tb);
                 if cut > t {
                     if !piece(t, cut) {
                         return;

@@ -12,6 +12,27 @@ use glam::Vec3;
 pub struct Cubic(pub [f32; 4]);
 
 impl Cubic {
+    /// The trilinear interpolant of `corners` along `u0 + du·τ` (local coordinates): interpolated
+    /// along x (4 linear functions of τ), then y (2 quadratics), then z (a cubic).
+    #[inline]
+    pub fn along(corners: &[f32; 8], u0: Vec3, du: Vec3) -> Cubic {
+        let lin = |a: f32, b: f32, p: f32, q: f32| -> [f32; 2] {
+            // a + (b − a)(p + qτ)
+            [a + (b - a) * p, (b - a) * q]
+        };
+        let e: [[f32; 2]; 4] = [0, 1, 2, 3].map(|k| lin(corners[2 * k], corners[2 * k + 1], u0.x, du.x));
+        // along y: f = e0 + (e1 − e0)(y0 + y1 τ), polynomial product of degree 2
+        let quad = |a: [f32; 2], b: [f32; 2], p: f32, q: f32| -> [f32; 3] {
+            let d = [b[0] - a[0], b[1] - a[1]];
+            [a[0] + d[0] * p, a[1] + d[0] * q + d[1] * p, d[1] * q]
+        };
+        let f0 = quad(e[0], e[1], u0.y, du.y);
+        let f1 = quad(e[2], e[3], u0.y, du.y);
+        let d = [f1[0] - f0[0], f1[1] - f0[1], f1[2] - f0[2]];
+        let (p, q) = (u0.z, du.z);
+        Cubic([f0[0] + d[0] * p, f0[1] + d[0] * q + d[1] * p, f0[2] + d[1] * q + d[2] * p, d[2] * q])
+    }
+
     #[inline]
     pub fn eval(&self, t: f32) -> f32 {
         let c = &self.0;
@@ -107,22 +128,7 @@ pub struct Patch {
 impl Patch {
     /// The model over a box seen from `u0` to `u0 + du` (local coordinates).
     pub fn new(corners: [f32; 8], u0: Vec3, du: Vec3, inv_extent: Vec3) -> Patch {
-        // Interpolate along x (4 linear functions of τ), then y (2 quadratics), then z (a cubic).
-        let lin = |a: f32, b: f32, p: f32, q: f32| -> [f32; 2] {
-            // a + (b − a)(p + qτ)
-            [a + (b - a) * p, (b - a) * q]
-        };
-        let e: [[f32; 2]; 4] = [0, 1, 2, 3].map(|k| lin(corners[2 * k], corners[2 * k + 1], u0.x, du.x));
-        // along y: f = e0 + (e1 − e0)(y0 + y1 τ), polynomial product of degree 2
-        let quad = |a: [f32; 2], b: [f32; 2], p: f32, q: f32| -> [f32; 3] {
-            let d = [b[0] - a[0], b[1] - a[1]];
-            [a[0] + d[0] * p, a[1] + d[0] * q + d[1] * p, d[1] * q]
-        };
-        let f0 = quad(e[0], e[1], u0.y, du.y);
-        let f1 = quad(e[2], e[3], u0.y, du.y);
-        let d = [f1[0] - f0[0], f1[1] - f0[1], f1[2] - f0[2]];
-        let (p, q) = (u0.z, du.z);
-        let cubic = Cubic([f0[0] + d[0] * p, f0[1] + d[0] * q + d[1] * p, f0[2] + d[1] * q + d[2] * p, d[2] * q]);
+        let cubic = Cubic::along(&corners, u0, du);
         Patch { corners, u0, du, inv_extent, cubic, corner_gradients: None }
     }
 

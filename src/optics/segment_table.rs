@@ -33,6 +33,8 @@ struct Bin {
     kc: [f64; 3],
     /// The transfer function's colour at the bin's centre (defined where `kappa` is 0 too).
     rgb: [f32; 3],
+    /// Emitted colour over the bin, `kc / kappa` (0 where `kappa` is).
+    mean: [f32; 3],
     t: f64,
     k: [f64; 3],
     m: [f64; 3],
@@ -55,14 +57,12 @@ pub struct SegmentTable {
     bins: Vec<Bin>,
 }
 
-/// A value looked up: `T`, `K`, `M` there, and which bin it fell in.
+/// A value looked up: the value and the bin it fell in (the running sums there follow from the
+/// bin; kept this small because a ray carries one from cell to cell).
 #[derive(Debug, Clone, Copy)]
 pub struct Lookup {
     value: f64,
     bin: usize,
-    t: f64,
-    k: [f64; 3],
-    m: [f64; 3],
 }
 
 impl Lookup {
@@ -90,7 +90,8 @@ impl SegmentTable {
             for b in 0..count {
                 let (kappa, kc) = if count == 1 { point(tf, j, x0) } else { average(tf, j, x0 + h * b as f64, h) };
                 let c = tf.eval_segment(j, (x0 + h * (b as f64 + 0.5)) as f32);
-                let bin = Bin { x0: x0 + h * b as f64, kappa, kc, rgb: [c[0], c[1], c[2]], ..end };
+                let mean = if kappa > 0.0 { kc.map(|e| (e / kappa) as f32) } else { [0.0; 3] };
+                let bin = Bin { x0: x0 + h * b as f64, kappa, kc, rgb: [c[0], c[1], c[2]], mean, ..end };
                 end = bin.sums_at(x0 + h * (b + 1) as f64);
                 bins.push(bin);
             }
@@ -104,8 +105,7 @@ impl SegmentTable {
         let p = &self.pieces[self.xs.partition_point(|&x| x <= s)];
         let s = s as f64;
         let b = (((s - p.x0) * p.inv_h).max(0.0) as usize).min(p.bins - 1);
-        let end = self.bins[p.first + b].sums_at(s);
-        Lookup { value: s, bin: p.first + b, t: end.t, k: end.k, m: end.m }
+        Lookup { value: s, bin: p.first + b }
     }
 
     /// How fast extinction or emission changes with value between two lookups (the largest change
@@ -143,38 +143,43 @@ impl SegmentTable {
     /// [`SegmentTable::segment`] and the segment's optical depth.
     #[inline]
     pub fn segment_depth(&self, f: &Lookup, b: &Lookup, length: f32) -> (Rgba, f32) {
-        let length = length as f64;
         if f.bin == b.bin {
             let bin = &self.bins[f.bin];
-            let mean = if bin.kappa > 0.0 { bin.kc.map(|e| e / bin.kappa) } else { [0.0; 3] };
-            let tau = bin.kappa * length;
-            return (Segment { tau, mean, slope: [0.0; 3] }.rgba(), tau as f32);
+            let tau = bin.kappa as f32 * length;
+            return (Segment { tau, mean: bin.mean, slope: [0.0; 3] }.rgba(), tau);
         }
+        let length = length as f64;
+        let (f, b) = (self.bins[f.bin].sums_at(f.value), self.bins[b.bin].sums_at(b.value));
         let dt = b.t - f.t;
         if dt == 0.0 {
             return (Rgba::default(), 0.0);
         }
-        let tau = (length * dt / (b.value - f.value)).max(0.0);
+        let tau = (length * dt / (b.x0 - f.x0)).max(0.0);
         let inv_dt = 1.0 / dt;
         let mut mean = [0.0; 3];
         let mut slope = [0.0; 3];
         for i in 0..3 {
+            // The moment is a small difference of large sums: f64 up to here, f32 after.
             let dk = b.k[i] - f.k[i];
-            mean[i] = dk * inv_dt;
+            let m = dk * inv_dt;
             let moment = (b.m[i] - f.m[i] - f.t * dk) * inv_dt * inv_dt;
-            slope[i] = 12.0 * (moment - 0.5 * mean[i]);
+            mean[i] = m as f32;
+            slope[i] = (12.0 * (moment - 0.5 * m)) as f32;
         }
-        (Segment { tau, mean, slope }.rgba(), tau as f32)
+        let tau = tau as f32;
+        (Segment { tau, mean, slope }.rgba(), tau)
     }
 }
 
 impl Bin {
-    /// The running sums at `s` (in this bin, or beyond it as if the bin went on).
+    /// The running sums at `s` (in this bin, or beyond it as if the bin went on), as a bin that
+    /// starts at `s`.
     #[inline]
     fn sums_at(&self, s: f64) -> Bin {
         let d = s - self.x0;
         let dt = self.kappa * d;
         let mut out = *self;
+        out.x0 = s;
         out.t += dt;
         for i in 0..3 {
             out.k[i] += self.kc[i] * d;
@@ -218,27 +223,43 @@ fn average(tf: &TransferFunction, j: usize, x: f64, h: f64) -> (f64, [f64; 3]) {
 /// A segment of optical depth `tau` whose colour runs linearly in optical depth, with mean `mean` and
 /// change `slope` from front to back.
 struct Segment {
-    tau: f64,
-    mean: [f64; 3],
-    slope: [f64; 3],
+    tau: f32,
+    mean: [f32; 3],
+    slope: [f32; 3],
 }
 
 impl Segment {
     /// `∫₀^τ (mean + slope·(x/τ − ½))·e^{−x} dx` and `1 − e^{−τ}`.
     fn rgba(&self) -> Rgba {
         let tau = self.tau;
-        let alpha = -(-tau).exp_m1();
-        // φ(τ) = (1 − e^{−τ}(1 + τ))/τ − (1 − e^{−τ})/2, by its series where that cancels.
-        let phi = if tau < 1e-2 {
-            tau * tau * (-1.0 / 12.0 + tau * (1.0 / 24.0 + tau * (-1.0 / 80.0 + tau / 360.0)))
+        // φ(τ) = (1 − e^{−τ}(1 + τ))/τ − (1 − e^{−τ})/2 = Σ_{m≥2} (−1)^{m+1}(m−1)τ^m / (2(m+1)!): by
+        // that series (truncated below 2e−9) where the closed form cancels away f32's digits; α there
+        // by its own (below 3e−10), which also spares the library call on the hot path.
+        let (alpha, phi) = if tau < 0.5 {
+            let t = tau;
+            let alpha = t
+                * (1.0
+                    - t * (1.0 / 2.0
+                        - t * (1.0 / 6.0
+                            - t * (1.0 / 24.0
+                                - t * (1.0 / 120.0
+                                    - t * (1.0 / 720.0 - t * (1.0 / 5040.0 - t * (1.0 / 40320.0 - t / 362880.0))))))));
+            let phi = t
+                * t
+                * (-1.0 / 12.0
+                    + t * (1.0 / 24.0
+                        + t * (-1.0 / 80.0
+                            + t * (1.0 / 360.0 + t * (-1.0 / 2016.0 + t * (1.0 / 13440.0 - t / 103680.0))))));
+            (alpha, phi)
         } else {
-            (1.0 - (1.0 - alpha) * (1.0 + tau)) / tau - 0.5 * alpha
+            let alpha = super::segment_opacity(tau);
+            (alpha, (1.0 - (1.0 - alpha) * (1.0 + tau)) / tau - 0.5 * alpha)
         };
         let mut rgb = [0.0f32; 3];
         for (i, c) in rgb.iter_mut().enumerate() {
-            *c = (self.mean[i] * alpha + self.slope[i] * phi).clamp(0.0, alpha) as f32;
+            *c = (self.mean[i] * alpha + self.slope[i] * phi).clamp(0.0, alpha);
         }
-        Rgba { rgb, alpha: alpha as f32 }
+        Rgba { rgb, alpha }
     }
 }
 
@@ -275,6 +296,24 @@ mod tests {
         fn next(&mut self) -> f32 {
             self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (self.0 >> 40) as f32 / (1u64 << 24) as f32
+        }
+    }
+
+    /// The colour's closed form in f32 against the same in f64, across the switch to the series.
+    #[test]
+    fn the_colour_closed_form_holds_in_f32() {
+        for k in 0..400 {
+            let tau = 1e-4 * 1.04f64.powi(k);
+            let alpha = -(-tau).exp_m1();
+            let phi = (1.0 - (1.0 - alpha) * (1.0 + tau)) / tau - 0.5 * alpha;
+            let got = Segment { tau: tau as f32, mean: [0.0; 3], slope: [1.0, 0.0, 0.0] }.rgba();
+            assert!((got.alpha as f64 - alpha).abs() < 1e-7 * alpha.max(0.1), "τ = {tau}: α {} vs {alpha}", got.alpha);
+            // With mean 0 and slope 1 the red channel is φ, clamped to [0, α].
+            let want = phi.clamp(0.0, alpha) as f32;
+            assert!((got.rgb[0] - want).abs() < 2e-7, "τ = {tau}: {} vs {want}", got.rgb[0]);
+            let s = Segment { tau: tau as f32, mean: [0.5; 3], slope: [0.3, -0.3, 0.0] }.rgba();
+            let want = (0.5 * alpha - 0.3 * phi) as f32;
+            assert!((s.rgb[1] - want).abs() < 2e-7 * want.max(1.0), "τ = {tau}: {} vs {want}", s.rgb[1]);
         }
     }
 
@@ -327,7 +366,7 @@ mod tests {
             let l = 10f32.powf(rnd.next() * 2.0 - 1.0);
             let [_, _, c2, c3] = p.cubic.0;
             let curvature = 2.0 * c2.abs() + 6.0 * c3.abs();
-            exact.for_each_piece(&p, |ta, tb| {
+            exact.for_each_piece(&p.cubic, |ta, tb| {
                 let (f, b, h) = (table.lookup(p.value(ta)), table.lookup(p.value(tb)), tb - ta);
                 let (one, tau) = table.segment_depth(&f, &b, h * l);
                 let err = one.max_diff(&exact.piece(&p, ta, tb, l, Vec3::Z));
