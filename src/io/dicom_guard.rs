@@ -26,13 +26,14 @@ pub(crate) fn check(path: &Path) -> Result<(), String> {
     // The meta group is always explicit VR little endian; it names the data set's encoding.
     let mut syntax = String::new();
     while w.pos + 8 <= bytes.len() && w.u16(w.pos) == 0x0002 {
-        let (tag, _, len, at) = w.header()?;
+        let (tag, vr, len, at) = w.header()?;
         if len == UNDEFINED || at + len as usize > bytes.len() {
             return Err(format!(
                 "file meta element {tag} claims {len} bytes, the file has {} after it",
                 bytes.len() - at
             ));
         }
+        whole_values(tag, vr, len)?;
         if tag == Tag(0x0002, 0x0010) {
             syntax = String::from_utf8_lossy(&bytes[at..at + len as usize]).trim_end_matches(['\0', ' ']).to_string();
         }
@@ -46,6 +47,22 @@ pub(crate) fn check(path: &Path) -> Result<(), String> {
         _ => {}
     }
     w.data_set(bytes.len(), 0).map(|_| ())
+}
+
+/// The parser reads whole numbers of a binary VR's values and would take the rest of a ragged
+/// length for the next element's header.
+fn whole_values(tag: Tag, vr: Option<VR>, len: u32) -> Result<(), String> {
+    let Some(vr) = vr else { return Ok(()) };
+    let size = match vr {
+        VR::US | VR::SS | VR::OW => 2,
+        VR::UL | VR::SL | VR::FL | VR::AT | VR::OL | VR::OF => 4,
+        VR::FD | VR::SV | VR::UV | VR::OD | VR::OV => 8,
+        _ => 1,
+    };
+    if len % size != 0 {
+        return Err(format!("element {tag} ({vr}) is {len} bytes long, not a whole number of its {size}-byte values"));
+    }
+    Ok(())
 }
 
 struct Walk<'a> {
@@ -144,6 +161,7 @@ impl Walk<'_> {
             if at + len as usize > end {
                 return Err(format!("element {tag} claims {len} bytes, {} are left there", end.saturating_sub(at)));
             }
+            whole_values(tag, vr, len)?;
             if vr == Some(VR::SQ) {
                 self.items(at + len as usize, depth, false)?;
             }
