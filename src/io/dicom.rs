@@ -18,7 +18,10 @@
 //! Not read: colour images, deflated data sets, enhanced multi-frame files (per-frame functional groups instead of a
 //! frame offset vector), and compressed syntaxes the crates cannot decode (JPEG 2000, JPEG-LS); each
 //! is refused with the file and the reason. The patient orientation is not carried into the volume
-//! (bonvol's volumes have no direction matrix yet), so the default view is the index axes'.
+//! (bonvol's volumes have no direction matrix yet): for an axial series (rows along the patient's
+//! left, columns toward the back) the slices ascend toward the head, so the default view — from the
+//! front, index z up, the patient's left on the image's right — stands the patient upright; for a
+//! sagittal or coronal series it does not yet.
 
 use super::{header, regular_file, LoadError, Problem};
 use crate::volume::{check_dims, Volume, VoxelType};
