@@ -46,7 +46,7 @@ pub(crate) fn check(path: &Path) -> Result<(), String> {
         "1.2.840.10008.1.2.1.99" => return Err("a deflated data set (transfer syntax 1.2.840.10008.1.2.1.99)".into()),
         _ => {}
     }
-    w.data_set(bytes.len(), 0).map(|_| ())
+    w.data_set(bytes.len(), 0, false).map(|_| ())
 }
 
 /// The parser reads whole numbers of a binary VR's values and would take the rest of a ragged
@@ -140,18 +140,21 @@ impl Walk<'_> {
         }
     }
 
-    /// Walks elements until `end` or an item or sequence delimiter; returns where it stopped.
-    fn data_set(&mut self, end: usize, depth: u32) -> Result<usize, String> {
+    /// Walks elements until `end`, or (`delimited`: an item of undefined length) its delimiter.
+    /// Items and delimiters anywhere else are refused: the parser would read them as elements.
+    fn data_set(&mut self, end: usize, depth: u32, delimited: bool) -> Result<usize, String> {
         if depth > MAX_DEPTH {
             return Err(format!("sequences nested more than {MAX_DEPTH} deep"));
         }
         while self.pos + 8 <= end {
             let (tag, vr, len, at) = self.header()?;
-            if tag == Tag(0xFFFE, 0xE00D) || tag == Tag(0xFFFE, 0xE0DD) {
-                self.pos = at;
-                return Ok(self.pos);
-            }
             self.pos = at;
+            if tag.group() == 0xFFFE {
+                if delimited && tag == Tag(0xFFFE, 0xE00D) && len == 0 {
+                    return Ok(self.pos);
+                }
+                return Err(format!("{tag} (length {len}) where a data element belongs"));
+            }
             if len == UNDEFINED {
                 // Encapsulated pixel data holds fragments of raw bytes; anything else of undefined
                 // length is a sequence of data sets (the parser reads it as one whatever its VR).
@@ -177,20 +180,20 @@ impl Walk<'_> {
             let (tag, _, len, at) = self.header()?;
             self.pos = at;
             match tag {
-                Tag(0xFFFE, 0xE0DD) => return Ok(()),
+                Tag(0xFFFE, 0xE0DD) if len == 0 => return Ok(()),
                 Tag(0xFFFE, 0xE000) if len == UNDEFINED && !fragments => {
-                    self.data_set(end, depth + 1)?;
+                    self.data_set(end, depth + 1, true)?;
                 }
                 Tag(0xFFFE, 0xE000) if len != UNDEFINED => {
                     if at + len as usize > end {
                         return Err(format!("an item claims {len} bytes, {} are left there", end.saturating_sub(at)));
                     }
                     if !fragments {
-                        self.data_set(at + len as usize, depth + 1)?;
+                        self.data_set(at + len as usize, depth + 1, false)?;
                     }
                     self.pos = at + len as usize;
                 }
-                _ => return Err(format!("{tag} where an item was expected")),
+                _ => return Err(format!("{tag} (length {len}) where an item belongs")),
             }
         }
         Ok(())
