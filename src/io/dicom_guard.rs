@@ -59,7 +59,7 @@ fn whole_values(tag: Tag, vr: Option<VR>, len: u32) -> Result<(), String> {
         VR::FD | VR::SV | VR::UV | VR::OD | VR::OV => 8,
         _ => 1,
     };
-    if len % size != 0 {
+    if !len.is_multiple_of(size) {
         return Err(format!("element {tag} ({vr}) is {len} bytes long, not a whole number of its {size}-byte values"));
     }
     Ok(())
@@ -113,25 +113,13 @@ impl Walk<'_> {
             });
             return Ok((tag, vr, self.u32(p + 4), p + 8));
         }
-        let vr = VR::from_binary([self.b[p + 4], self.b[p + 5]]);
-        let long = vr.is_none_or(|vr| {
-            matches!(
-                vr,
-                VR::OB
-                    | VR::OD
-                    | VR::OF
-                    | VR::OL
-                    | VR::OV
-                    | VR::OW
-                    | VR::SQ
-                    | VR::SV
-                    | VR::UC
-                    | VR::UN
-                    | VR::UR
-                    | VR::UT
-                    | VR::UV
-            )
-        });
+        // Explicit VR: without a valid VR the parser falls back to a framing of its own; refused.
+        let Some(vr) = VR::from_binary([self.b[p + 4], self.b[p + 5]]) else {
+            return Err(format!("element {tag} has no valid value representation"));
+        };
+        use VR::*;
+        let long = matches!(vr, OB | OD | OF | OL | OV | OW | SQ | SV | UC | UN | UR | UT | UV);
+        let vr = Some(vr);
         if long {
             need(12)?;
             Ok((tag, vr, self.u32(p + 8), p + 12))

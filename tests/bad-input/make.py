@@ -129,13 +129,16 @@ w('dicom_jpeg2000.dcm', dicom(slice_(0, frames=2)[:-1] + [struct.pack('<HH', 0x7
     + struct.pack('<HHI', 0xFFFE, 0xE000, 0) + struct.pack('<HHI', 0xFFFE, 0xE000, 8) + b'notj2k!!' + struct.pack('<HHI', 0xFFFE, 0xE0DD, 0)],
     ts='1.2.840.10008.1.2.4.90'))
 # The same fragments under a tag that is not pixel data: the parser reads them as a sequence of data
-# sets, and "notj2k!!" as an element claiming gigabytes (found by the fuzzer).
+# sets, and "notj2k!!" as an element header with no valid VR (the fuzzer's first find: claiming GB).
 w('dicom_undefined_ob.dcm', dicom(slice_(0, frames=2)[:-1] + [struct.pack('<HH', 0x77E0, 0x10) + b'OB\0\0' + b'\xff\xff\xff\xff'
     + struct.pack('<HHI', 0xFFFE, 0xE000, 0) + struct.pack('<HHI', 0xFFFE, 0xE000, 8) + b'notj2k!!' + struct.pack('<HHI', 0xFFFE, 0xE0DD, 0)]))
 # Pixel data of length 0 followed by items and a sequence delimiter whose length claims gigabytes,
 # at the top level where no sequence is open (found by the fuzzer).
 w('dicom_stray_delimiter.dcm', dicom(slice_(0, frames=2)[:-1] + [elem(0x7FE0, 0x10, 'OB', b'')
     + struct.pack('<HHI', 0xFFFE, 0xE000, 8) + b'notj2k!!' + struct.pack('<HHI', 0xFFFE, 0xE0DD, 0xC2C2C2C2)]))
+# An element with no valid VR in an explicit-VR data set: the parser would read its length as
+# implicit VR's, from the next four bytes (found by the fuzzer).
+w('dicom_no_vr.dcm', dicom([struct.pack('<HH', 0x10, 0x10) + b'\0\0' + struct.pack('<H', 0) + struct.pack('<I', 0x40000000)] + slice_(0, frames=2)))
 # A UL element 2 bytes long: the parser reads no value and takes the next bytes for a header.
 ragged = dicom(slice_(0, frames=2))
 at = ragged.index(struct.pack('<HH', 0x28, 0x103) + b'US')
