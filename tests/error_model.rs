@@ -12,14 +12,13 @@ use bonvol::scene::{Prepared, Scene};
 use bonvol::selection::{Decision, Selection, SelectionParams};
 use bonvol::tree::BonTree;
 
-/// Every shared volume the readers load as one (of `dicom_pcir`'s, the CT series; its dose grid is
-/// a file, and the rest are refused).
-const DATASETS: [&str; 18] = [
+/// Every shared volume the readers load, but `dicom_pcir`'s: its CT series (16×16×5) and dose grid
+/// (10×10×15) are too small for any region to be drawn coarser at these targets.
+const DATASETS: [&str; 17] = [
     "anatomical_be",
     "blunt_fin",
     "bucky",
     "cthead",
-    "dicom_pcir/CT5N",
     "embryo",
     "fmri_example4d",
     "frog",
