@@ -340,6 +340,9 @@ fn stored_samples(obj: &DefaultDicomObject, path: &Path) -> Result<Vec<f64>, Loa
         let ts = obj.meta().transfer_syntax().trim_end_matches('\0').to_string();
         Problem::Unsupported(format!("pixel data in transfer syntax {ts}: {}", one_line(e))).at(path)
     };
+    if obj.element(tags::PIXEL_DATA).is_err() {
+        return Err(header("no PixelData: the file holds no image").at(path));
+    }
     let decoded = obj.decode_pixel_data().map_err(|e| unsupported(&e))?;
     if decoded.bits_allocated() != 32 {
         let options = ConvertOptions::new().with_modality_lut(ModalityLutOption::None);

@@ -139,6 +139,7 @@ w('dicom_stray_delimiter.dcm', dicom(slice_(0, frames=2)[:-1] + [elem(0x7FE0, 0x
 # An element with no valid VR in an explicit-VR data set: the parser would read its length as
 # implicit VR's, from the next four bytes (found by the fuzzer).
 w('dicom_no_vr.dcm', dicom([struct.pack('<HH', 0x10, 0x10) + b'\0\0' + struct.pack('<H', 0) + struct.pack('<I', 0x40000000)] + slice_(0, frames=2)))
+w('dicom_no_pixels.dcm', dicom(slice_(0, frames=2)[:-1]))
 # A UL element 2 bytes long: the parser reads no value and takes the next bytes for a header.
 ragged = dicom(slice_(0, frames=2))
 at = ragged.index(struct.pack('<HH', 0x28, 0x103) + b'US')
