@@ -675,6 +675,39 @@ fn validate(s: &Scene) -> Result<(), SceneError> {
 mod tests {
     use super::*;
 
+    /// `scenes/reference.toml` read as it stands is the default scene, and it names every key a
+    /// scene has (with each optional one set), as a setting or a commented-out line.
+    #[test]
+    fn the_reference_scene_documents_every_key() {
+        let text = include_str!("../scenes/reference.toml");
+        assert_eq!(Scene::parse(text, "reference.toml").unwrap().to_toml(), Scene::default().to_toml());
+        let mut full = Scene::default();
+        (full.data.dataset, full.data.series, full.data.synthetic) =
+            (Some("x".into()), Some("1.2".into()), Some("sphere".into()));
+        full.transfer = Some(TransferSpec { points: vec![[0.0; 5]], normalized: false });
+        full.importance = Some(ImportanceSpec { points: vec![[0.0, 1.0]], normalized: false });
+        (full.selection.clip, full.camera.distance, full.shading.range) = (Some([0.0; 6]), Some(3.0), Some([0.0, 1.0]));
+        let keys: toml::Table = toml::from_str(&full.to_toml()).unwrap();
+        // Commented-out settings (`# key = …`, `# [table]`) taken in; prose stays a comment.
+        let is_name = |s: &str| !s.is_empty() && s.chars().all(|c| c.is_ascii_lowercase() || c == '_');
+        let uncommented: Vec<&str> = text
+            .lines()
+            .map(|l| match l.strip_prefix("# ") {
+                Some(r) if r.strip_prefix('[').and_then(|r| r.strip_suffix(']')).is_some_and(is_name) => r,
+                Some(r) if r.split_once(" = ").is_some_and(|(k, _)| is_name(k)) => r,
+                _ => l,
+            })
+            .collect();
+        let documented: toml::Table = toml::from_str(&uncommented.join("\n")).unwrap();
+        for (table, entries) in &keys {
+            let doc = documented.get(table).and_then(|t| t.as_table());
+            let doc = doc.unwrap_or_else(|| panic!("[{table}] is not in scenes/reference.toml"));
+            for key in entries.as_table().unwrap().keys() {
+                assert!(doc.contains_key(key), "{table}.{key} is not in scenes/reference.toml");
+            }
+        }
+    }
+
     /// Saved scenes carry short numbers and read back to the same scene, number for number.
     #[test]
     fn saved_scenes_are_short_and_exact() {
