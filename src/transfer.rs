@@ -6,11 +6,15 @@
 //! spacing). Every renderer uses this one unit. The opacity channel is handed to the selection as a
 //! [`PiecewiseLinear`] so fully transparent regions are skipped.
 //!
-//! [`TransferFunction::default_for`] derives a transfer function from the data's range and histogram,
-//! as ParaView does for a new volume: a cool-to-warm colour map over the range, opacity zero at the
-//! most common value (the background: air, solvent, zero potential) rising linearly towards the far end
-//! of the range (both ends when the background is in the middle), scaled so that a ray across the
-//! volume's diagonal gathers an optical depth of about 2 on average.
+//! [`TransferFunction::default_for`] derives a transfer function from the data's range and histogram.
+//! When the most common value (the background) lies in the lowest quarter of the range — air around
+//! a CT, noise around an MR head — the object is separated by Otsu's threshold and shaped by its own
+//! value distribution (`object_above_background`: a haze, denser tissue, a nearly opaque top percent,
+//! inferno colours by rank), in the spirit of histogram-driven transfer functions (Kindlmann & Durkin
+//! 1998) without their gradient axis. Otherwise, as ParaView does for a new volume: a cool-to-warm
+//! colour map over the range, opacity zero at the most common value (solvent, zero potential) rising
+//! linearly towards the far end of the range (both ends when the background is in the middle), scaled
+//! so that a ray across the volume's diagonal gathers an optical depth of about 2 on average.
 
 use crate::piecewise::{locate, validate_xs, PiecewiseError, PiecewiseLinear};
 use crate::volume::Volume;
@@ -137,6 +141,9 @@ impl TransferFunction {
         }
         let mode = (0..BINS).max_by_key(|&b| hist[b]).unwrap_or(0);
         let width = (hi - lo) / BINS as f32;
+        if mode < BINS / 4 {
+            return Self::object_above_background(volume, frame, &hist, (lo, hi));
+        }
         let (b_lo, b_hi) = (lo + mode as f32 * width, lo + (mode + 1) as f32 * width);
         let ramp = |v: f32| -> f32 {
             if v >= b_hi && hi > b_hi {
@@ -176,6 +183,98 @@ impl TransferFunction {
                 [x, c[0], c[1], c[2], ramp(x) * top]
             })
             .collect();
+        TransferFunction::new(&points).expect("default points are valid")
+    }
+
+    /// The default where the background is the low end (air in CT, noise around an MR head): Otsu's
+    /// threshold on the histogram separates it from the object; over the object's own value
+    /// distribution, the common half (skin, soft tissue) is a thin haze, the next 40 % denser and
+    /// the top percent (bone, vessels) nearly opaque, scaled to the object's size; colours follow
+    /// inferno (a perceptually uniform map) from its 40 % point (below, it is too dark to read on
+    /// black), by rank within the object, so the rarer, denser structure is the brighter colour.
+    fn object_above_background(volume: &Volume, frame: &[f32], hist: &[u64], (lo, hi): (f32, f32)) -> Self {
+        let bins = hist.len();
+        let width = (hi - lo) / bins as f32;
+        let total: u64 = hist.iter().sum();
+        // Otsu: the split that maximises the between-class variance.
+        let (mut best, mut split) = (-1.0f64, 1);
+        let (mut w0, mut sum0) = (0u64, 0.0f64);
+        let sum_all: f64 = hist.iter().enumerate().map(|(b, &n)| b as f64 * n as f64).sum();
+        for (b, &n) in hist.iter().enumerate().take(bins - 1) {
+            w0 += n;
+            sum0 += b as f64 * n as f64;
+            let w1 = total - w0;
+            if w0 == 0 || w1 == 0 {
+                continue;
+            }
+            let (m0, m1) = (sum0 / w0 as f64, (sum_all - sum0) / w1 as f64);
+            let between = w0 as f64 * w1 as f64 * (m0 - m1).powi(2);
+            if between > best {
+                (best, split) = (between, b + 1);
+            }
+        }
+        let threshold = lo + split as f32 * width;
+        let object: u64 = hist[split..].iter().sum();
+        // The object's value at a fraction of its own distribution.
+        let quantile = |q: f64| -> f32 {
+            let target = (q * object as f64).ceil() as u64;
+            let mut seen = 0;
+            for (b, &n) in hist.iter().enumerate().skip(split) {
+                seen += n;
+                if seen >= target.max(1) {
+                    return lo + (b + 1) as f32 * width;
+                }
+            }
+            hi
+        };
+        // The object's size in voxel units: its share of the volume's diagonal.
+        let sp = volume.spacing();
+        let m = sp.iter().cloned().fold(f32::INFINITY, f32::min);
+        let extent: Vec<f64> = (0..3).map(|a| (volume.dims()[a] - 1) as f64 * (sp[a] / m) as f64).collect();
+        let diag = extent.iter().map(|e| e * e).sum::<f64>().sqrt();
+        let chord = (diag * (object as f64 / frame.len().max(1) as f64).cbrt() / 3f64.sqrt()).max(1.0);
+        let alpha = |depth: f64| (1.0 - (-depth / chord).exp()) as f32;
+        const INFERNO: [[f32; 3]; 7] = [
+            [0.578, 0.148, 0.404],
+            [0.735, 0.216, 0.330],
+            [0.865, 0.317, 0.226],
+            [0.955, 0.445, 0.098],
+            [0.988, 0.645, 0.040],
+            [0.964, 0.843, 0.273],
+            [0.988, 0.998, 0.645],
+        ];
+        let colour = |rank: f32| -> [f32; 3] {
+            let x = rank.clamp(0.0, 1.0) * (INFERNO.len() - 1) as f32;
+            let (k, f) = ((x as usize).min(INFERNO.len() - 2), x - (x as usize).min(INFERNO.len() - 2) as f32);
+            [0, 1, 2].map(|c| INFERNO[k][c] + (INFERNO[k + 1][c] - INFERNO[k][c]) * f)
+        };
+        // (object fraction, optical depth across the object's chord) at each control point.
+        let stops = [(0.0, 0.0), (0.5, 4.0), (0.9, 8.0), (0.99, 40.0), (1.0, 40.0)];
+        let mut points: Vec<[f32; 5]> = vec![];
+        let mut last = f32::NEG_INFINITY;
+        for (q, depth) in stops {
+            let x = if q == 0.0 {
+                threshold
+            } else if q == 1.0 {
+                hi
+            } else {
+                quantile(q)
+            };
+            if x <= last {
+                continue;
+            }
+            let c = colour(q as f32);
+            points.push([x, c[0], c[1], c[2], alpha(depth)]);
+            last = x;
+        }
+        if points.len() < 2 {
+            let c = colour(1.0);
+            points = vec![[threshold.min(hi), c[0], c[1], c[2], alpha(2.0)]];
+        }
+        // Below the threshold: transparent, in the first colour.
+        let first = points[0];
+        points.insert(0, [lo.min(first[0]), first[1], first[2], first[3], 0.0]);
+        points.dedup_by(|b, a| b[0] == a[0] && b[4] == a[4]);
         TransferFunction::new(&points).expect("default points are valid")
     }
 }

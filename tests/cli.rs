@@ -449,3 +449,33 @@ fn dicom_series_from_the_command_line() {
     let o = bonvol(&["render", "--data", r, "--size", "16x16", "--out", png.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// The default picture of a CT and an MR head (`--data` only, 256², the derived transfer function
+/// and its framing): the head covers at least a quarter of the frame, the frame's mean brightness
+/// is at least 40/255, and what is covered is not one flat colour (skin over bone, folds).
+#[test]
+fn default_pictures_show_the_head() {
+    let out = tempfile::tempdir().unwrap();
+    for name in ["cthead", "head_mr"] {
+        let exr = out.path().join(format!("{name}.exr"));
+        let data = common::dataset(name);
+        json(&["render", "--data", data.to_str().unwrap(), "--out", exr.to_str().unwrap(), "--json"]);
+        let (fb, _) = bonvol::framebuffer::Framebuffer::load(&exr).unwrap();
+        // What `bonvol render` writes as PNG: colour over the black background, 8 bits.
+        let bytes: Vec<[f32; 3]> =
+            fb.pixels.iter().map(|p| [0, 1, 2].map(|c| (p[c].clamp(0.0, 1.0) * 255.0).round())).collect();
+        let covered: Vec<f32> = bytes
+            .iter()
+            .filter(|c| c.iter().cloned().fold(0.0, f32::max) > 8.0)
+            .map(|c| (c[0] + c[1] + c[2]) / 3.0)
+            .collect();
+        let coverage = covered.len() as f32 / bytes.len() as f32;
+        let mean = bytes.iter().map(|c| (c[0] + c[1] + c[2]) / 3.0).sum::<f32>() / bytes.len() as f32;
+        let m = covered.iter().sum::<f32>() / covered.len().max(1) as f32;
+        let spread = (covered.iter().map(|v| (v - m).powi(2)).sum::<f32>() / covered.len().max(1) as f32).sqrt();
+        assert!(
+            coverage >= 0.25 && mean >= 40.0 && spread >= 20.0,
+            "{name}: coverage {coverage:.2}, mean {mean:.1}, spread {spread:.1}"
+        );
+    }
+}

@@ -60,6 +60,10 @@ fn segments_tile_the_chord() {
     for spec in ["odd:17x5x129", "sphere:33", "slab:12x9x2", "hipip-like:20x21x22"] {
         let mut s = scene(spec, 8);
         s.selection.use_paper_rule(0.05);
+        // A faint transfer function, so no ray terminates early (the derived default makes a
+        // sphere's core opaque), with the lowest tenth transparent so regions are skipped too.
+        let points = vec![[0.0, 1.0, 1.0, 1.0, 0.0], [0.1, 1.0, 1.0, 1.0, 0.0], [1.0, 1.0, 1.0, 1.0, 0.02]];
+        s.transfer = Some(bonvol::scene::TransferSpec { points, normalized: true });
         let p = s.prepare().unwrap();
         let lo = p.world.to_world(Vec3::ZERO);
         let hi = p.world.to_world(Vec3::from(p.tree.cells().map(|c| c as f32)));

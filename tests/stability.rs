@@ -226,6 +226,10 @@ fn marschner_lobb_at_every_tolerance() {
     let gpu = Gpu::new();
     let mut last = 0.0;
     let mut s = synthetic("marschner-lobb", 32);
+    // The derived default transfer function makes the lobes' tops opaque: there the GPU (which
+    // integrates `fast` as `accurate`) stops inside a piece at the termination threshold and the CPU
+    // at the piece's end, up to 1 − termination apart; without termination both integrate it all.
+    s.render.termination = 1.0;
     let reference = render(&s.prepare().unwrap(), CpuMethod::Tree, None).0;
     for t in [0.0, 0.01, 0.1, 0.3, 0.7, 1.0, 5.0] {
         s.selection.use_paper_rule(t);

@@ -21,8 +21,13 @@
 use super::Rgba;
 use crate::transfer::{extinction, TransferFunction};
 
-/// Bins per non-flat transfer-function segment.
-const BINS: usize = 512;
+/// Bins per non-flat transfer-function segment. The table integrates the binned transfer function
+/// exactly, so binning is its error floor where a ray sees little of a value range (the front of an
+/// opaque region). 512 left Marschner–Lobb drawn as one region under the derived default transfer
+/// function 1.3e−3 RMS (max 4e−3) from `accurate` at 32²; 2048: 8.4e−5 (4096: 1.4e−4, 8192: 2.8e−5
+/// — not monotone, the floor depends on where values fall in their bins), and the presets and VTK
+/// views 2–4× closer to `accurate` than at 512, for 1.11–1.13× the frame time (a larger table).
+const BINS: usize = 2048;
 
 /// One bin of the binned transfer function: from `x0`, extinction `kappa` and emission `kc = c·κ`;
 /// the running sums at `x0`.
