@@ -195,24 +195,7 @@ impl TransferFunction {
     fn object_above_background(volume: &Volume, frame: &[f32], hist: &[u64], (lo, hi): (f32, f32)) -> Self {
         let bins = hist.len();
         let width = (hi - lo) / bins as f32;
-        let total: u64 = hist.iter().sum();
-        // Otsu: the split that maximises the between-class variance.
-        let (mut best, mut split) = (-1.0f64, 1);
-        let (mut w0, mut sum0) = (0u64, 0.0f64);
-        let sum_all: f64 = hist.iter().enumerate().map(|(b, &n)| b as f64 * n as f64).sum();
-        for (b, &n) in hist.iter().enumerate().take(bins - 1) {
-            w0 += n;
-            sum0 += b as f64 * n as f64;
-            let w1 = total - w0;
-            if w0 == 0 || w1 == 0 {
-                continue;
-            }
-            let (m0, m1) = (sum0 / w0 as f64, (sum_all - sum0) / w1 as f64);
-            let between = w0 as f64 * w1 as f64 * (m0 - m1).powi(2);
-            if between > best {
-                (best, split) = (between, b + 1);
-            }
-        }
+        let split = otsu_split(hist);
         let threshold = lo + split as f32 * width;
         let object: u64 = hist[split..].iter().sum();
         // The object's value at a fraction of its own distribution.
@@ -234,20 +217,6 @@ impl TransferFunction {
         let diag = extent.iter().map(|e| e * e).sum::<f64>().sqrt();
         let chord = (diag * (object as f64 / frame.len().max(1) as f64).cbrt() / 3f64.sqrt()).max(1.0);
         let alpha = |depth: f64| (1.0 - (-depth / chord).exp()) as f32;
-        const INFERNO: [[f32; 3]; 7] = [
-            [0.578, 0.148, 0.404],
-            [0.735, 0.216, 0.330],
-            [0.865, 0.317, 0.226],
-            [0.955, 0.445, 0.098],
-            [0.988, 0.645, 0.040],
-            [0.964, 0.843, 0.273],
-            [0.988, 0.998, 0.645],
-        ];
-        let colour = |rank: f32| -> [f32; 3] {
-            let x = rank.clamp(0.0, 1.0) * (INFERNO.len() - 1) as f32;
-            let (k, f) = ((x as usize).min(INFERNO.len() - 2), x - (x as usize).min(INFERNO.len() - 2) as f32);
-            [0, 1, 2].map(|c| INFERNO[k][c] + (INFERNO[k + 1][c] - INFERNO[k][c]) * f)
-        };
         // (object fraction, optical depth across the object's chord) at each control point.
         let stops = [(0.0, 0.0), (0.5, 4.0), (0.9, 8.0), (0.99, 40.0), (1.0, 40.0)];
         let mut points: Vec<[f32; 5]> = vec![];
@@ -263,12 +232,12 @@ impl TransferFunction {
             if x <= last {
                 continue;
             }
-            let c = colour(q as f32);
+            let c = inferno(q as f32);
             points.push([x, c[0], c[1], c[2], alpha(depth)]);
             last = x;
         }
         if points.len() < 2 {
-            let c = colour(1.0);
+            let c = inferno(1.0);
             points = vec![[threshold.min(hi), c[0], c[1], c[2], alpha(2.0)]];
         }
         // Below the threshold: transparent, in the first colour.
@@ -277,6 +246,47 @@ impl TransferFunction {
         points.dedup_by(|b, a| b[0] == a[0] && b[4] == a[4]);
         TransferFunction::new(&points).expect("default points are valid")
     }
+}
+
+/// Otsu's split of a histogram: the first bin of the upper class, chosen to maximise the variance
+/// between the two classes.
+fn otsu_split(hist: &[u64]) -> usize {
+    let total: u64 = hist.iter().sum();
+    let sum_all: f64 = hist.iter().enumerate().map(|(b, &n)| b as f64 * n as f64).sum();
+    let (mut best, mut split) = (-1.0f64, 1);
+    let (mut w0, mut sum0) = (0u64, 0.0f64);
+    for (b, &n) in hist.iter().enumerate().take(hist.len() - 1) {
+        w0 += n;
+        sum0 += b as f64 * n as f64;
+        let w1 = total - w0;
+        if w0 == 0 || w1 == 0 {
+            continue;
+        }
+        let (m0, m1) = (sum0 / w0 as f64, (sum_all - sum0) / w1 as f64);
+        let between = w0 as f64 * w1 as f64 * (m0 - m1).powi(2);
+        if between > best {
+            (best, split) = (between, b + 1);
+        }
+    }
+    split
+}
+
+/// Inferno (matplotlib's perceptually uniform map) from its 40 % point to its end, at `rank` in
+/// [0, 1], linear between samples a tenth apart.
+fn inferno(rank: f32) -> [f32; 3] {
+    const INFERNO: [[f32; 3]; 7] = [
+        [0.578, 0.148, 0.404],
+        [0.735, 0.216, 0.330],
+        [0.865, 0.317, 0.226],
+        [0.955, 0.445, 0.098],
+        [0.988, 0.645, 0.040],
+        [0.964, 0.843, 0.273],
+        [0.988, 0.998, 0.645],
+    ];
+    let x = rank.clamp(0.0, 1.0) * (INFERNO.len() - 1) as f32;
+    let k = (x as usize).min(INFERNO.len() - 2);
+    let f = x - k as f32;
+    [0, 1, 2].map(|c| INFERNO[k][c] + (INFERNO[k + 1][c] - INFERNO[k][c]) * f)
 }
 
 /// Extinction coefficient from opacity per unit length: `κ = −ln(1 − α₁)` (as `−ln_1p(−α₁)`; below

@@ -463,13 +463,45 @@ fn to_patient_axes(
 /// A series of single-frame slice files.
 fn slice_series(images: &[&Image]) -> Result<Volume, LoadError> {
     let first = images[0];
+    let stack = stack(images)?;
+    let dims = [first.columns as usize, first.rows as usize, stack.slices.len()];
+    check_size(dims, &first.path)?;
+    let per_slice = dims[0] * dims[1];
+    let mut data = Vec::with_capacity(per_slice * dims[2]);
+    let mut types = Vec::new();
+    let mut rescaled = false;
+    for img in &stack.slices {
+        let obj = open(&img.path, true)?;
+        types.push(stored_type(&obj, &img.path)?);
+        let (samples, r) = physical(&obj, &img.path, per_slice)?;
+        rescaled |= r;
+        data.extend(samples);
+    }
+    let voxel_type = if rescaled || types.iter().any(|t| *t != types[0]) { VoxelType::F32 } else { types[0] };
+    let (data, dims, spacing) = to_patient_axes(data, dims, stack.spacing, stack.axes);
+    volume(dims, spacing, voxel_type, data, &first.path)
+}
+
+/// Slices in order along their normal, with the grid they make.
+struct Stack<'a> {
+    slices: Vec<&'a Image>,
+    /// x, y (PixelSpacing) and the measured slice gap.
+    spacing: [f64; 3],
+    /// The patient directions of the row, the column and the slice normal.
+    axes: Axes,
+}
+
+/// Orders slice headers by position along the normal and checks they make one regular grid: one
+/// size, orientation and pixel spacing, distinct evenly spaced positions on the normal's line.
+fn stack<'a>(images: &[&'a Image]) -> Result<Stack<'a>, LoadError> {
+    let first = images[0];
     let Some(orientation) = first.orientation else {
         return Err(header("no ImageOrientationPatient: the slices cannot be ordered in space").at(&first.path));
     };
     let n = normal(&first.path, orientation)?;
     let spacing = in_plane(first)?;
     let mut placed = Vec::with_capacity(images.len());
-    for img in images {
+    for &img in images {
         let mismatch = |what: String| {
             Err(Problem::NotAVolume(format!("{what} differs from {}", first.path.display())).at(&img.path))
         };
@@ -489,7 +521,7 @@ fn slice_series(images: &[&Image]) -> Result<Volume, LoadError> {
         let Some(p) = img.position else {
             return Err(header("no ImagePositionPatient: the slice cannot be placed").at(&img.path));
         };
-        placed.push((dot(p, n), p, *img));
+        placed.push((dot(p, n), p, img));
     }
     placed.sort_by(|a, b| a.0.total_cmp(&b.0));
     let positions: Vec<f64> = placed.iter().map(|p| p.0).collect();
@@ -507,23 +539,12 @@ fn slice_series(images: &[&Image]) -> Result<Volume, LoadError> {
             .at(&img.path));
         }
     }
-    let dims = [first.columns as usize, first.rows as usize, placed.len()];
-    check_size(dims, &first.path)?;
-    let per_slice = dims[0] * dims[1];
-    let mut data = Vec::with_capacity(per_slice * dims[2]);
-    let mut types = Vec::new();
-    let mut rescaled = false;
-    for (_, _, img) in &placed {
-        let obj = open(&img.path, true)?;
-        types.push(stored_type(&obj, &img.path)?);
-        let (samples, r) = physical(&obj, &img.path, per_slice)?;
-        rescaled |= r;
-        data.extend(samples);
-    }
-    let voxel_type = if rescaled || types.iter().any(|t| *t != types[0]) { VoxelType::F32 } else { types[0] };
-    let axes = [[orientation[0], orientation[1], orientation[2]], [orientation[3], orientation[4], orientation[5]], n];
-    let (data, dims, spacing) = to_patient_axes(data, dims, [spacing[0], spacing[1], dz], axes);
-    volume(dims, spacing, voxel_type, data, &first.path)
+    let o = orientation;
+    Ok(Stack {
+        slices: placed.into_iter().map(|p| p.2).collect(),
+        spacing: [spacing[0], spacing[1], dz],
+        axes: [[o[0], o[1], o[2]], [o[3], o[4], o[5]], n],
+    })
 }
 
 /// One multi-frame file whose frames GridFrameOffsetVector places along the normal (RT dose).
