@@ -12,6 +12,7 @@ pub mod compare;
 pub mod cpu;
 pub mod error_model;
 pub mod framebuffer;
+pub mod framing;
 pub mod gpu;
 pub mod io;
 pub mod memory;

@@ -23,7 +23,7 @@
 //! patient's left on the image's right — stands the patient upright whether the series is axial,
 //! coronal or sagittal (an oblique one is shown along its nearest axes).
 
-use super::{header, regular_file, LoadError, Problem};
+use super::{header, read_all, LoadError, Problem};
 use crate::volume::{check_dims, Volume, VoxelType};
 use dicom_dictionary_std::tags;
 use dicom_object::{DefaultDicomObject, OpenFileOptions};
@@ -190,15 +190,16 @@ fn regular_files(dir: &Path) -> Result<Vec<PathBuf>, LoadError> {
 }
 
 /// Opens a DICOM file (after the checks every reader makes), up to its pixel data or whole.
+/// The file is read once: the guard walks the bytes the crates then parse.
 fn open(path: &Path, pixels: bool) -> Result<DefaultDicomObject, LoadError> {
-    regular_file(path)?;
-    if !is_dicom(path) {
+    let bytes = read_all(path)?;
+    if bytes.get(128..132) != Some(MAGIC.as_slice()) {
         return Err(header("not a DICOM file (no DICM marker after the 128-byte preamble)").at(path));
     }
-    super::dicom_guard::check(path).map_err(|why| header(format!("DICOM: {why}")).at(path))?;
+    super::dicom_guard::check(&bytes).map_err(|why| header(format!("DICOM: {why}")).at(path))?;
     let options = OpenFileOptions::new();
     let options = if pixels { options } else { options.read_until(tags::PIXEL_DATA) };
-    options.open_file(path).map_err(|e| header(format!("DICOM: {}", one_line(&e))).at(path))
+    options.from_reader(&bytes[128..]).map_err(|e| header(format!("DICOM: {}", one_line(&e))).at(path))
 }
 
 /// An error and its causes on one line.

@@ -9,8 +9,6 @@
 use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry, VirtualVr};
 use dicom_core::{Tag, VR};
 use dicom_dictionary_std::StandardDataDictionary;
-use std::io::Read;
-use std::path::Path;
 
 /// Undefined length: the element runs to its delimiter.
 const UNDEFINED: u32 = 0xFFFF_FFFF;
@@ -18,11 +16,9 @@ const UNDEFINED: u32 = 0xFFFF_FFFF;
 /// How deep sequences may nest before the file is refused (real files nest a handful).
 const MAX_DEPTH: u32 = 64;
 
-/// Checks the file at `path` (its length already known to be bounded), or says what is wrong.
-pub(crate) fn check(path: &Path) -> Result<(), String> {
-    let mut bytes = Vec::new();
-    std::fs::File::open(path).and_then(|mut f| f.read_to_end(&mut bytes)).map_err(|e| e.to_string())?;
-    let mut w = Walk { b: &bytes, pos: 132, explicit: true, big: false };
+/// Checks a Part-10 file's bytes (preamble and marker included), or says what is wrong.
+pub(crate) fn check(bytes: &[u8]) -> Result<(), String> {
+    let mut w = Walk { b: bytes, pos: 132, explicit: true, big: false };
     // The meta group is always explicit VR little endian; it names the data set's encoding.
     let mut syntax = String::new();
     while w.pos + 8 <= bytes.len() && w.u16(w.pos) == 0x0002 {
