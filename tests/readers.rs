@@ -1,9 +1,10 @@
 //! Every reader on its real file from the shared data folder: dims, type and the checksum of the
-//! decoded samples (re-serialised little-endian in the original type), as each dataset's toml states.
+//! decoded samples in the file's order (re-serialised little-endian in the original type), as each
+//! dataset's toml states; and the reordering onto the patient axes the file's orientation asks for.
 
 mod common;
 
-use bonvol::io::load;
+use bonvol::io::{load, load_as_stored};
 use bonvol::volume::Volume;
 use common::{dataset, expected, sha256_hex};
 use std::path::Path;
@@ -21,7 +22,7 @@ fn check(v: &Volume, dims: &[usize], voxel_type: &str, sha: &str, what: &str) {
 /// Loads the dataset through its folder (the `[volume]` descriptor) and checks it against its toml.
 fn check_dataset(name: &str) -> Volume {
     let e = expected(name);
-    let v = load(&dataset(name)).unwrap_or_else(|err| panic!("{name}: {err}"));
+    let v = load_as_stored(&dataset(name), None).unwrap_or_else(|err| panic!("{name}: {err}"));
     check(&v, &e.dims, &e.voxel_type, &e.sha256, name);
     v
 }
@@ -29,7 +30,7 @@ fn check_dataset(name: &str) -> Volume {
 fn check_file(name: &str, file: &str) -> Volume {
     let e = expected(name);
     let p = dataset(name).join(file);
-    let v = load(&p).unwrap_or_else(|err| panic!("{}: {err}", p.display()));
+    let v = load_as_stored(&p, None).unwrap_or_else(|err| panic!("{}: {err}", p.display()));
     check(&v, &e.dims, &e.voxel_type, &e.sha256, file);
     v
 }
@@ -74,6 +75,29 @@ fn nifti_gzip_4d_and_big_endian() {
     assert!((sp[0] - 2.0).abs() < 1e-5 && (sp[1] - 2.0).abs() < 1e-5 && (sp[2] - 2.2).abs() < 1e-5, "{sp:?}");
     let v = check_dataset("anatomical_be");
     assert_eq!(v.range(), (-610.0, 30393.0));
+}
+
+/// anatomical_be's sform is diag(−2, 2, 2) in RAS: x runs toward the patient's left and y toward
+/// the front, so on the patient axes (LPS) y is reversed and nothing else moves.
+#[test]
+fn nifti_sform_reorders_onto_the_patient_axes() {
+    let stored = load_as_stored(&dataset("anatomical_be"), None).unwrap();
+    let axes = stored.patient_axes().expect("the file has an sform");
+    assert_eq!(axes, [[2.0, 0.0, 0.0], [0.0, -2.0, 0.0], [0.0, 0.0, 2.0]]);
+    let shown = load(&dataset("anatomical_be")).unwrap();
+    let [nx, ny, nz] = stored.dims();
+    assert_eq!(shown.dims(), [nx, ny, nz]);
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                assert_eq!(shown.data()[shown.index(x, y, z)], stored.data()[stored.index(x, ny - 1 - y, z)]);
+            }
+        }
+    }
+    // A file without orientation loads as stored.
+    let raw = load(&dataset("head_mr")).unwrap();
+    assert!(raw.patient_axes().is_none());
+    assert_eq!(raw.data(), load_as_stored(&dataset("head_mr"), None).unwrap().data());
 }
 
 #[test]

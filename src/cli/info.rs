@@ -62,6 +62,8 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         "time_step": a.source.time_step,
         "spacing": volume.spacing(),
         "voxel_type": volume.voxel_type().name(),
+        // Whether the file placed the volume in the patient (its samples are then on the LPS axes).
+        "patient_oriented": volume.patient_axes().is_some(),
         "min": stats.min,
         "max": stats.max,
         "mean": stats.mean,
@@ -107,6 +109,14 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         volume.time_steps(),
         volume.spacing(),
         volume.voxel_type()
+    );
+    println!(
+        "orientation  {}",
+        if volume.patient_axes().is_some() {
+            "from the file: x, y, z reordered to run toward the patient's left, back and head"
+        } else {
+            "none in the file: x, y, z as stored"
+        }
     );
     println!("values       min {} max {} mean {:.6} std {:.6}", stats.min, stats.max, stats.mean, stats.std);
     println!(

@@ -101,7 +101,7 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
                 ))
                 .at(path));
             }
-            super::load(&target)
+            super::load_as_stored(&target, None)
         }
         other => {
             Err(header(format!("[volume] unknown format '{other}' (raw, slices, nrrd, nifti, mhd, vtk, vti, slc)"))

@@ -17,14 +17,12 @@
 //!
 //! Not read: colour images, deflated data sets, enhanced multi-frame files (per-frame functional groups instead of a
 //! frame offset vector), and compressed syntaxes the crates cannot decode (JPEG 2000, JPEG-LS); each
-//! is refused with the file and the reason. bonvol's volumes have no direction matrix, so the
-//! samples are reordered instead ([`to_patient_axes`]): index x, y, z run as near as the acquisition
-//! allows toward the patient's left, back and head, and the default view — from the front, z up, the
-//! patient's left on the image's right — stands the patient upright whether the series is axial,
-//! coronal or sagittal (an oblique one is shown along its nearest axes).
+//! is refused with the file and the reason. The row, column and normal directions go with the
+//! samples as the volume's patient axes, which [`super::load`] reorders onto (so a series stands
+//! upright whether axial, coronal or sagittal; [`crate::volume::PatientAxes`]).
 
 use super::{header, read_all, LoadError, Problem};
-use crate::volume::{check_dims, Volume, VoxelType};
+use crate::volume::{check_dims, PatientAxes, Volume, VoxelType};
 use dicom_dictionary_std::tags;
 use dicom_object::{DefaultDicomObject, OpenFileOptions};
 use dicom_pixeldata::{ConvertOptions, ModalityLutOption, PixelDecoder};
@@ -416,51 +414,6 @@ fn check_size(dims: [usize; 3], path: &Path) -> Result<(), LoadError> {
     crate::memory::check(dims, 1, 4).map_err(|e| Problem::Volume(e).at(path))
 }
 
-/// The patient directions (LPS) of the volume's index axes: the row direction, the column
-/// direction and the normal the slices ascend along.
-type Axes = [[f64; 3]; 3];
-
-/// Reorders and flips the samples so index x, y and z run as near as the acquisition allows
-/// toward the patient's left, back and head (LPS): for any series acquired along the body's axes,
-/// axial, coronal or sagittal, the default view (from the front, z up) then stands the patient
-/// upright with the patient's left on the image's right. Returns the new dims and spacing.
-fn to_patient_axes(
-    data: Vec<f32>,
-    dims: [usize; 3],
-    spacing: [f64; 3],
-    axes: Axes,
-) -> (Vec<f32>, [usize; 3], [f64; 3]) {
-    // For each patient axis, the index axis most nearly along it, and whether it runs backwards.
-    let mut source = [0usize; 3];
-    let mut flip = [false; 3];
-    let mut used = [false; 3];
-    for j in 0..3 {
-        let i =
-            (0..3).filter(|&i| !used[i]).max_by(|&a, &b| axes[a][j].abs().total_cmp(&axes[b][j].abs())).unwrap_or(j);
-        used[i] = true;
-        source[j] = i;
-        flip[j] = axes[i][j] < 0.0;
-    }
-    let new_dims = source.map(|i| dims[i]);
-    let new_spacing = source.map(|i| spacing[i]);
-    if source == [0, 1, 2] && flip == [false; 3] {
-        return (data, dims, spacing);
-    }
-    let mut out = Vec::with_capacity(data.len());
-    let mut old = [0usize; 3];
-    for z in 0..new_dims[2] {
-        for y in 0..new_dims[1] {
-            for x in 0..new_dims[0] {
-                for (j, n) in [x, y, z].into_iter().enumerate() {
-                    old[source[j]] = if flip[j] { new_dims[j] - 1 - n } else { n };
-                }
-                out.push(data[old[0] + dims[0] * (old[1] + dims[1] * old[2])]);
-            }
-        }
-    }
-    (out, new_dims, new_spacing)
-}
-
 /// A series of single-frame slice files.
 fn slice_series(images: &[&Image]) -> Result<Volume, LoadError> {
     let first = images[0];
@@ -479,8 +432,7 @@ fn slice_series(images: &[&Image]) -> Result<Volume, LoadError> {
         data.extend(samples);
     }
     let voxel_type = if rescaled || types.iter().any(|t| *t != types[0]) { VoxelType::F32 } else { types[0] };
-    let (data, dims, spacing) = to_patient_axes(data, dims, stack.spacing, stack.axes);
-    volume(dims, spacing, voxel_type, data, &first.path)
+    Ok(volume(dims, stack.spacing, voxel_type, data, &first.path)?.with_patient_axes(stack.axes))
 }
 
 /// Slices in order along their normal, with the grid they make.
@@ -489,7 +441,7 @@ struct Stack<'a> {
     /// x, y (PixelSpacing) and the measured slice gap.
     spacing: [f64; 3],
     /// The patient directions of the row, the column and the slice normal.
-    axes: Axes,
+    axes: PatientAxes,
 }
 
 /// Orders slice headers by position along the normal and checks they make one regular grid: one
@@ -583,42 +535,9 @@ fn multi_frame(img: &Image) -> Result<Volume, LoadError> {
     }
     let voxel_type = if rescaled { VoxelType::F32 } else { stored_type(&obj, path)? };
     let spacing = [spacing[0], spacing[1], dz];
-    let (data, dims, spacing) = match img.orientation {
-        Some(o) => {
-            let axes = [[o[0], o[1], o[2]], [o[3], o[4], o[5]], normal(path, o)?];
-            to_patient_axes(data, dims, spacing, axes)
-        }
-        None => (data, dims, spacing),
-    };
-    volume(dims, spacing, voxel_type, data, path)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A sagittal series (rows toward the back, columns toward the feet, slices ascending toward
-    /// the patient's right): reordered so x runs left, y back, z up.
-    #[test]
-    fn a_sagittal_series_is_reordered_to_the_patient_axes() {
-        let dims = [2, 3, 4];
-        let data: Vec<f32> = (0..24).map(|k| k as f32).collect();
-        let (row, col) = ([0.0, 1.0, 0.0], [0.0, 0.0, -1.0]);
-        let n = normal(Path::new("x"), [row[0], row[1], row[2], col[0], col[1], col[2]]).unwrap();
-        assert_eq!(n, [-1.0, 0.0, 0.0]);
-        let (out, new_dims, spacing) = to_patient_axes(data.clone(), dims, [0.5, 0.7, 2.0], [row, col, n]);
-        assert_eq!(new_dims, [4, 2, 3]);
-        assert_eq!(spacing, [2.0, 0.5, 0.7]);
-        let old = |x: usize, y: usize, z: usize| data[x + 2 * (y + 3 * z)];
-        for z in 0..3 {
-            for y in 0..2 {
-                for x in 0..4 {
-                    // x (left) is the slice axis reversed, y (back) the rows, z (up) the columns reversed.
-                    assert_eq!(out[x + 4 * (y + 2 * z)], old(y, 2 - z, 3 - x), "({x}, {y}, {z})");
-                }
-            }
-        }
-        let axial = to_patient_axes(data.clone(), dims, [1.0; 3], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
-        assert_eq!((axial.0, axial.1), (data, dims), "an axial series stays as it is");
-    }
+    let v = volume(dims, spacing, voxel_type, data, path)?;
+    Ok(match img.orientation {
+        Some(o) => v.with_patient_axes([[o[0], o[1], o[2]], [o[3], o[4], o[5]], normal(path, o)?]),
+        None => v,
+    })
 }

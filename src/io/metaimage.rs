@@ -4,14 +4,15 @@
 //! Supported: `NDims` 3 or 4, `DimSize`, `ElementSpacing` (else `ElementSize`), `ElementType` MET_*
 //! scalars, `ElementByteOrderMSB`/`BinaryDataByteOrderMSB`, `HeaderSize` (−1 = data at the end),
 //! `CompressedData` (zlib), `ElementNumberOfChannels` 1, and `ElementDataFile` as `LOCAL`, one file,
-//! `LIST` of slice files, or a `%d` pattern `FORMAT MIN MAX STEP`.
+//! `LIST` of slice files, or a `%d` pattern `FORMAT MIN MAX STEP`; `TransformMatrix` gives the patient
+//! axes the samples are reordered onto.
 
 use super::raw::Layout;
 use super::{
     check_raw_length, header, read_all, read_head, read_rest, regular_file, sibling, text, unzlib_limited, LoadError,
     Problem,
 };
-use crate::volume::{Endian, Volume, VoxelType};
+use crate::volume::{Endian, PatientAxes, Volume, VoxelType};
 use std::path::{Path, PathBuf};
 
 pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
@@ -44,7 +45,26 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
         }
         super::descriptor::concat_slices(&files, need / files.len(), header_size.max(0) as u64)?
     };
-    layout.decode(&data, false).map_err(|p| p.at(path))
+    let volume = layout.decode(&data, false).map_err(|p| p.at(path))?;
+    Ok(match patient_axes(&get).map_err(|p| p.at(path))? {
+        Some(axes) => volume.with_patient_axes(axes),
+        None => volume,
+    })
+}
+
+/// `TransformMatrix` (also spelled `Rotation` or `Orientation`): each index axis's direction in turn, in ITK's physical frame, which is LPS.
+fn patient_axes<'a>(get: &impl Fn(&str) -> Option<&'a str>) -> Result<Option<PatientAxes>, Problem> {
+    let Some(m) = get("TransformMatrix").or_else(|| get("Rotation")).or_else(|| get("Orientation")) else {
+        return Ok(None);
+    };
+    let v: Vec<f64> = m.split_whitespace().map(|t| text::number(t, "TransformMatrix")).collect::<Result<_, _>>()?;
+    // NDims × NDims values; a 4-D series's fourth axis is time.
+    let n = match v.len() {
+        9 => 3,
+        16 => 4,
+        k => return Err(header(format!("TransformMatrix has {k} values (9 or 16 expected)"))),
+    };
+    Ok(Some([0, 1, 2].map(|i| [v[n * i], v[n * i + 1], v[n * i + 2]])))
 }
 
 type Fields = Vec<(String, String)>;
@@ -178,5 +198,19 @@ mod tests {
         h.extend([1u8, 2, 3, 4, 5]);
         std::fs::write(&p, &h).unwrap();
         assert!(load(&p).unwrap_err().to_string().contains("corrupt"));
+    }
+
+    /// `TransformMatrix` lists each index axis's direction in turn (ITK's LPS frame); a 4-D
+    /// header's 16 values have time as the fourth.
+    #[test]
+    fn transform_matrix_gives_the_axes() {
+        let axes = |m: &str| patient_axes(&|k: &str| (k == "TransformMatrix").then_some(m));
+        assert_eq!(axes("0 1 0 0 0 -1 -1 0 0").unwrap(), Some([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]]));
+        assert_eq!(
+            axes("1 0 0 0 0 -1 0 0 0 0 1 0 0 0 0 1").unwrap(),
+            Some([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]])
+        );
+        assert!(axes("1 0 0 1").is_err());
+        assert!(patient_axes(&|_: &str| None).unwrap().is_none());
     }
 }

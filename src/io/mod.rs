@@ -113,7 +113,15 @@ pub fn load(path: &Path) -> Result<Volume, LoadError> {
 }
 
 /// [`load`], choosing DICOM series `series` where a folder holds several (an error elsewhere).
+/// Samples are reordered onto the patient axes where the file says where those are
+/// ([`Volume::on_patient_axes`]).
 pub fn load_series(path: &Path, series: Option<&str>) -> Result<Volume, LoadError> {
+    load_as_stored(path, series)?.on_patient_axes().map_err(|e| Problem::Volume(e).at(path))
+}
+
+/// The volume with its samples in the file's order, and the file's orientation recorded
+/// ([`Volume::patient_axes`]).
+pub fn load_as_stored(path: &Path, series: Option<&str>) -> Result<Volume, LoadError> {
     let dicom = is_dicom_source(path);
     if let Some(uid) = series.filter(|_| !dicom) {
         return Err(Problem::Series(format!("--series {uid}: only DICOM data has series")).at(path));

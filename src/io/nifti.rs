@@ -4,11 +4,12 @@
 //! block is read here, after `vox_offset`, so that its size is checked against the file before anything
 //! is allocated. Up to four dimensions (x, y, z, t); higher ones must be 1. When `scl_slope` is set
 //! (finite and non-zero, and not the identity 1/0) the samples are scaled to `slope·v + inter` and the
-//! volume's type becomes `f32`, since the scaled values no longer fit the stored type.
+//! volume's type becomes `f32`, since the scaled values no longer fit the stored type. The sform
+//! (else the qform) gives the patient axes the samples are reordered onto.
 
 use super::raw::Layout;
 use super::{header, sibling, LoadError, Problem};
-use crate::volume::{Endian, Volume, VoxelType};
+use crate::volume::{from_ras, Endian, PatientAxes, Volume, VoxelType};
 use nifti::{Endianness, NiftiHeader};
 use std::io::Read;
 use std::path::Path;
@@ -78,14 +79,40 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
         data
     };
     let vol = layout.decode(&bytes, false).map_err(|p| p.at(path))?;
-    match scale {
-        None => Ok(vol),
+    let vol = match scale {
+        None => vol,
         Some((slope, inter)) => {
             let data = vol.data().iter().map(|&v| (slope as f64 * v as f64 + inter as f64) as f32).collect();
             Volume::new(vol.dims(), vol.time_steps(), vol.spacing(), VoxelType::F32, data)
-                .map_err(|e| Problem::Volume(e).at(path))
+                .map_err(|e| Problem::Volume(e).at(path))?
         }
-    }
+    };
+    Ok(match patient_axes(&hdr) {
+        Some(axes) => vol.with_patient_axes(axes),
+        None => vol,
+    })
+}
+
+/// The index axes' directions from the sform (preferred, as most readers do) or else the qform,
+/// from RAS into LPS; none when neither is set.
+fn patient_axes(h: &NiftiHeader) -> Option<PatientAxes> {
+    let ras = if h.sform_code > 0 {
+        let rows = [h.srow_x, h.srow_y, h.srow_z].map(|r| r.map(f64::from));
+        [0, 1, 2].map(|i| [rows[0][i], rows[1][i], rows[2][i]])
+    } else if h.qform_code > 0 {
+        // The rotation of the unit quaternion (a, b, c, d); qfac (pixdim[0], ±1) flips the third axis.
+        let [b, c, d] = [h.quatern_b, h.quatern_c, h.quatern_d].map(f64::from);
+        let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
+        let qfac = if h.pixdim[0] < 0.0 { -1.0 } else { 1.0 };
+        [
+            [a * a + b * b - c * c - d * d, 2.0 * (b * c + a * d), 2.0 * (b * d - a * c)],
+            [2.0 * (b * c - a * d), a * a + c * c - b * b - d * d, 2.0 * (c * d + a * b)],
+            [2.0 * (b * d + a * c), 2.0 * (c * d - a * b), a * a + d * d - c * c - b * b].map(|v| qfac * v),
+        ]
+    } else {
+        return None;
+    };
+    Some(from_ras(ras))
 }
 
 /// `x.hdr` → `x.img`.
@@ -149,4 +176,24 @@ fn layout(h: &NiftiHeader) -> Result<(Layout, Option<(f32, f32)>), Problem> {
     let scale = (h.scl_slope.is_finite() && h.scl_slope != 0.0 && !(h.scl_slope == 1.0 && h.scl_inter == 0.0))
         .then_some((h.scl_slope, if h.scl_inter.is_finite() { h.scl_inter } else { 0.0 }));
     Ok((Layout { dims: [dims[0], dims[1], dims[2]], time_steps, voxel_type, endian, spacing }, scale))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// anatomical_be's qform (b, c, d = 0, 1, 0, qfac −1) says what its sform says: x toward the
+    /// patient's left, y toward the front, z up; the sform wins where both are set.
+    #[test]
+    fn qform_and_sform_give_the_same_axes() {
+        let mut h = NiftiHeader { qform_code: 1, sform_code: 0, quatern_c: 1.0, ..Default::default() };
+        h.pixdim[0] = -1.0;
+        assert_eq!(patient_axes(&h), Some([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]]));
+        h.sform_code = 1;
+        h.srow_x = [0.0, 0.0, 3.0, 0.0];
+        h.srow_y = [2.0, 0.0, 0.0, 0.0];
+        h.srow_z = [0.0, 2.0, 0.0, 0.0];
+        assert_eq!(patient_axes(&h), Some([[0.0, -2.0, 0.0], [0.0, 0.0, 2.0], [-3.0, 0.0, 0.0]]));
+        assert_eq!(patient_axes(&NiftiHeader { qform_code: 0, sform_code: 0, ..Default::default() }), None);
+    }
 }

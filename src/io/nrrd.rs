@@ -3,15 +3,16 @@
 //! Supported: `type`, `dimension` 3 or 4 (the fourth axis is time), `sizes`, `endian`, `encoding`
 //! raw/gzip/ascii, `spacings` or `space directions` (spacing = length of each direction vector),
 //! `byte skip` (−1 = data at the end, raw only), `line skip`, and `data file` as one name, `LIST`, or
-//! `FORMAT MIN MAX STEP [SUBDIM]`. Fields bonvol has no use for (`kinds`, `space origin`, key/value
-//! pairs, ...) are ignored as the format allows.
+//! `FORMAT MIN MAX STEP [SUBDIM]`. An anatomical `space` (RAS, LAS, LPS) with `space directions` gives
+//! the patient axes the samples are reordered onto. Fields bonvol has no use for (`kinds`, `space
+//! origin`, key/value pairs, ...) are ignored as the format allows.
 
 use super::raw::Layout;
 use super::{
     check_raw_length, gunzip_limited, header, read_all, read_head, read_rest, regular_file, sibling, text, LoadError,
     Problem, HEAD_BYTES,
 };
-use crate::volume::{Endian, Volume, VoxelType};
+use crate::volume::{from_ras, Endian, PatientAxes, Volume, VoxelType};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,6 +41,24 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
         return Err(header(format!("no end of the header (a blank line) in its first {HEAD_BYTES} bytes")).at(path));
     }
     let (layout, encoding) = layout(&hdr).map_err(|p| p.at(path))?;
+    let axes = patient_axes(&hdr).map_err(|p| p.at(path))?;
+    let volume = samples(path, len, head, &hdr, data_start, &layout, encoding)?;
+    Ok(match axes {
+        Some(axes) => volume.with_patient_axes(axes),
+        None => volume,
+    })
+}
+
+/// The samples, from after the header or from the data files it names.
+fn samples(
+    path: &Path,
+    len: u64,
+    head: Vec<u8>,
+    hdr: &Header,
+    data_start: usize,
+    layout: &Layout,
+    encoding: Encoding,
+) -> Result<Volume, LoadError> {
     let need = layout.byte_len().map_err(|p| p.at(path))?;
     let byte_skip: i64 =
         hdr.get("byte skip").map(|s| text::number(s, "byte skip")).transpose().map_err(|p| p.at(path))?.unwrap_or(0);
@@ -48,7 +67,7 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     if byte_skip < -1 || (byte_skip == -1 && encoding != Encoding::Raw) {
         return Err(header(format!("byte skip {byte_skip}: only raw encoding may use -1")).at(path));
     }
-    let files = data_files(path, &hdr).map_err(|p| p.at(path))?;
+    let files = data_files(path, hdr).map_err(|p| p.at(path))?;
     let per_file = need / files.len().max(1);
     if files.is_empty() {
         // Attached: the data follows the header's blank line.
@@ -57,7 +76,7 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
         }
         let bytes = read_rest(path, len, head)?;
         let data = extract(&bytes[data_start..], encoding, byte_skip, line_skip, need).map_err(|p| p.at(path))?;
-        return decode(&layout, encoding, &data, need).map_err(|p| p.at(path));
+        return decode(layout, encoding, &data, need).map_err(|p| p.at(path));
     }
     if need % files.len() != 0 {
         return Err(header(format!("{} data files do not split {need} bytes evenly", files.len())).at(path));
@@ -74,7 +93,7 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
         let raw = read_all(f)?;
         all.extend(extract(&raw, encoding, byte_skip, line_skip, per_file).map_err(|p| p.at(f))?);
     }
-    decode(&layout, encoding, &all, need).map_err(|p| p.at(path))
+    decode(layout, encoding, &all, need).map_err(|p| p.at(path))
 }
 
 /// Splits the header lines from the attached data; returns the fields and where the data starts.
@@ -159,7 +178,8 @@ fn layout(hdr: &Header) -> Result<(Layout, Encoding), Problem> {
         }
         text::spacing(&v, "spacings")?
     } else if let Some(s) = hdr.get("space directions") {
-        text::spacing(&direction_lengths(s)?, "space directions")?
+        let lengths: Vec<f64> = directions(s)?.iter().map(|v| v.iter().map(|c| c * c).sum::<f64>().sqrt()).collect();
+        text::spacing(&lengths, "space directions")?
     } else {
         [1.0; 3]
     };
@@ -167,8 +187,8 @@ fn layout(hdr: &Header) -> Result<(Layout, Encoding), Problem> {
     Ok((Layout { dims: [sizes[0], sizes[1], sizes[2]], time_steps, voxel_type, endian, spacing }, encoding))
 }
 
-/// Lengths of the first three `(x,y,z)` vectors of a `space directions` field.
-fn direction_lengths(s: &str) -> Result<Vec<f64>, Problem> {
+/// The first three vectors of a `space directions` field (their first three components).
+fn directions(s: &str) -> Result<Vec<[f64; 3]>, Problem> {
     let mut out = Vec::new();
     for tok in s.split_whitespace().take(3) {
         if tok == "none" {
@@ -176,12 +196,31 @@ fn direction_lengths(s: &str) -> Result<Vec<f64>, Problem> {
         }
         let inner = tok.trim_start_matches('(').trim_end_matches(')');
         let v: Vec<f64> = inner.split(',').map(|c| text::number(c, "space directions")).collect::<Result<_, _>>()?;
-        out.push(v.iter().map(|c| c * c).sum::<f64>().sqrt());
+        if v.len() < 3 {
+            return Err(header(format!("space directions: '{tok}' is not a 3-D vector")));
+        }
+        out.push([v[0], v[1], v[2]]);
     }
     if out.len() < 3 {
         return Err(header("space directions: expected a vector per axis"));
     }
     Ok(out)
+}
+
+/// The index axes' patient directions, where `space` names an anatomical frame and `space
+/// directions` gives the axes in it (`scanner-xyz` and the handed frames say nothing anatomical).
+fn patient_axes(hdr: &Header) -> Result<Option<PatientAxes>, Problem> {
+    let (Some(space), Some(dirs)) = (hdr.get("space"), hdr.get("space directions")) else { return Ok(None) };
+    let space = space.to_ascii_lowercase();
+    let space = space.trim_end_matches("-time");
+    let d = directions(dirs)?;
+    let axes = [d[0], d[1], d[2]];
+    Ok(match space {
+        "left-posterior-superior" | "lps" => Some(axes),
+        "right-anterior-superior" | "ras" => Some(from_ras(axes)),
+        "left-anterior-superior" | "las" => Some(axes.map(|[x, y, z]| [x, -y, z])),
+        _ => None,
+    })
 }
 
 /// The detached data files, in order (empty for attached data).
@@ -256,6 +295,35 @@ mod tests {
     fn reads_spacing_from_space_directions() {
         let h = hdr("NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\nspace directions: (2,0,0) (0,3,0) (0,0,4)\n\n");
         assert_eq!(layout(&h).unwrap().0.spacing, [2.0, 3.0, 4.0]);
+    }
+
+    /// An anatomical `space` turns the directions into LPS; a non-anatomical one gives none.
+    #[test]
+    fn patient_axes_follow_the_space() {
+        let base = "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n";
+        let dirs = "space directions: (0,-1,0) (1,0,0) (0,0,2)\n";
+        let ras = hdr(&format!("{base}space: right-anterior-superior\n{dirs}\n"));
+        assert_eq!(patient_axes(&ras).unwrap(), Some([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 2.0]]));
+        let las = hdr(&format!("{base}space: LAS\n{dirs}\n"));
+        assert_eq!(patient_axes(&las).unwrap(), Some([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 2.0]]));
+        assert_eq!(patient_axes(&hdr(&format!("{base}space: scanner-xyz\n{dirs}\n"))).unwrap(), None);
+        assert_eq!(patient_axes(&hdr(&format!("{base}{dirs}\n"))).unwrap(), None);
+        let flat = hdr(&format!("{base}space: RAS\nspace directions: (1,0) (0,1) (0,0)\n\n"));
+        assert!(patient_axes(&flat).is_err(), "a 2-component direction");
+    }
+
+    /// Through `io::load`: an RAS volume whose x runs toward the right is mirrored along x.
+    #[test]
+    fn a_right_running_x_is_mirrored_on_load() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.nrrd");
+        let head = "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\nspace: RAS\n";
+        let mut f = format!("{head}space directions: (1,0,0) (0,-1,0) (0,0,1)\n\n").into_bytes();
+        f.extend(0u8..8);
+        std::fs::write(&p, &f).unwrap();
+        let v = crate::io::load(&p).unwrap();
+        assert_eq!(v.data(), &[1.0, 0.0, 3.0, 2.0, 5.0, 4.0, 7.0, 6.0]);
+        assert_eq!(crate::io::load_as_stored(&p, None).unwrap().data(), &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
     }
 
     #[test]

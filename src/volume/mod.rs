@@ -7,7 +7,10 @@
 //! everything the tree and the renderers rely on (at least two samples per axis, finite values, positive
 //! spacing), so no later stage has to.
 
+mod orientation;
 pub mod synthetic;
+
+pub use orientation::{from_ras, PatientAxes};
 mod voxel;
 
 pub use voxel::{Endian, VoxelType};
@@ -86,6 +89,8 @@ pub struct Volume {
     voxel_type: VoxelType,
     data: Vec<f32>,
     range: (f32, f32),
+    /// Where the file says the index axes point in the patient, when it says so.
+    patient_axes: Option<PatientAxes>,
 }
 
 impl Volume {
@@ -117,7 +122,7 @@ impl Volume {
             return Err(VolumeError::NonFinite { count, first });
         }
         let range = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-        Ok(Volume { dims, time_steps, spacing, voxel_type, data, range })
+        Ok(Volume { dims, time_steps, spacing, voxel_type, data, range, patient_axes: None })
     }
 
     /// Samples per axis `[x, y, z]`.
