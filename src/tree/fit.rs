@@ -7,9 +7,11 @@
 //! `Σ 1 = n` and `Σ u² = n(n²−1)/12`. The fit is stored as its values at the box's 8 corners, the form
 //! a cell's model already has, so every renderer evaluates nodes and cells the same way.
 //!
-//! Errors are RMS residuals over the node's samples, computed in a second exact pass (not from
-//! `Σf² − Σp²`, which cancels): for the trilinear fit, for the constant (mean) fit, and the same two
-//! with each squared residual weighted by the importance of the sample's value.
+//! Errors are RMS residuals over the node's samples, for the trilinear fit and for the constant
+//! (mean) fit. Without importance they come from the same single pass as the moments, through the
+//! basis's orthogonality, on samples shifted by the box's first one so nothing cancels but the box's
+//! own variation ([`fit_unweighted`]); with importance each squared residual is weighted by the
+//! importance of its sample's value, in a second pass ([`fit_weighted`]).
 
 use super::NodeFit;
 
@@ -24,7 +26,7 @@ pub(crate) struct Grid<'a> {
 
 impl Grid<'_> {
     #[inline]
-    fn row_start(&self, x: usize, y: usize, z: usize) -> usize {
+    pub(super) fn row_start(&self, x: usize, y: usize, z: usize) -> usize {
         x + self.dims[0] * (y + self.dims[1] * z)
     }
 }
@@ -37,95 +39,271 @@ fn sum_sq(n: usize) -> f64 {
 
 /// Fits the samples of the box of cells `[lo, hi)`.
 pub(crate) fn fit_box(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
-    let n = [0, 1, 2].map(|a| (hi[a] - lo[a]) as usize + 1);
-    let m = n.map(|n| (n as f64 - 1.0) / 2.0);
-    let ux: Vec<f64> = (0..n[0]).map(|i| i as f64 - m[0]).collect();
+    match g.weights {
+        None => fit_unweighted(g, lo, hi),
+        Some(w) => fit_weighted(g, w, lo, hi),
+    }
+}
 
-    // Pass 1: the 8 moments (index bit 0 = u, bit 1 = v, bit 2 = w), min and max.
+/// A box's sample grid: samples per axis and the centre offsets `(n−1)/2`.
+struct BoxGrid {
+    lo: [usize; 3],
+    n: [usize; 3],
+    m: [f64; 3],
+}
+
+impl BoxGrid {
+    fn new(lo: [u32; 3], hi: [u32; 3]) -> BoxGrid {
+        let n = [0, 1, 2].map(|a| (hi[a] - lo[a]) as usize + 1);
+        BoxGrid { lo: lo.map(|v| v as usize), n, m: n.map(|n| (n as f64 - 1.0) / 2.0) }
+    }
+
+    fn count(&self) -> f64 {
+        (self.n[0] * self.n[1] * self.n[2]) as f64
+    }
+
+    /// Calls `row(v, w, samples)` for each x-row of the box.
+    #[inline]
+    fn rows<'a>(&self, g: &Grid<'a>, mut row: impl FnMut(f64, f64, usize)) {
+        for k in 0..self.n[2] {
+            let w = k as f64 - self.m[2];
+            for j in 0..self.n[1] {
+                let v = j as f64 - self.m[1];
+                row(v, w, g.row_start(self.lo[0], self.lo[1] + j, self.lo[2] + k));
+            }
+        }
+    }
+
+    /// The fit's coefficients from the 8 moments (bit 0 = u, bit 1 = v, bit 2 = w): each moment over
+    /// the product of its axes' `Σ1 = n` or `Σu² = n(n²−1)/12`.
+    fn coefficients(&self, mom: &[f64; 8]) -> [f64; 8] {
+        let inv = [0, 1, 2].map(|a| [1.0 / self.n[a] as f64, 1.0 / sum_sq(self.n[a])]);
+        std::array::from_fn(|b| mom[b] * inv[0][b & 1] * inv[1][(b >> 1) & 1] * inv[2][(b >> 2) & 1])
+    }
+
+    /// The fit's values at the box's 8 corners, plus `offset`: at `u = ±m` each term is its
+    /// coefficient times `Π m` with the corner's signs, so the corners are the Walsh–Hadamard
+    /// transform of the scaled coefficients.
+    fn corners(&self, c: &[f64; 8], offset: f64) -> [f32; 8] {
+        let mut t: [f64; 8] =
+            std::array::from_fn(|b| c[b] * (0..3).filter(|a| b & (1 << a) != 0).map(|a| self.m[a]).product::<f64>());
+        // Butterflies on each bit: a corner on the high side of an axis adds a term with that bit,
+        // the low side subtracts it.
+        for bit in [1, 2, 4] {
+            for i in 0..8 {
+                if i & bit == 0 {
+                    let (lo, hi) = (t[i] - t[i | bit], t[i] + t[i | bit]);
+                    (t[i], t[i | bit]) = (lo, hi);
+                }
+            }
+        }
+        t.map(|v| (offset + v) as f32)
+    }
+}
+
+/// Adds one row's sums `Σf` and `Σf·u` to the 8 moments at `(v, w)`.
+#[inline]
+fn add_row(mom: &mut [f64; 8], s0: f64, s1: f64, v: f64, w: f64) {
+    for (b, (r, fac)) in
+        [(s0, 1.0), (s1, 1.0), (s0, v), (s1, v), (s0, w), (s1, w), (s0, v * w), (s1, v * w)].iter().enumerate()
+    {
+        mom[b] += r * fac;
+    }
+}
+
+/// One row's `Σg`, `Σg·u`, `Σg²` (`g = f − f₀`, `u` from `u0` in steps of 1), min and max.
+pub(super) struct RowSums {
+    pub s0: f64,
+    pub s1: f64,
+    pub s2: f64,
+    pub min: f32,
+    pub max: f32,
+}
+
+impl RowSums {
+    /// In four lanes, so no sum or extreme waits on the one before it (samples are finite: plain
+    /// comparisons, not NaN-aware `min`, which is a longer chain).
+    #[inline]
+    pub(super) fn of(row: &[f32], f0: f32, u0: f64) -> RowSums {
+        const LANES: usize = 4;
+        let (mut s0, mut s1, mut s2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
+        let (mut lo, mut hi) = ([f32::INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
+        let mut u: [f64; LANES] = std::array::from_fn(|l| u0 + l as f64);
+        let chunks = row.chunks_exact(LANES);
+        let tail = chunks.remainder();
+        for c in chunks {
+            let c: &[f32; LANES] = c.try_into().expect("chunks_exact");
+            for l in 0..LANES {
+                let d = (c[l] - f0) as f64;
+                s0[l] += d;
+                s1[l] += d * u[l];
+                s2[l] += d * d;
+                u[l] += LANES as f64;
+                lo[l] = if c[l] < lo[l] { c[l] } else { lo[l] };
+                hi[l] = if c[l] > hi[l] { c[l] } else { hi[l] };
+            }
+        }
+        for (l, &f) in tail.iter().enumerate() {
+            let d = (f - f0) as f64;
+            s0[l] += d;
+            s1[l] += d * u[l];
+            s2[l] += d * d;
+            lo[l] = if f < lo[l] { f } else { lo[l] };
+            hi[l] = if f > hi[l] { f } else { hi[l] };
+        }
+        let sum = |a: [f64; LANES]| (a[0] + a[1]) + (a[2] + a[3]);
+        let min = lo.iter().fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
+        let max = hi.iter().fold(f32::NEG_INFINITY, |m, &v| if v > m { v } else { m });
+        RowSums { s0: sum(s0), s1: sum(s1), s2: sum(s2), min, max }
+    }
+}
+
+/// One pass: moments and `Σg²` of `g = f − f₀` (`f₀` the box's first sample), so the residuals follow
+/// from the orthogonality of the basis, `Σ(g − p)² = Σg² − Σ c_b·m_b` and `Σ(g − ḡ)² = Σg² − m₀²/N`.
+/// The shift makes these differences of sums of the box's own variation, not of its values: they
+/// lose digits only against the variation, not against the mean, and a constant box is exactly 0.
+pub(super) fn fit_unweighted(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
+    let bx = BoxGrid::new(lo, hi);
+    if bx.n == [3, 3, 3] {
+        return fit_level1(g, lo, hi);
+    }
+    let f0 = g.samples[g.row_start(bx.lo[0], bx.lo[1], bx.lo[2])];
+    let mut sums = Sums::new();
+    bx.rows(g, |v, w, start| {
+        let r = RowSums::of(&g.samples[start..start + bx.n[0]], f0, -bx.m[0]);
+        sums.add(r, v, w);
+    });
+    sums.fit(lo, hi, f0)
+}
+
+/// [`fit_unweighted`] for the 3×3×3 samples of a level-1 node (most of the tree's nodes). With
+/// `u, v, w ∈ {−1, 0, 1}` each moment is a sum or a difference of the rows' sums, taken along y and
+/// then z.
+fn fit_level1(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
+    let base = g.row_start(lo[0] as usize, lo[1] as usize, lo[2] as usize);
+    let (sy, sz) = (g.dims[0], g.dims[0] * g.dims[1]);
+    let f0 = g.samples[base];
+    let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+    let mut sq = 0.0f64;
+    // Per row (j, k): Σg and Σg·u.
+    let mut s = [[[0.0f64; 2]; 3]; 3];
+    for (k, plane) in s.iter_mut().enumerate() {
+        for (j, row_sums) in plane.iter_mut().enumerate() {
+            let at = base + j * sy + k * sz;
+            let row: &[f32; 3] = g.samples[at..at + 3].try_into().expect("three samples");
+            for &f in row {
+                min = if f < min { f } else { min };
+                max = if f > max { f } else { max };
+            }
+            let d = row.map(|f| (f - f0) as f64);
+            sq += d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            *row_sums = [d[0] + d[1] + d[2], d[2] - d[0]];
+        }
+    }
+    let mut mom = [0.0f64; 8];
+    for bu in 0..2 {
+        // Along y: the sum and the difference of the outer rows, per plane.
+        let t: [[f64; 2]; 3] =
+            std::array::from_fn(|k| [s[k][0][bu] + s[k][1][bu] + s[k][2][bu], s[k][2][bu] - s[k][0][bu]]);
+        for bv in 0..2 {
+            mom[bu | bv << 1] = t[0][bv] + t[1][bv] + t[2][bv];
+            mom[bu | bv << 1 | 4] = t[2][bv] - t[0][bv];
+        }
+    }
+    Sums { mom, sq, min, max }.fit(lo, hi, f0)
+}
+
+/// A box's running sums in the single pass: the 8 moments, `Σg²`, min and max.
+pub(super) struct Sums {
+    /// The 8 moments in the box's centred coordinates.
+    pub mom: [f64; 8],
+    pub sq: f64,
+    pub min: f32,
+    pub max: f32,
+}
+
+impl Sums {
+    fn new() -> Sums {
+        Sums { mom: [0.0; 8], sq: 0.0, min: f32::INFINITY, max: f32::NEG_INFINITY }
+    }
+
+    #[inline]
+    fn add(&mut self, r: RowSums, v: f64, w: f64) {
+        self.sq += r.s2;
+        self.min = if r.min < self.min { r.min } else { self.min };
+        self.max = if r.max > self.max { r.max } else { self.max };
+        add_row(&mut self.mom, r.s0, r.s1, v, w);
+    }
+
+    /// The fits and their residuals, the samples having been shifted by `f0`.
+    pub(super) fn fit(&self, lo: [u32; 3], hi: [u32; 3], f0: f32) -> NodeFit {
+        let bx = BoxGrid::new(lo, hi);
+        let c = bx.coefficients(&self.mom);
+        let count = bx.count();
+        let e_lin = self.sq - c.iter().zip(&self.mom).map(|(c, m)| c * m).sum::<f64>();
+        let e_const = self.sq - self.mom[0] * self.mom[0] / count;
+        let rms = |s: f64| (s.max(0.0) / count).sqrt() as f32;
+        let (err_trilinear, err_constant) = (rms(e_lin), rms(e_const));
+        NodeFit {
+            corners: bx.corners(&c, f0 as f64),
+            mean: (f0 as f64 + c[0]) as f32,
+            min: self.min,
+            max: self.max,
+            err_trilinear,
+            err_constant,
+            werr_trilinear: err_trilinear,
+            werr_constant: err_constant,
+            _pad: 0.0,
+        }
+    }
+}
+
+/// Two passes: the moments, then each squared residual weighted by its sample's importance.
+fn fit_weighted(g: &Grid, weights: &[f32], lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
+    let bx = BoxGrid::new(lo, hi);
     let mut mom = [0.0f64; 8];
     let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
-    for k in 0..n[2] {
-        let w = k as f64 - m[2];
-        for j in 0..n[1] {
-            let v = j as f64 - m[1];
-            let s = g.row_start(lo[0] as usize, lo[1] as usize + j, lo[2] as usize + k);
-            let row = &g.samples[s..s + n[0]];
-            let (mut s0, mut s1) = (0.0f64, 0.0f64);
-            for (&f, &u) in row.iter().zip(&ux) {
-                s0 += f as f64;
-                s1 += f as f64 * u;
-                min = min.min(f);
-                max = max.max(f);
-            }
-            for (b, (r, fac)) in
-                [(s0, 1.0), (s1, 1.0), (s0, v), (s1, v), (s0, w), (s1, w), (s0, v * w), (s1, v * w)].iter().enumerate()
-            {
-                mom[b] += r * fac;
-            }
+    bx.rows(g, |v, w, start| {
+        let (mut s0, mut s1) = (0.0f64, 0.0f64);
+        let mut u = -bx.m[0];
+        for &f in &g.samples[start..start + bx.n[0]] {
+            s0 += f as f64;
+            s1 += f as f64 * u;
+            u += 1.0;
+            min = min.min(f);
+            max = max.max(f);
         }
-    }
-    let d = |axis: usize, bit: usize| if bit == 0 { n[axis] as f64 } else { sum_sq(n[axis]) };
-    let mut c = [0.0f64; 8];
-    for (b, cb) in c.iter_mut().enumerate() {
-        *cb = mom[b] / (d(0, b & 1) * d(1, (b >> 1) & 1) * d(2, (b >> 2) & 1));
-    }
-    let eval = |u: f64, v: f64, w: f64| {
-        c[0] + c[1] * u + c[2] * v + c[3] * u * v + c[4] * w + c[5] * u * w + c[6] * v * w + c[7] * u * v * w
-    };
-    let mut corners = [0.0f32; 8];
-    for (i, corner) in corners.iter_mut().enumerate() {
-        let s = |bit: usize, axis: usize| if i & bit != 0 { m[axis] } else { -m[axis] };
-        *corner = eval(s(1, 0), s(2, 1), s(4, 2)) as f32;
-    }
+        add_row(&mut mom, s0, s1, v, w);
+    });
+    let c = bx.coefficients(&mom);
     let mean = c[0];
-
-    // Pass 2: residuals of both models, plain and importance-weighted.
     let (mut e_lin, mut e_const, mut we_lin, mut we_const) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    for k in 0..n[2] {
-        let w = k as f64 - m[2];
-        for j in 0..n[1] {
-            let v = j as f64 - m[1];
-            // Along a row the fit is linear in u: p = a + b·u.
-            let a = c[0] + c[2] * v + c[4] * w + c[6] * v * w;
-            let b = c[1] + c[3] * v + c[5] * w + c[7] * v * w;
-            let s = g.row_start(lo[0] as usize, lo[1] as usize + j, lo[2] as usize + k);
-            let row = &g.samples[s..s + n[0]];
-            match g.weights {
-                None => {
-                    for (&f, &u) in row.iter().zip(&ux) {
-                        let f = f as f64;
-                        e_lin += (f - (a + b * u)).powi(2);
-                        e_const += (f - mean).powi(2);
-                    }
-                }
-                Some(wts) => {
-                    for ((&f, &u), &wt) in row.iter().zip(&ux).zip(&wts[s..s + n[0]]) {
-                        let (f, wt) = (f as f64, wt as f64);
-                        let (rl, rc) = ((f - (a + b * u)).powi(2), (f - mean).powi(2));
-                        e_lin += rl;
-                        e_const += rc;
-                        we_lin += wt * rl;
-                        we_const += wt * rc;
-                    }
-                }
-            }
+    bx.rows(g, |v, w, start| {
+        // Along a row the fit is linear in u: p = a + b·u.
+        let a = c[0] + c[2] * v + c[4] * w + c[6] * v * w;
+        let b = c[1] + c[3] * v + c[5] * w + c[7] * v * w;
+        let mut u = -bx.m[0];
+        for (&f, &wt) in g.samples[start..start + bx.n[0]].iter().zip(&weights[start..start + bx.n[0]]) {
+            let (f, wt) = (f as f64, wt as f64);
+            let (rl, rc) = ((f - (a + b * u)).powi(2), (f - mean).powi(2));
+            e_lin += rl;
+            e_const += rc;
+            we_lin += wt * rl;
+            we_const += wt * rc;
+            u += 1.0;
         }
-    }
-    let count = (n[0] * n[1] * n[2]) as f64;
+    });
+    let count = bx.count();
     let rms = |s: f64| (s / count).sqrt() as f32;
-    let (werr_trilinear, werr_constant) = match g.weights {
-        None => (rms(e_lin), rms(e_const)),
-        Some(_) => (rms(we_lin), rms(we_const)),
-    };
     NodeFit {
-        corners,
+        corners: bx.corners(&c, 0.0),
         mean: mean as f32,
         min,
         max,
         err_trilinear: rms(e_lin),
         err_constant: rms(e_const),
-        werr_trilinear,
-        werr_constant,
+        werr_trilinear: rms(we_lin),
+        werr_constant: rms(we_const),
         _pad: 0.0,
     }
 }

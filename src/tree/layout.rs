@@ -55,17 +55,16 @@ pub(crate) fn child_boxes(node: &BonNode) -> impl Iterator<Item = ([u32; 3], [u3
 pub(crate) fn build_topology(cells: [u32; 3]) -> Vec<BonNode> {
     let root_lo = [0; 3];
     let level = split_level(root_lo, cells, root_level(cells));
-    let mut nodes = vec![BonNode::new(root_lo, cells, level)];
+    let mut nodes = Vec::with_capacity(bon_nodes_per_level(cells).iter().sum::<u64>() as usize + 1);
+    nodes.push(BonNode::new(root_lo, cells, level));
     let mut i = 0;
     while i < nodes.len() {
         let node = nodes[i];
         if node.level() >= 2 {
-            let first = nodes.len() as u32;
-            let children: Vec<BonNode> = child_boxes(&node)
-                .map(|(lo, hi)| BonNode::new(lo, hi, split_level(lo, hi, node.level() - 1)))
-                .collect();
-            nodes.extend(children);
-            nodes[i].first_child = first;
+            nodes[i].first_child = nodes.len() as u32;
+            for (lo, hi) in child_boxes(&node) {
+                nodes.push(BonNode::new(lo, hi, split_level(lo, hi, node.level() - 1)));
+            }
         }
         i += 1;
     }

@@ -5,9 +5,11 @@
 //! RMS errors plain and importance-weighted). Both are `#[repr(C)]` so the GPU renderers upload them as
 //! they are. Cells are the leaves and are not stored: the children of a level-1 node are its cells,
 //! modelled exactly by their 8 samples (a lone cell under a higher node is stored as a level-0 node).
-//! The split rule is in [`layout`], the fits in [`fit`]. Fits are computed in parallel with rayon, each
-//! node reading its own samples.
+//! The split rule is in [`layout`], the fits in [`fit`]. Without importance, fits are computed
+//! bottom-up from the children's moments ([`bottom_up`]), a breadth-first layer at a time in parallel;
+//! with importance each node reads its own samples (in parallel too).
 
+mod bottom_up;
 pub(crate) mod fit;
 pub mod layout;
 
@@ -71,7 +73,7 @@ impl BonNode {
 
 /// A node's models and errors (64 bytes, `std430`-compatible).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct NodeFit {
     /// The least-squares trilinear fit at the box's corners; corner `i` is at x-high if bit 0, y-high
     /// if bit 1, z-high if bit 2 (the order cells use).
@@ -135,7 +137,10 @@ impl BonTree {
         let frame = volume.frame(self.time_step)?;
         let weights: Option<Vec<f32>> = importance.map(|f| frame.par_iter().map(|&v| f.eval(v)).collect());
         let grid = fit::Grid { samples: frame, weights: weights.as_deref(), dims: volume.dims() };
-        self.fits = self.nodes.par_iter().with_min_len(64).map(|n| fit::fit_box(&grid, n.lo, n.hi)).collect();
+        self.fits = match grid.weights {
+            None => bottom_up::fit_tree(&grid, &self.nodes),
+            Some(_) => self.nodes.par_iter().with_min_len(64).map(|n| fit::fit_box(&grid, n.lo, n.hi)).collect(),
+        };
         self.importance = importance.cloned();
         Ok(())
     }

@@ -221,14 +221,20 @@ pub fn stats_of(samples: &[f32]) -> Stats {
     let (n, sum, min, max) = samples
         .par_chunks(1 << 16)
         .map(|c| {
-            let mut s = 0.0f64;
-            let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-            for &v in c {
-                s += v as f64;
-                lo = lo.min(v);
-                hi = hi.max(v);
+            // In lanes, so no sum or extreme waits on the one before (samples are finite).
+            const LANES: usize = 8;
+            let (mut s, mut lo, mut hi) = ([0.0f64; LANES], [f32::INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
+            let chunks = c.chunks_exact(LANES);
+            let tail = chunks.remainder();
+            for ch in chunks.chain(std::iter::once(tail)) {
+                for (l, &v) in ch.iter().enumerate() {
+                    s[l] += v as f64;
+                    lo[l] = if v < lo[l] { v } else { lo[l] };
+                    hi[l] = if v > hi[l] { v } else { hi[l] };
+                }
             }
-            (c.len(), s, lo, hi)
+            let fold = |a: [f32; LANES], pick: fn(f32, f32) -> f32| a.into_iter().reduce(pick).unwrap_or(f32::NAN);
+            (c.len(), s.iter().sum::<f64>(), fold(lo, f32::min), fold(hi, f32::max))
         })
         .reduce(
             || (0, 0.0, f32::INFINITY, f32::NEG_INFINITY),
@@ -236,7 +242,18 @@ pub fn stats_of(samples: &[f32]) -> Stats {
         );
     let mean = sum / n.max(1) as f64;
     // Two passes: the variance from squared deviations, not E[x²] − E[x]², which cancels badly.
-    let ss: f64 = samples.par_chunks(1 << 16).map(|c| c.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>()).sum();
+    let ss: f64 = samples
+        .par_chunks(1 << 16)
+        .map(|c| {
+            let mut s = [0.0f64; 8];
+            for ch in c.chunks(8) {
+                for (l, &v) in ch.iter().enumerate() {
+                    s[l] += (v as f64 - mean).powi(2);
+                }
+            }
+            s.iter().sum::<f64>()
+        })
+        .sum();
     Stats { min, max, mean, std: (ss / n.max(1) as f64).sqrt() }
 }
 
