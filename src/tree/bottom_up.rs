@@ -7,8 +7,8 @@
 //! `Σg·XYZ` and `Σg²` of `g = f − f₀`, `X = x − lo` — which move exactly to the parent's origin and
 //! shift (binomial expansion; f64, in sums of integers where the data are integers). The parent adds
 //! the samples of its three upper faces, the closed box's rest, and centres the result: those are the
-//! moments [`super::fit`] fits from. Nodes up to level 2 are fitted from their samples directly
-//! (their boxes are small and in cache). Work is done one breadth-first layer at a time, deepest
+//! moments [`super::fit`] fits from. Level-1 nodes are fitted from their 27 samples, and level-2
+//! nodes read their own half-open box (their children's are 8 samples each). Work is done one breadth-first layer at a time, deepest
 //! first, each layer in parallel, so no thread owns a subtree and the root costs its faces only.
 //!
 //! `f₀` is each node's first sample, as in the direct fit, so sums cancel against a box's own
@@ -121,12 +121,10 @@ struct Child {
     max: f32,
 }
 
-/// The fit of a node above level 2: its children's half-open moments moved to its origin, its upper
-/// faces added, centred. Also its own half-open moments, for its parent.
-fn merged<'a>(g: &Grid, n: &BonNode, children: impl Iterator<Item = &'a Child>) -> (NodeFit, Moments) {
-    let [x0, y0, z0] = n.lo.map(|v| v as usize);
-    let [nx, ny, nz] = [0, 1, 2].map(|a| (n.hi[a] - n.lo[a]) as usize);
-    let f0 = g.samples[g.row_start(x0, y0, z0)];
+/// A node's half-open moments from its children's, moved to its origin and shift, and its closed
+/// box's extremes from theirs.
+fn merged<'a>(g: &Grid, n: &BonNode, children: impl Iterator<Item = &'a Child>) -> (Moments, f32, f32) {
+    let f0 = g.samples[g.row_start(n.lo[0] as usize, n.lo[1] as usize, n.lo[2] as usize)];
     let mut half = Moments::new(f0);
     let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
     for c in children {
@@ -135,8 +133,17 @@ fn merged<'a>(g: &Grid, n: &BonNode, children: impl Iterator<Item = &'a Child>) 
         half.add(&c.moments.moved(f0, size, d));
         (min, max) = (min.min(c.min), max.max(c.max));
     }
+    (half, min, max)
+}
+
+/// A node's fit from its half-open moments (shifted by its first sample) and its closed box's
+/// extremes: the upper faces added, centred.
+fn closed_fit(g: &Grid, n: &BonNode, half: &Moments, min: f32, max: f32) -> NodeFit {
+    let [x0, y0, z0] = n.lo.map(|v| v as usize);
+    let [nx, ny, nz] = [0, 1, 2].map(|a| (n.hi[a] - n.lo[a]) as usize);
+    let f0 = half.f0;
     // The closed box's rest: the face x = hi (all y, z), then y = hi (x < hi), then z = hi (x, y < hi).
-    let mut closed = half;
+    let mut closed = *half;
     for k in 0..=nz {
         for j in 0..=ny {
             let at = g.row_start(x0 + nx, y0 + j, z0 + k);
@@ -151,8 +158,7 @@ fn merged<'a>(g: &Grid, n: &BonNode, children: impl Iterator<Item = &'a Child>) 
     }
     let centre = [nx, ny, nz].map(|n| -(n as f64) / 2.0);
     let centred = closed.moved(f0, [0; 3], centre);
-    let sums = Sums { mom: centred.s, sq: centred.sq, min, max };
-    (sums.fit(n.lo, n.hi, f0), half)
+    Sums { mom: centred.s, sq: centred.sq, min, max }.fit(n.lo, n.hi, f0)
 }
 
 /// The unweighted fits of all nodes (breadth first, children contiguous), bottom-up.
@@ -166,18 +172,29 @@ pub(crate) fn fit_tree(g: &Grid, nodes: &[BonNode]) -> Vec<NodeFit> {
         // `done`: the fits from the layer below on (index `layer.end` first).
         let node_fit = |i: usize, done: &[NodeFit]| -> (NodeFit, Moments) {
             let n = &nodes[i];
-            if n.level() <= 2 {
-                let half = if keep && n.level() == 2 { half_open(g, n.lo, n.hi) } else { Moments::default() };
-                return (fit_unweighted(g, n.lo, n.hi), half);
+            if n.level() <= 1 {
+                return (fit_unweighted(g, n.lo, n.hi), Moments::default());
             }
-            let mut children = [const { None }; 8];
-            for (slot, c) in children.iter_mut().zip(n.first_child as usize..n.first_child as usize + n.child_count()) {
+            let children = (n.first_child as usize..n.first_child as usize + n.child_count()).map(|c| {
                 let child = &nodes[c];
-                let moments = if child.level() <= 1 { half_open(g, child.lo, child.hi) } else { below.1[c - below.0] };
                 let f = &done[c - layer.end];
-                *slot = Some(Child { lo: child.lo, hi: child.hi, moments, min: f.min, max: f.max });
-            }
-            merged(g, n, children.iter().flatten())
+                (c, child, f.min, f.max)
+            });
+            let (half, min, max) = if n.level() == 2 {
+                // Its level-1 children's boxes are small: read its own half-open box.
+                let (min, max) =
+                    children.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), (_, _, lo, hi)| (a.min(lo), b.max(hi)));
+                (half_open(g, n.lo, n.hi), min, max)
+            } else {
+                let mut merged_children = [const { None }; 8];
+                for (slot, (c, child, min, max)) in merged_children.iter_mut().zip(children) {
+                    let moments =
+                        if child.level() <= 1 { half_open(g, child.lo, child.hi) } else { below.1[c - below.0] };
+                    *slot = Some(Child { lo: child.lo, hi: child.hi, moments, min, max });
+                }
+                merged(g, n, merged_children.iter().flatten())
+            };
+            (closed_fit(g, n, &half, min, max), half)
         };
         let (head, tail) = fits.split_at_mut(layer.end);
         let jobs = head[layer.start..].par_iter_mut().zip(layer.clone()).with_min_len(64);
