@@ -16,6 +16,8 @@ layout(std140, binding = 1) uniform Params {
     vec4 box_hi;
 } P;
 layout(push_constant) uniform Brick { vec4 lo; vec4 size; } B; // first sample of the brick's texture, its samples
+// The classification: 0 pre, 1 post, 2 preint; compiled into each pipeline, not branched on.
+layout(constant_id = 0) const uint CLASSIFY = 1u;
 layout(binding = 2) uniform sampler3D volume;
 layout(binding = 3) uniform sampler1D lut;
 layout(binding = 4) uniform sampler2D preint;
@@ -46,17 +48,24 @@ void main() {
     vec3 dir = P.mode.y != 0u ? normalize(v_world - P.eye.xyz) : P.forward.xyz;
     float depth = dot(v_world - P.eye.xyz, P.forward.xyz);
     // Post/pre: the slab is centred on the slice; preint: it starts at the slice.
-    float front = P.mode.x == 2u ? depth : depth - 0.5 * P.slab.x;
+    float front = CLASSIFY == 2u ? depth : depth - 0.5 * P.slab.x;
     float full = P.slab.x / max(dot(dir, P.forward.xyz), 1e-3);
     float len = slab_length(dir, front);
-    if (P.mode.x == 2u) {
+    if (CLASSIFY == 2u) {
+        // Two half slabs through the sample between the faces: the field is taken as linear over
+        // half the spacing, not the whole (post-classification's midpoint sample is otherwise
+        // better informed than the two faces alone). The table is for half a spacing.
+        vec3 step = dir / P.scale.xyz * full;
         float sf = texture(volume, texcoord(v_index)).r;
-        float sb = texture(volume, texcoord(v_index + dir / P.scale.xyz * full)).r;
-        o_colour = preint_lookup(preint, sf, sb, len / P.slab.x); // the table is for one spacing
+        float sm = texture(volume, texcoord(v_index + 0.5 * step)).r;
+        float sb = texture(volume, texcoord(v_index + step)).r;
+        float ratio = len / P.slab.x; // each half is len / 2 long, the table half a spacing
+        vec4 near = preint_lookup(preint, sf, sm, ratio), far = preint_lookup(preint, sm, sb, ratio);
+        o_colour = near + (1.0 - near.a) * far;
         return;
     }
     vec4 c;
-    if (P.mode.x == 1u) {
+    if (CLASSIFY == 1u) {
         float s = texture(volume, texcoord(v_index)).r;
         float m = float(textureSize(lut, 0));
         c = texture(lut, (s * (m - 1.0) + 0.5) / m);

@@ -59,6 +59,35 @@ fn preint_beats_post_beats_pre_on_hipip() {
     });
 }
 
+/// Pre-integration over two half slabs (through the sample between the faces) against
+/// post-classification's midpoint sample, at the same slice count, against the exact image: at 32
+/// slices at most 0.6 of post's error (measured 0.51 on hipip, 0.40 on cthead-bone at 192²), and
+/// better at 64 (measured 0.37, 0.45).
+#[test]
+fn preint_beats_post_at_a_given_slice_count() {
+    with_gpu(|ctx| {
+        for name in ["hipip", "cthead-bone"] {
+            let s = common::preset(name, 96);
+            let (exact, _, _) = render(&s.reference().prepare().unwrap(), CpuMethod::Tree, None);
+            let p = s.prepare().unwrap();
+            for (slices, ratio) in [(32, 0.6), (64, 1.0)] {
+                let rms = |classify| {
+                    let opts = SliceOptions {
+                        texture: TextureFormat::R32F,
+                        classify,
+                        slices: Some(slices),
+                        ..Default::default()
+                    };
+                    compare(&exact, &slicing::render(ctx, &p, &opts).unwrap().0).unwrap().rms
+                };
+                let (post, preint) = (rms(Classify::Post), rms(Classify::Preint));
+                eprintln!("{name} {slices} slices: post {post:.2e} preint {preint:.2e}");
+                assert!(preint <= ratio * post, "{name}, {slices} slices: preint {preint} against post {post}");
+            }
+        }
+    });
+}
+
 #[test]
 fn eight_bits_band_where_twelve_do_not() {
     with_gpu(|ctx| {

@@ -108,6 +108,7 @@ pub fn render(ctx: &Context, p: &Prepared, preint: bool) -> Result<(Framebuffer,
             blend: Blend::Over,
             render_pass: target.render_pass,
             name: if preint { "projection-preint" } else { "projection" },
+            frag_constants: &[],
         },
     )?;
     let (lo, hi) = p.volume.range();

@@ -5,8 +5,13 @@
 //! view-aligned planes, back to front, blended "over" into an RGBA32F target. Classification:
 //! `pre` (an RGBA texture of transfer-function values, interpolated: the old path), `post` (a 1-D
 //! table of 4096 entries looked up per fragment) or `preint` (a 2-D table of front/back values,
-//! integrated over the slab with the accurate integrator, Engel et al. 2001). Opacity is corrected
-//! for the length of the ray's path through a slab, in the voxel unit every method uses.
+//! integrated over half a slab with the accurate integrator, Engel et al. 2001, looked up twice per
+//! fragment: front to middle and middle to back, through a third sample between the faces). The
+//! middle sample is what makes pre-integration better than post-classification at equal slices:
+//! taking the field as linear across a whole slab from its two faces is a coarser reconstruction
+//! than post's one sample at the slab's middle (hipip at 32 slices: 0.029 RMS against post's 0.021
+//! with two samples, 0.011 with three). Opacity is corrected for the length of the ray's path
+//! through a slab, in the voxel unit every method uses.
 //!
 //! Bricking: the volume is split when it exceeds `maxImageDimension3D` or the texture budget; each
 //! brick's texture holds its cells' samples plus one more on every side (so neither filtering nor the
@@ -162,7 +167,8 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
         vec![[0.0; 4]]
     };
     let table: Vec<[f32; 4]> = if opts.classify == Classify::Preint {
-        p.optics.preintegrated_table(lo, span, spacing.0, PREINT_SIZE)
+        // For half a slab: each fragment looks up its slab's two halves.
+        p.optics.preintegrated_table(lo, span, 0.5 * spacing.0, PREINT_SIZE)
     } else {
         vec![[0.0; 4]]
     };
@@ -248,6 +254,12 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
         vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
         vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
     ];
+    // The classification, as the fragment shader's specialization constant (and `Params::mode.x`).
+    let classify = match opts.classify {
+        Classify::Pre => 0,
+        Classify::Post => 1,
+        Classify::Preint => 2,
+    };
     let t_pipe = Instant::now();
     let pipeline = GraphicsPipeline::new(
         dev,
@@ -260,6 +272,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
             blend: Blend::Over,
             render_pass: target.render_pass,
             name: "slicing",
+            frag_constants: &[classify],
         },
     )?;
     times.pipeline_seconds = t_pipe.elapsed().as_secs_f64();
@@ -271,16 +284,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
         eye: cam.eye.extend(0.0).to_array(),
         forward: cam.forward.extend(0.0).to_array(),
         slab: [spacing, 1.0 / n_table as f32, n_table as f32, 0.0],
-        mode: [
-            match opts.classify {
-                Classify::Pre => 0,
-                Classify::Post => 1,
-                Classify::Preint => 2,
-            },
-            u32::from(cam.projection == Projection::Persp),
-            0,
-            0,
-        ],
+        mode: [classify, u32::from(cam.projection == Projection::Persp), 0, 0],
         box_lo: vbox.0.extend(0.0).to_array(),
         box_hi: vbox.1.extend(0.0).to_array(),
     };

@@ -102,6 +102,10 @@ pub struct GraphicsDesc<'a> {
     pub blend: Blend,
     pub render_pass: vk::RenderPass,
     pub name: &'a str,
+    /// The fragment shader's specialization constants, `constant_id` 0, 1, … in order (32-bit each):
+    /// a mode fixed per pipeline is compiled in, not branched on per fragment (a CPU rasteriser
+    /// runs both sides of a branch it cannot prove uniform).
+    pub frag_constants: &'a [u32],
 }
 
 impl GraphicsPipeline {
@@ -123,6 +127,11 @@ impl GraphicsPipeline {
             info = info.push_constant_ranges(&push);
         }
         p.layout = unsafe { device.raw.create_pipeline_layout(&info, None) }.vk("vkCreatePipelineLayout")?;
+        let entries: Vec<vk::SpecializationMapEntry> = (0..d.frag_constants.len() as u32)
+            .map(|i| vk::SpecializationMapEntry { constant_id: i, offset: 4 * i, size: 4 })
+            .collect();
+        let specialization =
+            vk::SpecializationInfo::default().map_entries(&entries).data(super::as_bytes(d.frag_constants));
         let shader_stages = [
             vk::PipelineShaderStageCreateInfo::default()
                 .stage(vk::ShaderStageFlags::VERTEX)
@@ -131,7 +140,8 @@ impl GraphicsPipeline {
             vk::PipelineShaderStageCreateInfo::default()
                 .stage(vk::ShaderStageFlags::FRAGMENT)
                 .module(frag.raw)
-                .name(c"main"),
+                .name(c"main")
+                .specialization_info(&specialization),
         ];
         let vertex_input = vk::PipelineVertexInputStateCreateInfo::default();
         let assembly = vk::PipelineInputAssemblyStateCreateInfo::default().topology(d.topology);
