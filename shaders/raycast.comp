@@ -91,7 +91,7 @@ void cell(uvec3 c, float ta, float tb) {
         hi = max(hi, k[i]);
     }
     if (zero_over(lo, hi)) return;
-    bool grads = (P.counts.w & 12u) == 12u;
+    bool grads = mode(4u) && mode(8u);
     if (grads) {
         for (uint i = 0u; i < 8u; i++) PT.g[i] = central_gradient(c + uvec3(i & 1u, (i >> 1u) & 1u, i >> 2u));
     }
@@ -183,7 +183,7 @@ void traverse(float t0, float t1) {
 void main() {
     uvec2 px = gl_GlobalInvocationID.xy;
     if (px.x >= P.size.x || px.y >= P.size.y) return;
-    if ((P.counts.w & 16u) != 0u) {
+    if (mode(16u)) {
         imageStore(out_image, ivec2(px), vec4(float(px.x), float(px.y), 0.0, 1.0));
         return;
     }
@@ -191,7 +191,7 @@ void main() {
     float sx = (2.0 * (float(px.x) + 0.5) / float(P.size.x) - 1.0) * P.cam.w;
     float sy = 1.0 - 2.0 * (float(px.y) + 0.5) / float(P.size.y);
     vec3 origin, dir;
-    if ((P.counts.w & 1u) != 0u) {
+    if (mode(1u)) {
         origin = P.eye.xyz;
         dir = normalize(P.forward.xyz + (P.right.xyz * sx + P.up.xyz * sy) * P.cam.x);
     } else {

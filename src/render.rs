@@ -140,11 +140,12 @@ impl Renderers {
                 let mut setup_seconds = 0.0;
                 if self.caster.is_none() {
                     let (ctx, opened) = self.context()?;
-                    let caster = GpuRaycaster::new(ctx)?;
-                    setup_seconds = opened + caster.setup_seconds;
-                    self.caster = Some(caster);
+                    setup_seconds = opened;
+                    self.caster = Some(GpuRaycaster::new(ctx));
                 }
-                let (image, seconds) = self.caster.as_ref().expect("just made").render(p)?;
+                let caster = self.caster.as_ref().expect("just made");
+                let (image, seconds) = caster.render(p)?;
+                setup_seconds += caster.take_setup_seconds();
                 Ok(Frame { counts: gpu_counts(&image), image, seconds, setup_seconds })
             }
             // Both rebuild their pipeline, targets, tables and uploads every frame (#16), so all of

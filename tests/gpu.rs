@@ -19,7 +19,7 @@ fn with_gpu(f: impl FnOnce(&GpuRaycaster)) {
         Context::new(&ContextOptions { validation: true, ..Default::default() }).unwrap_or_else(|e| panic!("{e}"));
     let messages = ctx.messages();
     {
-        let caster = GpuRaycaster::new(&ctx).unwrap();
+        let caster = GpuRaycaster::new(&ctx);
         f(&caster);
     }
     drop(ctx);
@@ -242,7 +242,7 @@ fn exhausted_memory_is_a_clear_error() {
     let messages = ctx.messages();
     {
         let p = scene("neghip", 16).prepare().unwrap();
-        let caster = GpuRaycaster::new(&ctx).unwrap();
+        let caster = GpuRaycaster::new(&ctx);
         let e = caster.render(&p).unwrap_err().to_string();
         assert!(e.contains("budget") && e.contains("--method cpu"), "{e}");
         let e = bonvol::gpu::slicing::render(&ctx, &p, &Default::default()).unwrap_err().to_string();
@@ -329,7 +329,7 @@ fn each_segment_matches_the_cpu_integrator() {
 fn a_camera_only_frame_reuses_the_upload() {
     with_gpu(|g| {
         let ctx = Context::new(&ContextOptions::default()).unwrap();
-        let fresh = || GpuRaycaster::new(&ctx).unwrap();
+        let fresh = || GpuRaycaster::new(&ctx);
         let s = scene("neghip", 24);
         let mut p = s.prepare().unwrap();
         g.render(&p).unwrap();

@@ -43,7 +43,7 @@ impl Gpu {
             eprintln!("stability {what}: cpu-grid rms {:.1e}", m.rms);
             assert!(m.rms <= 1e-4, "{what}: cpu-grid rms {}", m.rms);
         }
-        let caster = GpuRaycaster::new(&self.ctx).unwrap();
+        let caster = GpuRaycaster::new(&self.ctx);
         let (gpu, _) = caster.render(p).unwrap_or_else(|e| panic!("{what}: gpu: {e}"));
         let m = compare(&cpu, &gpu).unwrap();
         eprintln!("stability {what}: gpu rms {:.1e} max {:.1e}", m.rms, m.max);

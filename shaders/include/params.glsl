@@ -19,3 +19,9 @@ layout(std140, binding = PARAMS_BINDING) uniform Params {
     uvec4 size;
     mat4 view_proj; // world to Vulkan clip space (the raster methods)
 } P;
+
+// counts.w's mode bits, compiled in where a pipeline specialises constant 0 to them (the compute ray
+// caster does: a CPU rasteriser such as lavapipe runs both sides of a branch it cannot prove
+// uniform), else read from the block (all bits set: not specialised).
+layout(constant_id = 0) const uint MODES = 0xffffffffu;
+bool mode(uint bit) { return MODES == 0xffffffffu ? (P.counts.w & bit) != 0u : (MODES & bit) != 0u; }

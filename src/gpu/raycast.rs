@@ -35,19 +35,25 @@ const BINDINGS: [vk::DescriptorType; 10] = [
     vk::DescriptorType::STORAGE_IMAGE,  // output
 ];
 
-/// The compute ray caster: its pipeline, made once per context, and what the last frame uploaded.
-/// A frame whose scene (selection, transfer function) and size are those of the frame before
-/// reuses every buffer, image and the descriptor set, and writes only its parameter block.
+/// The compute ray caster: its pipelines, made once per context and combination of modes, and what
+/// the last frame uploaded. A frame whose scene (selection, transfer function), size and modes are
+/// those of the frame before reuses every buffer, image and the descriptor set, and writes only its
+/// parameter block.
 pub struct GpuRaycaster {
-    // Field order is drop order: the set that refers to the buffers before them.
-    set: RefCell<Option<DescriptorSet>>,
+    // Field order is drop order: the set that refers to the buffers and a pipeline's layout first.
+    /// The descriptor set, for the pipeline of the modes it was made for.
+    set: RefCell<Option<(u32, DescriptorSet)>>,
     scene: RefCell<Option<SceneBuffers>>,
     reused: Cell<bool>,
     target: RefCell<Option<Target>>,
+    /// One pipeline per combination of mode bits (`Params::counts[3]`) drawn so far, each with the
+    /// bits compiled in as a specialization constant (`shaders/include/params.glsl`): on a CPU
+    /// rasteriser the integrator and shading branches otherwise all run (2× the neghip frame on
+    /// lavapipe).
+    pipelines: RefCell<Vec<(u32, ComputePipeline)>>,
     device: Arc<Device>,
-    pipeline: ComputePipeline,
-    /// Seconds spent creating the pipeline (the first-frame cost).
-    pub setup_seconds: f64,
+    /// Seconds spent creating pipelines, not yet reported ([`GpuRaycaster::take_setup_seconds`]).
+    setup: Cell<f64>,
 }
 
 /// What identifies an upload: the selection (a new one for any change of data, tree or cut) and
@@ -102,18 +108,36 @@ struct Packed {
 }
 
 impl GpuRaycaster {
-    pub fn new(ctx: &Context) -> Result<GpuRaycaster, GpuError> {
-        let start = Instant::now();
-        let pipeline = ComputePipeline::new(&ctx.device, super::shaders::RAYCAST_COMP, &BINDINGS, "raycast.comp")?;
-        Ok(GpuRaycaster {
+    pub fn new(ctx: &Context) -> GpuRaycaster {
+        GpuRaycaster {
             set: RefCell::new(None),
             scene: RefCell::new(None),
             reused: Cell::new(false),
             target: RefCell::new(None),
+            pipelines: RefCell::new(Vec::new()),
             device: ctx.device.clone(),
-            pipeline,
-            setup_seconds: start.elapsed().as_secs_f64(),
-        })
+            setup: Cell::new(0.0),
+        }
+    }
+
+    /// Seconds spent creating pipelines since the last call (the first frame of each combination of
+    /// modes pays one; frame times leave it out).
+    pub fn take_setup_seconds(&self) -> f64 {
+        self.setup.replace(0.0)
+    }
+
+    /// The index of the pipeline for `modes` in `self.pipelines`, made if there is none.
+    fn pipeline_for(&self, modes: u32) -> Result<usize, GpuError> {
+        let mut pipelines = self.pipelines.borrow_mut();
+        if let Some(i) = pipelines.iter().position(|(m, _)| *m == modes) {
+            return Ok(i);
+        }
+        let start = Instant::now();
+        let pipeline =
+            ComputePipeline::new(&self.device, super::shaders::RAYCAST_COMP, &BINDINGS, &[modes], "raycast.comp")?;
+        pipelines.push((modes, pipeline));
+        self.setup.set(self.setup.get() + start.elapsed().as_secs_f64());
+        Ok(pipelines.len() - 1)
     }
 
     /// Renders the scene; returns the image and the seconds from upload (when the scene changed) to
@@ -165,15 +189,22 @@ impl GpuRaycaster {
         params.counts[3] |= extra_flags;
         target.params.write(as_bytes(std::slice::from_ref(&params)))?;
 
+        let modes = params.counts[3];
+        let made = Instant::now();
+        let index = self.pipeline_for(modes)?;
+        // Pipeline creation is setup, reported apart (take_setup_seconds), not the frame's time.
+        let start = start + made.elapsed();
+        let pipelines = self.pipelines.borrow();
+        let pipeline = &pipelines[index].1;
         let mut set = self.set.borrow_mut();
-        if set.is_none() {
+        if set.as_ref().is_none_or(|(m, _)| *m != modes) {
             let mut bindings: Vec<Binding> = scene.bufs.iter().map(Binding::Storage).collect();
             bindings.extend([&scene.tf.x, &scene.tf.rgba, &scene.tf.splits, &scene.zero].map(Binding::Storage));
             bindings.push(Binding::Uniform(&target.params));
             bindings.push(Binding::StorageImage(&target.image));
-            *set = Some(DescriptorSet::new(dev, self.pipeline.set_layout, &bindings)?);
+            *set = Some((modes, DescriptorSet::new(dev, pipeline.set_layout, &bindings)?));
         }
-        let set = set.as_ref().expect("just made");
+        let set = &set.as_ref().expect("just made").1;
 
         let cmds = Commands::new(dev)?;
         use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
@@ -184,7 +215,7 @@ impl GpuRaycaster {
             (A::empty(), A::SHADER_WRITE),
             (S::TOP_OF_PIPE, S::COMPUTE_SHADER),
         );
-        self.pipeline.record_dispatch(cmds.cmd, set, [w.div_ceil(8), h.div_ceil(8), 1]);
+        pipeline.record_dispatch(cmds.cmd, set, [w.div_ceil(8), h.div_ceil(8), 1]);
         image.barrier(
             cmds.cmd,
             (L::GENERAL, L::TRANSFER_SRC_OPTIMAL),

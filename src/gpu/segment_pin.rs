@@ -40,7 +40,7 @@ pub struct SegmentPin {
 impl SegmentPin {
     pub fn new(ctx: &Context) -> Result<SegmentPin, GpuError> {
         let pipeline =
-            ComputePipeline::new(&ctx.device, super::shaders::SEGMENT_PIN_COMP, &BINDINGS, "segment_pin.comp")?;
+            ComputePipeline::new(&ctx.device, super::shaders::SEGMENT_PIN_COMP, &BINDINGS, &[], "segment_pin.comp")?;
         Ok(SegmentPin { device: ctx.device.clone(), pipeline })
     }
 

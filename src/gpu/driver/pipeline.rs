@@ -13,12 +13,19 @@ pub struct ComputePipeline {
     pub raw: vk::Pipeline,
 }
 
+/// Constants `constant_id` 0, 1, … at 4-byte steps.
+fn specialization_entries(constants: &[u32]) -> Vec<vk::SpecializationMapEntry> {
+    (0..constants.len() as u32).map(|i| vk::SpecializationMapEntry { constant_id: i, offset: 4 * i, size: 4 }).collect()
+}
+
 impl ComputePipeline {
-    /// A pipeline running `main` of `spirv`, with bindings `0..n` of the given kinds.
+    /// A pipeline running `main` of `spirv`, with bindings `0..n` of the given kinds and its
+    /// specialization constants `constant_id` 0, 1, … set to `constants` (32-bit each).
     pub fn new(
         device: &Arc<Device>,
         spirv: &[u8],
         bindings: &[vk::DescriptorType],
+        constants: &[u32],
         name: &str,
     ) -> Result<ComputePipeline, GpuError> {
         let module = ShaderModule::new(device, spirv, name)?;
@@ -32,10 +39,13 @@ impl ComputePipeline {
         let layouts = [set_layout];
         let info = vk::PipelineLayoutCreateInfo::default().set_layouts(&layouts);
         p.layout = unsafe { device.raw.create_pipeline_layout(&info, None) }.vk("vkCreatePipelineLayout")?;
+        let entries = specialization_entries(constants);
+        let specialization = vk::SpecializationInfo::default().map_entries(&entries).data(super::as_bytes(constants));
         let stage = vk::PipelineShaderStageCreateInfo::default()
             .stage(vk::ShaderStageFlags::COMPUTE)
             .module(module.raw)
-            .name(c"main");
+            .name(c"main")
+            .specialization_info(&specialization);
         let info = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(p.layout)];
         p.raw = unsafe { device.raw.create_compute_pipelines(vk::PipelineCache::null(), &info, None) }
             .map_err(|(_, e)| e)
@@ -127,9 +137,7 @@ impl GraphicsPipeline {
             info = info.push_constant_ranges(&push);
         }
         p.layout = unsafe { device.raw.create_pipeline_layout(&info, None) }.vk("vkCreatePipelineLayout")?;
-        let entries: Vec<vk::SpecializationMapEntry> = (0..d.frag_constants.len() as u32)
-            .map(|i| vk::SpecializationMapEntry { constant_id: i, offset: 4 * i, size: 4 })
-            .collect();
+        let entries = specialization_entries(d.frag_constants);
         let specialization =
             vk::SpecializationInfo::default().map_entries(&entries).data(super::as_bytes(d.frag_constants));
         let shader_stages = [
