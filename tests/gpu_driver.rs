@@ -40,7 +40,7 @@ fn draw(
             blend: Blend::Over,
             render_pass: target.render_pass,
             name: "blend test",
-            frag_constants: &[],
+            constants: &[],
         },
     )
     .unwrap();

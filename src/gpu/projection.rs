@@ -97,20 +97,6 @@ pub fn render(ctx: &Context, p: &Prepared, preint: bool) -> Result<(Framebuffer,
         vk::DescriptorType::UNIFORM_BUFFER,
         vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
     ];
-    let pipeline = GraphicsPipeline::new(
-        dev,
-        &GraphicsDesc {
-            vert: super::shaders::PROJECTION_VERT,
-            frag: if preint { super::shaders::PROJECTION_PREINT_FRAG } else { super::shaders::PROJECTION_FRAG },
-            bindings: &kinds,
-            push_constant_bytes: 16,
-            topology: vk::PrimitiveTopology::TRIANGLE_LIST,
-            blend: Blend::Over,
-            render_pass: target.render_pass,
-            name: if preint { "projection-preint" } else { "projection" },
-            frag_constants: &[],
-        },
-    )?;
     let (lo, hi) = p.volume.range();
     let span = if hi > lo { hi - lo } else { 1.0 };
     let table: Vec<[f32; 4]> =
@@ -136,6 +122,21 @@ pub fn render(ctx: &Context, p: &Prepared, preint: bool) -> Result<(Framebuffer,
     if preint {
         params.counts[3] |= PREINT;
     }
+    let pipeline = GraphicsPipeline::new(
+        dev,
+        &GraphicsDesc {
+            vert: super::shaders::PROJECTION_VERT,
+            frag: if preint { super::shaders::PROJECTION_PREINT_FRAG } else { super::shaders::PROJECTION_FRAG },
+            bindings: &kinds,
+            push_constant_bytes: 16,
+            topology: vk::PrimitiveTopology::TRIANGLE_LIST,
+            blend: Blend::Over,
+            render_pass: target.render_pass,
+            name: if preint { "projection-preint" } else { "projection" },
+            // The modes compiled into the shaders (see params.glsl).
+            constants: &[params.counts[3]],
+        },
+    )?;
     let ubo = Buffer::uniform(dev, &params, "projection params")?;
     times.setup_seconds = t_setup.elapsed().as_secs_f64();
 

@@ -272,7 +272,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
             blend: Blend::Over,
             render_pass: target.render_pass,
             name: "slicing",
-            frag_constants: &[classify],
+            constants: &[classify],
         },
     )?;
     times.pipeline_seconds = t_pipe.elapsed().as_secs_f64();

@@ -112,10 +112,11 @@ pub struct GraphicsDesc<'a> {
     pub blend: Blend,
     pub render_pass: vk::RenderPass,
     pub name: &'a str,
-    /// The fragment shader's specialization constants, `constant_id` 0, 1, … in order (32-bit each):
-    /// a mode fixed per pipeline is compiled in, not branched on per fragment (a CPU rasteriser
-    /// runs both sides of a branch it cannot prove uniform).
-    pub frag_constants: &'a [u32],
+    /// Both stages' specialization constants, `constant_id` 0, 1, … in order (32-bit each; a stage
+    /// ignores those it does not declare): a mode fixed per pipeline is compiled in, not branched
+    /// on per vertex or fragment (a CPU rasteriser runs both sides of a branch it cannot prove
+    /// uniform).
+    pub constants: &'a [u32],
 }
 
 impl GraphicsPipeline {
@@ -137,14 +138,14 @@ impl GraphicsPipeline {
             info = info.push_constant_ranges(&push);
         }
         p.layout = unsafe { device.raw.create_pipeline_layout(&info, None) }.vk("vkCreatePipelineLayout")?;
-        let entries = specialization_entries(d.frag_constants);
-        let specialization =
-            vk::SpecializationInfo::default().map_entries(&entries).data(super::as_bytes(d.frag_constants));
+        let entries = specialization_entries(d.constants);
+        let specialization = vk::SpecializationInfo::default().map_entries(&entries).data(super::as_bytes(d.constants));
         let shader_stages = [
             vk::PipelineShaderStageCreateInfo::default()
                 .stage(vk::ShaderStageFlags::VERTEX)
                 .module(vert.raw)
-                .name(c"main"),
+                .name(c"main")
+                .specialization_info(&specialization),
             vk::PipelineShaderStageCreateInfo::default()
                 .stage(vk::ShaderStageFlags::FRAGMENT)
                 .module(frag.raw)
