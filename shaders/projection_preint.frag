@@ -22,10 +22,24 @@ float model(vec3 u) {
     return mix(y.x, y.y, u.z);
 }
 
+// Pieces per fragment at most: a region's segment is cut into pieces about the table's thickness
+// long, so the model is taken as linear over one piece (not the whole region: along a ray it is
+// cubic) and each lookup is near the thickness the table was integrated for.
+const float MAX_PIECES = 16.0;
+
+float normalised(vec3 u) { return clamp((model(u) - T.domain.x) * T.domain.y, 0.0, 1.0); }
+
 void main() {
     vec3 uf = clamp(v_front, 0.0, 1.0), ub = clamp(v_back, 0.0, 1.0);
-    vec2 s = clamp((vec2(model(uf), model(ub)) - T.domain.x) * T.domain.y, 0.0, 1.0);
     float len = length((ub - uf) * v_extent_cue.xyz);
-    vec4 c = preint_lookup(preint, s.x, s.y, len / T.domain.z);
-    o_colour = vec4(c.rgb * v_extent_cue.w, c.a);
+    float n = clamp(ceil(len / T.domain.z), 1.0, MAX_PIECES);
+    float ratio = len / (n * T.domain.z);
+    float sa = normalised(uf);
+    vec4 acc = vec4(0.0);
+    for (float k = 1.0; k <= n; k += 1.0) {
+        float sb = normalised(mix(uf, ub, k / n));
+        acc += (1.0 - acc.a) * preint_lookup(preint, sa, sb, ratio);
+        sa = sb;
+    }
+    o_colour = vec4(acc.rgb * v_extent_cue.w, acc.a);
 }

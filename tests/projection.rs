@@ -7,11 +7,11 @@
 //! template vertices and interpolates it across each region's footprint, the error the paper's §7.1
 //! blames; on these datasets that costs 2–3e−2 RMS (max up to ~0.5 on a few pixels at sharp
 //! transfer-function edges), so the bound is 4e−2. `projection-preint` evaluates the model per
-//! fragment at the ray's entry and exit and looks colour up in a table; what is left is the table's
-//! assumption that the value runs linearly from entry to exit (it is a cubic along the ray), its
-//! 1/256 value quantisation, its thickness correction (exact only for segments of uniform colour)
-//! and the missing early termination: 2–3.5e−3 RMS measured, bound 6e−3, and it must beat
-//! `projection` by at least 4× on every case.
+//! fragment along the ray, in pieces about the table's thickness, and looks each piece up in a table;
+//! what is left is the table's assumption that the value runs linearly over a piece (it is a cubic
+//! along the ray), its 1/256 value quantisation, its thickness correction (exact only for pieces of
+//! uniform colour) and the missing early termination: 1.0–2.1e−3 RMS measured (2–3.5e−3 with one
+//! lookup per region), bound 6e−3, and it must beat `projection` by at least 4× on every case.
 
 mod common;
 
@@ -146,6 +146,28 @@ fn projection_is_blurrier_and_preint_closes_most_of_the_gap() {
                 assert!(preint.rms <= 6e-3, "{name} {proj:?}: projection-preint rms {}", preint.rms);
                 assert!(4.0 * preint.rms <= paper.rms, "{name} {proj:?}: preint {} vs {}", preint.rms, paper.rms);
             }
+        }
+    });
+}
+
+/// One exact trilinear region drawn whole (τ = 0 keeps it one region: its fit is exact): each
+/// fragment integrates it in pieces of about the table's thickness, so the cubic the model is along
+/// the ray and the table's thickness correction cost little (whole-segment lookups: 1.0e−2 RMS on
+/// the trilinear field; in pieces 1.5e−4).
+#[test]
+fn one_long_region_is_integrated_in_pieces() {
+    with_gpu(|ctx| {
+        for field in ["trilinear", "linear-ramp"] {
+            let mut s = Scene::default();
+            s.data.synthetic = Some(field.into());
+            s.image.width = 96;
+            s.image.height = 96;
+            let p = s.prepare().unwrap();
+            assert_eq!(p.selection.counts().regions, 1, "{field}: one region");
+            let (cpu, _, _) = render(&p, CpuMethod::Tree, None);
+            let m = compare(&cpu, &project(ctx, &p, true)).unwrap();
+            eprintln!("{field}: projection-preint rms {:.2e} max {:.2e}", m.rms, m.max);
+            assert!(m.rms <= 1e-3, "{field}: rms {}", m.rms);
         }
     });
 }

@@ -9,8 +9,9 @@
 //! in parallel — the extra cost the paper warns of. `shaders/projection.vert` integrates at the
 //! template's vertices with the paper integrator and the rasteriser interpolates colour
 //! (`projection`, the paper's method); or it passes the region's model and the ray's entry and exit
-//! points on, `projection_preint.frag` evaluates the model at both per fragment and looks the segment
-//! up in a pre-integrated table (`projection-preint`, beyond the paper: its §7.1 suggestion, taken one
+//! points on, `projection_preint.frag` evaluates the model along the segment per fragment, in pieces
+//! about the table's thickness, and looks each up in a pre-integrated table (`projection-preint`,
+//! beyond the paper: its §7.1 suggestion, taken one
 //! step further than interpolating the two values — interpolating points is exact under parallel
 //! projection, interpolating values is not where the model twists).
 //!
