@@ -52,16 +52,22 @@ void main() {
     float full = P.slab.x / max(dot(dir, P.forward.xyz), 1e-3);
     float len = slab_length(dir, front);
     if (CLASSIFY == 2u) {
-        // Two half slabs through the sample between the faces: the field is taken as linear over
-        // half the spacing, not the whole (post-classification's midpoint sample is otherwise
-        // better informed than the two faces alone). The table is for half a spacing.
+        // Four quarter slabs along the quadratic through the faces and the sample between them:
+        // the field is not taken as linear over the whole spacing (post-classification's midpoint
+        // sample is otherwise better informed than the two faces alone). The table is for a
+        // quarter spacing.
         vec3 step = dir / P.scale.xyz * full;
         float sf = texture(volume, texcoord(v_index)).r;
         float sm = texture(volume, texcoord(v_index + 0.5 * step)).r;
         float sb = texture(volume, texcoord(v_index + step)).r;
-        float ratio = len / P.slab.x; // each half is len / 2 long, the table half a spacing
-        vec4 near = preint_lookup(preint, sf, sm, ratio), far = preint_lookup(preint, sm, sb, ratio);
-        o_colour = near + (1.0 - near.a) * far;
+        float ratio = len / P.slab.x; // each quarter is len / 4 long, the table a quarter spacing
+        // The quadratic through the three samples, at the quarters.
+        float q1 = clamp(0.375 * sf + 0.75 * sm - 0.125 * sb, 0.0, 1.0);
+        float q3 = clamp(-0.125 * sf + 0.75 * sm + 0.375 * sb, 0.0, 1.0);
+        float s[5] = float[5](sf, q1, sm, q3, sb);
+        vec4 acc = vec4(0.0);
+        for (int k = 0; k < 4; k++) acc += (1.0 - acc.a) * preint_lookup(preint, s[k], s[k + 1], ratio);
+        o_colour = acc;
         return;
     }
     vec4 c;

@@ -59,10 +59,10 @@ fn preint_beats_post_beats_pre_on_hipip() {
     });
 }
 
-/// Pre-integration over two half slabs (through the sample between the faces) against
-/// post-classification's midpoint sample, at the same slice count, against the exact image: at 32
-/// slices at most 0.6 of post's error (measured 0.51 on hipip, 0.40 on cthead-bone at 192²), and
-/// better at 64 (measured 0.37, 0.45).
+/// Pre-integration through the quadratic of three samples per slab (its faces and its middle)
+/// against post-classification's midpoint sample, at the same slice counts, against the exact image:
+/// at 32 slices at most half post's error, and below it at 64 and 128 (measured at 192², hipip:
+/// 0.40, 0.26, 0.20 of post; cthead-bone: 0.37, 0.31, 0.53).
 #[test]
 fn preint_beats_post_at_a_given_slice_count() {
     with_gpu(|ctx| {
@@ -70,7 +70,7 @@ fn preint_beats_post_at_a_given_slice_count() {
             let s = common::preset(name, 96);
             let (exact, _, _) = render(&s.reference().prepare().unwrap(), CpuMethod::Tree, None);
             let p = s.prepare().unwrap();
-            for (slices, ratio) in [(32, 0.6), (64, 1.0)] {
+            for (slices, ratio) in [(32, 0.5), (64, 1.0), (128, 1.0)] {
                 let rms = |classify| {
                     let opts = SliceOptions {
                         texture: TextureFormat::R32F,
@@ -139,6 +139,19 @@ fn bricks_leave_no_seams() {
             let m = compare(&whole.0, &bricked.0).unwrap();
             assert!(m.rms < 1e-4, "{classify:?}: seams, rms {}", m.rms);
         }
+        // Few slices: a slab reaches several samples past a brick's cells, and its border covers it.
+        let p = common::preset("neghip", 64).prepare().unwrap();
+        let opts = |budget_mib| SliceOptions {
+            classify: Classify::Preint,
+            slices: Some(32),
+            budget_mib,
+            ..Default::default()
+        };
+        let (whole, bricked) =
+            (slicing::render(ctx, &p, &opts(None)).unwrap(), slicing::render(ctx, &p, &opts(Some(0.02))).unwrap());
+        assert!(bricked.1.bricks + bricked.1.bricks_skipped >= 8, "{:?}", bricked.1);
+        let m = compare(&whole.0, &bricked.0).unwrap();
+        assert!(m.rms <= 1e-5, "preint at 32 slices: seams, rms {} max {}", m.rms, m.max);
         // Transparent bricks are skipped.
         let p = common::preset("cthead-bone", 32).prepare().unwrap();
         let t = slicing::render(ctx, &p, &SliceOptions { budget_mib: Some(0.5), ..Default::default() }).unwrap().1;

@@ -5,18 +5,19 @@
 //! view-aligned planes, back to front, blended "over" into an RGBA32F target. Classification:
 //! `pre` (an RGBA texture of transfer-function values, interpolated: the old path), `post` (a 1-D
 //! table of 4096 entries looked up per fragment) or `preint` (a 2-D table of front/back values,
-//! integrated over half a slab with the accurate integrator, Engel et al. 2001, looked up twice per
-//! fragment: front to middle and middle to back, through a third sample between the faces). The
-//! middle sample is what makes pre-integration better than post-classification at equal slices:
-//! taking the field as linear across a whole slab from its two faces is a coarser reconstruction
-//! than post's one sample at the slab's middle (hipip at 32 slices: 0.029 RMS against post's 0.021
-//! with two samples, 0.011 with three). Opacity is corrected for the length of the ray's path
-//! through a slab, in the voxel unit every method uses.
+//! integrated over a quarter slab with the accurate integrator, Engel et al. 2001, looked up four
+//! times per fragment along the quadratic through three samples: the slab's faces and its middle).
+//! The middle sample is what makes pre-integration better than post-classification at equal slices:
+//! the field taken as linear across a slab from its two faces is a coarser reconstruction than
+//! post's one sample at the slab's middle (hipip at 32 slices: 0.029 RMS with two samples, 0.011
+//! with three and two linear halves, 0.0085 along the quadratic; post 0.021). Opacity is corrected
+//! for the length of the ray's path through a slab, in the voxel unit every method uses.
 //!
 //! Bricking: the volume is split when it exceeds `maxImageDimension3D` or the texture budget; each
-//! brick's texture holds its cells' samples plus one more on every side (so neither filtering nor the
-//! pre-integrated back sample reads past it), its slices are clipped to its cells, and bricks are drawn
-//! back to front. Bricks whose samples are all transparent are skipped. Slicing has no error control:
+//! brick's texture holds its cells' samples plus one more on every side for filtering, and for
+//! pre-integration as many more as a slab reaches along the steepest ray (so its middle and back
+//! samples never read past it), its slices are clipped to its cells, and bricks are drawn back to
+//! front. Bricks whose samples are all transparent are skipped. Slicing has no error control:
 //! it draws every brick at full resolution (see the issue notes for why coarse mip levels are not
 //! used).
 
@@ -129,7 +130,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
     }
     let (lo, hi) = p.volume.range();
     let span = if hi > lo { hi - lo } else { 1.0 };
-    let bricks = bricks(p, texel_bytes, dev.limits.max_image_dimension3_d, opts.budget_mib);
+    let bricks = bricks(p, texel_bytes, dev.limits.max_image_dimension3_d, opts.budget_mib, border(p, opts));
     let opacity = p.optics.tf.opacity();
     let frame = p.samples();
     let dims = p.volume.dims();
@@ -167,8 +168,8 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
         vec![[0.0; 4]]
     };
     let table: Vec<[f32; 4]> = if opts.classify == Classify::Preint {
-        // For half a slab: each fragment looks up its slab's two halves.
-        p.optics.preintegrated_table(lo, span, 0.5 * spacing.0, PREINT_SIZE)
+        // For a quarter slab: each fragment looks up its slab's four quarters.
+        p.optics.preintegrated_table(lo, span, 0.25 * spacing.0, PREINT_SIZE)
     } else {
         vec![[0.0; 4]]
     };
@@ -368,14 +369,36 @@ fn texels(values: &[f32], opts: &SliceOptions, optics: &Optics, lo: f32, span: f
     }
 }
 
-/// Bricks over the cells: the whole volume unless a texture would exceed the device limit or budget.
-fn bricks(p: &Prepared, texel_bytes: u64, max_dim: u32, budget_mib: Option<f64>) -> Vec<Brick> {
+/// Samples a brick's texture holds beyond its cells on every side: one for filtering, plus, for
+/// pre-integration, the reach of a slab along the steepest ray (its middle and back samples lie up
+/// to a slab's length along the ray from the slice, on either side of the brick as the ray runs).
+fn border(p: &Prepared, opts: &SliceOptions) -> u32 {
+    if opts.classify != Classify::Preint {
+        return 1;
+    }
+    let cam = &p.camera;
+    // The smallest cosine between a ray and the view direction: 1 in parallel, at the image's
+    // corners in perspective.
+    let cos = match cam.projection {
+        Projection::Ortho => 1.0,
+        Projection::Persp => {
+            let aspect = cam.width as f32 / cam.height.max(1) as f32;
+            1.0 / (1.0 + cam.half_height * cam.half_height * (1.0 + aspect * aspect)).sqrt()
+        }
+    };
+    let reach = slice_spacing(p, opts).0 / cos / p.world.scale.min_element();
+    1 + reach.ceil() as u32
+}
+
+/// Bricks over the cells, each texture `border` samples wider on every side: the whole volume
+/// unless a texture would exceed the device limit or budget.
+fn bricks(p: &Prepared, texel_bytes: u64, max_dim: u32, budget_mib: Option<f64>, border: u32) -> Vec<Brick> {
     let cells = p.tree.cells();
     let dims = p.volume.dims().map(|d| d as u32);
     let budget = budget_mib.map(|m| (m * 1024.0 * 1024.0) as u64);
     let mut size = cells;
     loop {
-        let tex = size.map(|s| s + 3);
+        let tex = size.map(|s| s + 1 + 2 * border);
         let bytes = tex.iter().map(|&t| t as u64).product::<u64>() * texel_bytes;
         let too_big = tex.iter().any(|&t| t > max_dim) || budget.is_some_and(|b| bytes > b);
         if !too_big || size.iter().all(|&s| s <= 1) {
@@ -390,8 +413,8 @@ fn bricks(p: &Prepared, texel_bytes: u64, max_dim: u32, budget_mib: Option<f64>)
             for x in (0..cells[0]).step_by(size[0] as usize) {
                 let lo = [x, y, z];
                 let hi = [0, 1, 2].map(|a| (lo[a] + size[a]).min(cells[a]));
-                let tex_lo = lo.map(|l| l.saturating_sub(1));
-                let tex_hi = [0, 1, 2].map(|a| (hi[a] + 1).min(dims[a] - 1));
+                let tex_lo = lo.map(|l| l.saturating_sub(border));
+                let tex_hi = [0, 1, 2].map(|a| (hi[a] + border).min(dims[a] - 1));
                 out.push(Brick { lo, hi, tex_lo, tex_dims: [0, 1, 2].map(|a| tex_hi[a] - tex_lo[a] + 1) });
             }
         }
