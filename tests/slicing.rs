@@ -88,6 +88,43 @@ fn preint_beats_post_at_a_given_slice_count() {
     });
 }
 
+/// A sphere's shell under a sharp opacity step (0 to 0.9 over 2 % of the range): pre-integration
+/// converges as slices grow (a 256² table stopped at 6e−4 RMS from 128 slices on; 1024²: 5e−5) and
+/// stays below post-classification at every count.
+#[test]
+fn preint_converges_on_a_sharp_step() {
+    with_gpu(|ctx| {
+        let mut s = Scene::default();
+        s.data.synthetic = Some("sphere".into());
+        s.transfer = Some(TransferSpec {
+            points: vec![
+                [0.0, 0.2, 0.4, 1.0, 0.0],
+                [0.48, 0.2, 0.4, 1.0, 0.0],
+                [0.5, 1.0, 0.6, 0.2, 0.9],
+                [1.0, 1.0, 0.9, 0.2, 0.9],
+            ],
+            normalized: false,
+        });
+        s.image.width = 64;
+        s.image.height = 64;
+        let (exact, _, _) = render(&s.reference().prepare().unwrap(), CpuMethod::Tree, None);
+        let p = s.prepare().unwrap();
+        let rms = |classify, slices| {
+            let opts =
+                SliceOptions { texture: TextureFormat::R32F, classify, slices: Some(slices), ..Default::default() };
+            compare(&exact, &slicing::render(ctx, &p, &opts).unwrap().0).unwrap().rms
+        };
+        let mut last = f64::INFINITY;
+        for slices in [32, 128, 512] {
+            let (post, preint) = (rms(Classify::Post, slices), rms(Classify::Preint, slices));
+            eprintln!("sharp sphere, {slices} slices: post {post:.2e} preint {preint:.2e}");
+            assert!(preint <= post && preint <= last, "{slices} slices: preint {preint}, post {post}, before {last}");
+            last = preint;
+        }
+        assert!(last <= 2e-4, "512 slices: preint {last}");
+    });
+}
+
 #[test]
 fn eight_bits_band_where_twelve_do_not() {
     with_gpu(|ctx| {

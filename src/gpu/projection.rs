@@ -30,7 +30,7 @@ use super::GpuError;
 use crate::camera::Projection;
 use crate::framebuffer::Framebuffer;
 use crate::optics::patch::trilinear;
-use crate::optics::GradientSource;
+use crate::optics::{GradientSource, Integrator};
 use crate::scene::Prepared;
 use crate::selection::{Model, Region, ViewOrder};
 use crate::template::{indexed, template, TemplateVertex, Viewpoint, MAX_VERTICES};
@@ -100,8 +100,11 @@ pub fn render(ctx: &Context, p: &Prepared, preint: bool) -> Result<(Framebuffer,
     ];
     let (lo, hi) = p.volume.range();
     let span = if hi > lo { hi - lo } else { 1.0 };
-    let table: Vec<[f32; 4]> =
-        if preint { p.optics.preintegrated_table(lo, span, PREINT_LENGTH, PREINT_SIZE) } else { vec![[0.0; 4]] };
+    let table: Vec<[f32; 4]> = if preint {
+        p.optics.preintegrated_table(lo, span, PREINT_LENGTH, PREINT_SIZE, Integrator::Accurate)
+    } else {
+        vec![[0.0; 4]]
+    };
     let n_table = if preint { PREINT_SIZE as u32 } else { 1 };
     let table_img = Image::new(
         dev,

@@ -5,7 +5,8 @@
 //! view-aligned planes, back to front, blended "over" into an RGBA32F target. Classification:
 //! `pre` (an RGBA texture of transfer-function values, interpolated: the old path), `post` (a 1-D
 //! table of 4096 entries looked up per fragment) or `preint` (a 2-D table of front/back values,
-//! integrated over a quarter slab with the accurate integrator, Engel et al. 2001, looked up four
+//! 1024² (a sharp transfer function's step needs the values resolved finely: at 256² a sphere's
+//! shell stopped converging at 6e−4 RMS), integrated over a quarter slab, Engel et al. 2001, looked up four
 //! times per fragment along the quadratic through three samples: the slab's faces and its middle).
 //! The middle sample is what makes pre-integration better than post-classification at equal slices:
 //! the field taken as linear across a slab from its two faces is a coarser reconstruction than
@@ -28,7 +29,7 @@ use super::driver::{
 use super::GpuError;
 use crate::camera::Projection;
 use crate::framebuffer::Framebuffer;
-use crate::optics::Optics;
+use crate::optics::{Integrator, Optics};
 use crate::scene::Prepared;
 use ash::vk;
 use glam::Vec3;
@@ -83,7 +84,7 @@ pub struct SliceTimes {
 }
 
 const LUT_SIZE: usize = 4096;
-const PREINT_SIZE: usize = 256;
+const PREINT_SIZE: usize = 1024;
 
 /// The uniform block of `slice.vert` / `slice.frag` (std140).
 #[repr(C)]
@@ -168,8 +169,9 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
         vec![[0.0; 4]]
     };
     let table: Vec<[f32; 4]> = if opts.classify == Classify::Preint {
-        // For a quarter slab: each fragment looks up its slab's four quarters.
-        p.optics.preintegrated_table(lo, span, 0.25 * spacing.0, PREINT_SIZE)
+        // For a quarter slab: each fragment looks up its slab's four quarters. Fast: 1024² entries
+        // are a million segments, seconds with the accurate integrator, rebuilt every frame (#16).
+        p.optics.preintegrated_table(lo, span, 0.25 * spacing.0, PREINT_SIZE, Integrator::Fast)
     } else {
         vec![[0.0; 4]]
     };
