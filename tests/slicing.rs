@@ -30,6 +30,12 @@ fn against_cpu(ctx: &Context, p: &Prepared, texture: TextureFormat, classify: Cl
     compare(&cpu, &slice(ctx, p, texture, classify)).unwrap()
 }
 
+/// RMS against `exact` of slicing with an `f32` texture and `slices` slices.
+fn float_slices_rms(ctx: &Context, exact: &Framebuffer, p: &Prepared, classify: Classify, slices: u32) -> f64 {
+    let opts = SliceOptions { texture: TextureFormat::R32F, classify, slices: Some(slices), ..Default::default() };
+    compare(exact, &slicing::render(ctx, p, &opts).unwrap().0).unwrap().rms
+}
+
 #[test]
 fn post_and_preint_track_the_reference() {
     with_gpu(|ctx| {
@@ -71,15 +77,7 @@ fn preint_beats_post_at_a_given_slice_count() {
             let (exact, _, _) = render(&s.reference().prepare().unwrap(), CpuMethod::Tree, None);
             let p = s.prepare().unwrap();
             for (slices, ratio) in [(32, 0.5), (64, 1.0), (128, 1.0)] {
-                let rms = |classify| {
-                    let opts = SliceOptions {
-                        texture: TextureFormat::R32F,
-                        classify,
-                        slices: Some(slices),
-                        ..Default::default()
-                    };
-                    compare(&exact, &slicing::render(ctx, &p, &opts).unwrap().0).unwrap().rms
-                };
+                let rms = |classify| float_slices_rms(ctx, &exact, &p, classify, slices);
                 let (post, preint) = (rms(Classify::Post), rms(Classify::Preint));
                 eprintln!("{name} {slices} slices: post {post:.2e} preint {preint:.2e}");
                 assert!(preint <= ratio * post, "{name}, {slices} slices: preint {preint} against post {post}");
@@ -109,11 +107,7 @@ fn preint_converges_on_a_sharp_step() {
         s.image.height = 64;
         let (exact, _, _) = render(&s.reference().prepare().unwrap(), CpuMethod::Tree, None);
         let p = s.prepare().unwrap();
-        let rms = |classify, slices| {
-            let opts =
-                SliceOptions { texture: TextureFormat::R32F, classify, slices: Some(slices), ..Default::default() };
-            compare(&exact, &slicing::render(ctx, &p, &opts).unwrap().0).unwrap().rms
-        };
+        let rms = |classify, slices| float_slices_rms(ctx, &exact, &p, classify, slices);
         let mut last = f64::INFINITY;
         for slices in [32, 128, 512] {
             let (post, preint) = (rms(Classify::Post, slices), rms(Classify::Preint, slices));
