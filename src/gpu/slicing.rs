@@ -4,11 +4,11 @@
 //! `R16_UNORM`: lavapipe cannot sample `R12X4_UNORM_PACK16`), 16 bits or kept as `f32` — cut by
 //! view-aligned planes, back to front, blended "over" into an RGBA32F target. Classification:
 //! `pre` (an RGBA texture of transfer-function values, interpolated: the old path), `post` (a 1-D
-//! table of 4096 entries looked up per fragment) or `preint` (a 2-D table of front/back values,
-//! 1024² (a sharp transfer function's step needs the values resolved finely: at 256² a sphere's
-//! shell stopped converging at 6e−4 RMS), integrated over a quarter slab, Engel et al. 2001, looked up four
-//! times per fragment along the quadratic through three samples: the slab's faces and its middle).
-//! The middle sample is what makes pre-integration better than post-classification at equal slices:
+//! table of 4096 entries looked up per fragment) or `preint` (Engel et al. 2001: a 1024² table of
+//! quarter slabs over front and back values, looked up four times per fragment along the quadratic
+//! through three samples, the slab's faces and its middle; at 256² a sharp step's shell stopped
+//! converging at 6e−4 RMS). The middle sample is what makes pre-integration better than
+//! post-classification at equal slices:
 //! the field taken as linear across a slab from its two faces is a coarser reconstruction than
 //! post's one sample at the slab's middle (hipip at 32 slices: 0.029 RMS with two samples, 0.011
 //! with three and two linear halves, 0.0085 along the quadratic; post 0.021). Opacity is corrected

@@ -8,14 +8,15 @@
 //! shift (binomial expansion; f64, in sums of integers where the data are integers). The parent adds
 //! the samples of its three upper faces, the closed box's rest, and centres the result: those are the
 //! moments [`super::fit`] fits from. Level-1 nodes are fitted from their 27 samples, and level-2
-//! nodes read their own half-open box (their children's are 8 samples each). Work is done one breadth-first layer at a time, deepest
-//! first, each layer in parallel, so no thread owns a subtree and the root costs its faces only.
+//! nodes read their own half-open box (their children's are 8 samples each). Work is done one
+//! breadth-first layer at a time, deepest first, each layer in parallel, so no thread owns a subtree
+//! and the root costs its faces only.
 //!
 //! `f₀` is each node's first sample, as in the direct fit, so sums cancel against a box's own
 //! variation, not its mean; the residuals come from the same identities (the tests hold the two
 //! paths to each other).
 
-use super::fit::{fit_unweighted, Grid, RowSums, Sums};
+use super::fit::{add_row, fit_unweighted, Grid, RowSums, Sums};
 use super::{BonNode, NodeFit};
 use rayon::prelude::*;
 
@@ -38,10 +39,7 @@ impl Moments {
     #[inline]
     fn add_row(&mut self, row: &[f32], x0: f64, y: f64, z: f64) {
         let r = RowSums::of(row, self.f0, x0);
-        let (s0, s1) = (r.s0, r.s1);
-        for (b, v) in [s0, s1, s0 * y, s1 * y, s0 * z, s1 * z, s0 * y * z, s1 * y * z].into_iter().enumerate() {
-            self.s[b] += v;
-        }
+        add_row(&mut self.s, r.s0, r.s1, y, z);
         self.sq += r.s2;
         self.count += row.len() as f64;
     }
@@ -49,7 +47,7 @@ impl Moments {
     /// The same sums with `g` shifted to `f0` (the set being the box `0..n` per axis) and the origin
     /// moved by `−d` (coordinates become `X + d`).
     fn moved(&self, f0: f32, n: [usize; 3], d: [f64; 3]) -> Moments {
-        let delta = (self.f0 - f0) as f64;
+        let delta = self.f0 as f64 - f0 as f64;
         let mut s = self.s;
         if delta != 0.0 {
             // Σ X^a over 0..n is n (a = 0) or n(n−1)/2 (a = 1); the box's sums are their products.

@@ -103,7 +103,7 @@ impl BoxGrid {
 
 /// Adds one row's sums `Σf` and `Σf·u` to the 8 moments at `(v, w)`.
 #[inline]
-fn add_row(mom: &mut [f64; 8], s0: f64, s1: f64, v: f64, w: f64) {
+pub(super) fn add_row(mom: &mut [f64; 8], s0: f64, s1: f64, v: f64, w: f64) {
     for (b, (r, fac)) in
         [(s0, 1.0), (s1, 1.0), (s0, v), (s1, v), (s0, w), (s1, w), (s0, v * w), (s1, v * w)].iter().enumerate()
     {
@@ -126,6 +126,8 @@ impl RowSums {
     #[inline]
     pub(super) fn of(row: &[f32], f0: f32, u0: f64) -> RowSums {
         const LANES: usize = 4;
+        // In f64: the difference of two f32 samples is exact there, not always in f32.
+        let f0 = f0 as f64;
         let (mut s0, mut s1, mut s2) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
         let (mut lo, mut hi) = ([f32::INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
         let mut u: [f64; LANES] = std::array::from_fn(|l| u0 + l as f64);
@@ -134,7 +136,7 @@ impl RowSums {
         for c in chunks {
             let c: &[f32; LANES] = c.try_into().expect("chunks_exact");
             for l in 0..LANES {
-                let d = (c[l] - f0) as f64;
+                let d = c[l] as f64 - f0;
                 s0[l] += d;
                 s1[l] += d * u[l];
                 s2[l] += d * d;
@@ -144,7 +146,7 @@ impl RowSums {
             }
         }
         for (l, &f) in tail.iter().enumerate() {
-            let d = (f - f0) as f64;
+            let d = f as f64 - f0;
             s0[l] += d;
             s1[l] += d * u[l];
             s2[l] += d * d;
@@ -195,7 +197,7 @@ fn fit_level1(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
                 min = if f < min { f } else { min };
                 max = if f > max { f } else { max };
             }
-            let d = row.map(|f| (f - f0) as f64);
+            let d = row.map(|f| f as f64 - f0 as f64);
             sq += d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
             *row_sums = [d[0] + d[1] + d[2], d[2] - d[0]];
         }

@@ -5,10 +5,11 @@
 //! knows the orientation (DICOM's ImageOrientationPatient, NIfTI's sform or qform, NRRD's `space`
 //! and `space directions`, MetaImage's `TransformMatrix`) records it with the samples in file order
 //! ([`Volume::with_patient_axes`]), and [`crate::io::load`] reorders and flips them
-//! ([`Volume::on_patient_axes`]), each index axis onto the patient axis it runs most nearly along. The default
-//! view — from the front, z up, the patient's left on the image's right, as a radiologist reads a
-//! coronal image — then stands a head upright whether it was acquired axial, coronal or sagittal
-//! (an oblique one is shown along its nearest axes). Files without orientation keep their order.
+//! ([`Volume::on_patient_axes`]), each index axis onto the patient axis it runs most nearly along.
+//! The default view — from the front, z up, the patient's left on the image's right, as a
+//! radiologist reads a coronal image — then stands a head upright whether it was acquired axial,
+//! coronal or sagittal (an oblique one is shown along its nearest axes). Files without orientation
+//! keep their order.
 
 use super::{Volume, VolumeError};
 
@@ -50,12 +51,12 @@ fn assignment(axes: &Axes) -> ([usize; 3], [bool; 3]) {
 
 /// Reorders and flips the samples (every time step alike) so index x, y and z run as near as the
 /// axes allow toward the patient's left, back and head. Returns the samples, dims and spacing.
-fn to_patient_axes<S: Copy>(
+fn to_patient_axes(
     data: Vec<f32>,
     dims: [usize; 3],
-    spacing: [S; 3],
+    spacing: [f32; 3],
     axes: Axes,
-) -> (Vec<f32>, [usize; 3], [S; 3]) {
+) -> (Vec<f32>, [usize; 3], [f32; 3]) {
     let (source, flip) = assignment(&axes);
     if source == [0, 1, 2] && flip == [false; 3] {
         return (data, dims, spacing);
