@@ -18,7 +18,6 @@ layout(std430, binding = 4) readonly buffer Splits { float splits[]; };
 #include "params.glsl"
 #include "optics.glsl"
 
-const uint PREINT = 32u; // counts.w bit: pass values on instead of colour
 const uint MAX_VERTICES = 16u; // src/template.rs MAX_VERTICES
 
 layout(location = 0) out vec4 v_colour;
@@ -50,7 +49,7 @@ void main() {
     vec3 ext = r.hi.xyz - r.lo.xyz;
     vec3 wf = P.origin.xyz + (r.lo.xyz + uf * ext) * P.scale.xyz;
     vec3 wb = P.origin.xyz + (r.lo.xyz + ub * ext) * P.scale.xyz;
-    bool persp = mode(1u);
+    bool persp = mode(MODE_PERSP);
     vec3 dir = persp ? normalize(wf - P.eye.xyz) : P.forward.xyz;
     // Depth cue at the segment's middle, as src/cpu/ray.rs (ray parameter from the eye or image plane).
     float depth = 1.0;
@@ -60,7 +59,7 @@ void main() {
         depth = 1.0 - P.optics.z * clamp((tm - P.cam.y) / (P.cam.z - P.cam.y), 0.0, 1.0);
     }
     float c[8] = r.c;
-    if (mode(PREINT)) {
+    if (mode(MODE_PREINT)) {
         v_c0123 = vec4(c[0], c[1], c[2], c[3]);
         v_c4567 = vec4(c[4], c[5], c[6], c[7]);
         v_front = uf;

@@ -91,7 +91,7 @@ void cell(uvec3 c, float ta, float tb) {
         hi = max(hi, k[i]);
     }
     if (zero_over(lo, hi)) return;
-    bool grads = mode(4u) && mode(8u);
+    bool grads = mode(MODE_SHADING) && mode(MODE_CENTRAL);
     if (grads) {
         for (uint i = 0u; i < 8u; i++) PT.g[i] = central_gradient(c + uvec3(i & 1u, (i >> 1u) & 1u, i >> 2u));
     }
@@ -183,7 +183,7 @@ void traverse(float t0, float t1) {
 void main() {
     uvec2 px = gl_GlobalInvocationID.xy;
     if (px.x >= P.size.x || px.y >= P.size.y) return;
-    if (mode(16u)) {
+    if (mode(MODE_PATTERN)) {
         imageStore(out_image, ivec2(px), vec4(float(px.x), float(px.y), 0.0, 1.0));
         return;
     }
@@ -191,7 +191,7 @@ void main() {
     float sx = (2.0 * (float(px.x) + 0.5) / float(P.size.x) - 1.0) * P.cam.w;
     float sy = 1.0 - 2.0 * (float(px.y) + 0.5) / float(P.size.y);
     vec3 origin, dir;
-    if (mode(1u)) {
+    if (mode(MODE_PERSP)) {
         origin = P.eye.xyz;
         dir = normalize(P.forward.xyz + (P.right.xyz * sx + P.up.xyz * sy) * P.cam.x);
     } else {

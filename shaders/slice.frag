@@ -11,7 +11,7 @@ layout(std140, binding = 1) uniform Params {
     vec4 eye;
     vec4 forward;
     vec4 slab;
-    uvec4 mode;
+    uvec4 mode;    // x: perspective
     vec4 box_lo;   // the volume's box (world, clipped), to cut the first and last slab of each ray
     vec4 box_hi;
 } P;
@@ -35,7 +35,7 @@ vec3 texcoord(vec3 index) { return (index - B.lo.xyz + 0.5) / B.size.xyz; }
 // the same opacity whatever the slice count. `front` is the slab's start in depth, `depth` its depth.
 float slab_length(vec3 dir, float front) {
     float cosv = max(dot(dir, P.forward.xyz), 1e-3);
-    vec3 origin = P.mode.y != 0u ? P.eye.xyz : v_world - dir * dot(v_world - P.eye.xyz, P.forward.xyz);
+    vec3 origin = P.mode.x != 0u ? P.eye.xyz : v_world - dir * dot(v_world - P.eye.xyz, P.forward.xyz);
     vec3 inv = 1.0 / dir;
     vec3 ta = (P.box_lo.xyz - origin) * inv, tb = (P.box_hi.xyz - origin) * inv;
     vec3 tmin = min(ta, tb), tmax = max(ta, tb);
@@ -45,7 +45,7 @@ float slab_length(vec3 dir, float front) {
 }
 
 void main() {
-    vec3 dir = P.mode.y != 0u ? normalize(v_world - P.eye.xyz) : P.forward.xyz;
+    vec3 dir = P.mode.x != 0u ? normalize(v_world - P.eye.xyz) : P.forward.xyz;
     float depth = dot(v_world - P.eye.xyz, P.forward.xyz);
     // Post/pre: the slab is centred on the slice; preint: it starts at the slice.
     float front = CLASSIFY == 2u ? depth : depth - 0.5 * P.slab.x;

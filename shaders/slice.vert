@@ -9,7 +9,7 @@ layout(std140, binding = 1) uniform Params {
     vec4 eye;      // eye (perspective) or image-plane centre (orthographic)
     vec4 forward;
     vec4 slab;     // x: slice spacing (voxel units), y: 1 / table size (preint), z: table size
-    uvec4 mode;    // x: classify (0 pre, 1 post, 2 preint), y: perspective
+    uvec4 mode;    // x: perspective (the classification is slice.frag's specialization constant)
     vec4 box_lo;
     vec4 box_hi;
 } P;

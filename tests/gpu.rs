@@ -206,6 +206,12 @@ fn shader_constants_mirror_the_rust() {
         Decision::Cell as u32
     );
     assert!(comp.contains(&codes), "raycast.comp decision codes differ from selection::Decision");
+    // The mode bits of the parameter block.
+    use bonvol::gpu::modes::*;
+    let modes = format!(
+        "const uint MODE_PERSP = {PERSP}u, MODE_ACCURATE = {ACCURATE}u, MODE_SHADING = {SHADING}u, MODE_CENTRAL = {CENTRAL}u, MODE_PATTERN = {PATTERN}u, MODE_PREINT = {PREINT}u;"
+    );
+    assert!(read("include/params.glsl").contains(&modes), "params.glsl mode bits differ from gpu::modes");
     assert_eq!(std::mem::size_of::<bonvol::tree::BonNode>(), 32);
     assert_eq!(std::mem::size_of::<bonvol::tree::NodeFit>(), 64);
 }

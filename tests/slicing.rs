@@ -30,6 +30,16 @@ fn against_cpu(ctx: &Context, p: &Prepared, texture: TextureFormat, classify: Cl
     compare(&cpu, &slice(ctx, p, texture, classify)).unwrap()
 }
 
+/// A generated dataset under transfer-function `points` (data units), at 64².
+fn synthetic(spec: &str, points: Vec<[f32; 5]>) -> Scene {
+    let mut s = Scene::default();
+    s.data.synthetic = Some(spec.into());
+    s.transfer = Some(TransferSpec { points, normalized: false });
+    s.image.width = 64;
+    s.image.height = 64;
+    s
+}
+
 /// RMS against `exact` of slicing with an `f32` texture and `slices` slices.
 fn float_slices_rms(ctx: &Context, exact: &Framebuffer, p: &Prepared, classify: Classify, slices: u32) -> f64 {
     let opts = SliceOptions { texture: TextureFormat::R32F, classify, slices: Some(slices), ..Default::default() };
@@ -92,19 +102,13 @@ fn preint_beats_post_at_a_given_slice_count() {
 #[test]
 fn preint_converges_on_a_sharp_step() {
     with_gpu(|ctx| {
-        let mut s = Scene::default();
-        s.data.synthetic = Some("sphere".into());
-        s.transfer = Some(TransferSpec {
-            points: vec![
-                [0.0, 0.2, 0.4, 1.0, 0.0],
-                [0.48, 0.2, 0.4, 1.0, 0.0],
-                [0.5, 1.0, 0.6, 0.2, 0.9],
-                [1.0, 1.0, 0.9, 0.2, 0.9],
-            ],
-            normalized: false,
-        });
-        s.image.width = 64;
-        s.image.height = 64;
+        let step = vec![
+            [0.0, 0.2, 0.4, 1.0, 0.0],
+            [0.48, 0.2, 0.4, 1.0, 0.0],
+            [0.5, 1.0, 0.6, 0.2, 0.9],
+            [1.0, 1.0, 0.9, 0.2, 0.9],
+        ];
+        let s = synthetic("sphere", step);
         let (exact, _, _) = render(&s.reference().prepare().unwrap(), CpuMethod::Tree, None);
         let p = s.prepare().unwrap();
         let rms = |classify, slices| float_slices_rms(ctx, &exact, &p, classify, slices);
@@ -135,14 +139,7 @@ fn eight_bits_band_where_twelve_do_not() {
 #[test]
 fn opacity_correction_is_independent_of_slice_count() {
     with_gpu(|ctx| {
-        let mut s = Scene::default();
-        s.data.synthetic = Some("constant:20x20x20".into());
-        s.transfer = Some(TransferSpec {
-            points: vec![[0.0, 0.3, 0.6, 0.9, 0.08], [1.0, 0.3, 0.6, 0.9, 0.08]],
-            normalized: false,
-        });
-        s.image.width = 64;
-        s.image.height = 64;
+        let s = synthetic("constant:20x20x20", vec![[0.0, 0.3, 0.6, 0.9, 0.08], [1.0, 0.3, 0.6, 0.9, 0.08]]);
         let p = s.prepare().unwrap();
         let draw = |n| slicing::render(ctx, &p, &SliceOptions { slices: Some(n), ..Default::default() }).unwrap().0;
         let m = compare(&draw(100), &draw(200)).unwrap();

@@ -163,7 +163,7 @@ vec3 patch_gradient(float t) {
 
 // ---- shading (src/optics/shading.rs) ----
 
-bool shading_on() { return mode(4u); }
+bool shading_on() { return mode(MODE_SHADING); }
 
 bool in_shade_range(float s) { return s >= P.shade2.y && s <= P.shade2.z; }
 
@@ -315,7 +315,7 @@ vec4 accurate(float len, vec3 view) {
 
 vec4 integrate_segment(float len, vec3 view, float depth) {
     if (len <= 0.0) return vec4(0.0);
-    vec4 r = mode(2u) ? accurate(len, view) : paper(len, view);
+    vec4 r = mode(MODE_ACCURATE) ? accurate(len, view) : paper(len, view);
     if (depth != 1.0) r.rgb *= depth;
     return r;
 }

@@ -20,8 +20,9 @@ layout(std140, binding = PARAMS_BINDING) uniform Params {
     mat4 view_proj; // world to Vulkan clip space (the raster methods)
 } P;
 
-// counts.w's mode bits, compiled in where a pipeline specialises constant 0 to them (the compute ray
+// counts.w's mode bits (src/gpu/optics_data.rs `modes`), compiled in where a pipeline specialises constant 0 to them (the compute ray
 // caster does: a CPU rasteriser such as lavapipe runs both sides of a branch it cannot prove
 // uniform), else read from the block (all bits set: not specialised).
+const uint MODE_PERSP = 1u, MODE_ACCURATE = 2u, MODE_SHADING = 4u, MODE_CENTRAL = 8u, MODE_PATTERN = 16u, MODE_PREINT = 32u;
 layout(constant_id = 0) const uint MODES = 0xffffffffu;
 bool mode(uint bit) { return MODES == 0xffffffffu ? (P.counts.w & bit) != 0u : (MODES & bit) != 0u; }

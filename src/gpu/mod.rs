@@ -13,6 +13,7 @@ pub mod shaders;
 pub mod slicing;
 
 pub use driver::{Context, ContextOptions, DeviceInfo};
+pub use optics_data::modes;
 
 use ash::vk;
 use thiserror::Error;

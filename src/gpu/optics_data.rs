@@ -40,12 +40,19 @@ pub(super) struct Params {
     pub view_proj: [f32; 16],
 }
 
-/// Bits of `counts.w`.
-pub(super) const PERSP: u32 = 1;
-pub(super) const ACCURATE: u32 = 2;
-pub(super) const SHADING: u32 = 4;
-pub(super) const CENTRAL: u32 = 8;
-pub(super) const PATTERN: u32 = 16;
+/// Bits of `counts.w`, the modes `shaders/include/params.glsl` names `MODE_*` (and compiles in where
+/// a pipeline specialises them).
+pub mod modes {
+    pub const PERSP: u32 = 1;
+    pub const ACCURATE: u32 = 2;
+    pub const SHADING: u32 = 4;
+    pub const CENTRAL: u32 = 8;
+    /// The ray caster writes each pixel's coordinates.
+    pub const PATTERN: u32 = 16;
+    /// Projection passes the model and the entry and exit points on instead of a colour.
+    pub const PREINT: u32 = 32;
+}
+use modes::{ACCURATE, CENTRAL, PERSP, SHADING};
 
 fn v4(v: Vec3, w: f32) -> [f32; 4] {
     [v.x, v.y, v.z, w]

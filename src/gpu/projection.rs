@@ -25,7 +25,8 @@
 
 use super::driver::{as_bytes, Image, Readback, RenderTarget, Sampler};
 use super::driver::{Binding, Blend, Buffer, Commands, Context, DescriptorSet, GraphicsDesc, GraphicsPipeline};
-use super::optics_data::{Params, TfBuffers, ACCURATE};
+use super::optics_data::modes::{ACCURATE, PREINT};
+use super::optics_data::{Params, TfBuffers};
 use super::GpuError;
 use crate::camera::Projection;
 use crate::framebuffer::Framebuffer;
@@ -51,8 +52,6 @@ struct DrawnRegion {
     corners: [f32; 8],
 }
 
-/// `counts.w` bit of `projection.vert`: pass the segment on for the table lookup.
-const PREINT: u32 = 32;
 /// Thickness of the pre-integrated table's segments (voxel units; a cell's chord is 0..√3).
 const PREINT_LENGTH: f32 = 1.0;
 const PREINT_SIZE: usize = 256;

@@ -9,7 +9,8 @@
 use super::driver::{
     as_bytes, Binding, Buffer, Commands, ComputePipeline, Context, DescriptorSet, Device, Image, Readback,
 };
-use super::optics_data::{Params, TfBuffers, PATTERN};
+use super::optics_data::modes::PATTERN;
+use super::optics_data::{Params, TfBuffers};
 use super::GpuError;
 use crate::framebuffer::Framebuffer;
 use crate::piecewise::ZeroTable;

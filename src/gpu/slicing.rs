@@ -96,6 +96,7 @@ struct Params {
     eye: [f32; 4],
     forward: [f32; 4],
     slab: [f32; 4],
+    /// x: perspective.
     mode: [u32; 4],
     box_lo: [f32; 4],
     box_hi: [f32; 4],
@@ -257,7 +258,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
         vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
         vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
     ];
-    // The classification, as the fragment shader's specialization constant (and `Params::mode.x`).
+    // The classification, as the fragment shader's specialization constant.
     let classify = match opts.classify {
         Classify::Pre => 0,
         Classify::Post => 1,
@@ -287,7 +288,7 @@ pub fn render(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> Result<(Frame
         eye: cam.eye.extend(0.0).to_array(),
         forward: cam.forward.extend(0.0).to_array(),
         slab: [spacing, 1.0 / n_table as f32, n_table as f32, 0.0],
-        mode: [classify, u32::from(cam.projection == Projection::Persp), 0, 0],
+        mode: [u32::from(cam.projection == Projection::Persp), 0, 0, 0],
         box_lo: vbox.0.extend(0.0).to_array(),
         box_hi: vbox.1.extend(0.0).to_array(),
     };
