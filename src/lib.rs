@@ -18,6 +18,7 @@ pub mod io;
 pub mod memory;
 pub mod optics;
 pub mod piecewise;
+pub mod prepared;
 pub mod render;
 pub mod scene;
 pub mod selection;

@@ -1,27 +1,25 @@
 //! Scenes: everything that fixes an image, read from TOML (`scenes/*.toml`, or built-in presets by
 //! name) and overridden from the command line, then prepared once — volume loaded, tree built,
-//! selection made, camera placed — into a [`Prepared`] scene that every renderer takes unchanged.
+//! selection made, camera placed — into a [`Prepared`] scene ([`crate::prepared`]) that every
+//! renderer takes unchanged.
 //!
 //! Datasets are named by folder name and found on the data path ([`crate::io::data_search_path`]),
 //! so one scene file works on any machine that has the data. Every table rejects unknown keys: a typo
 //! must not silently render another image. Lengths are in voxel units (see [`crate::transfer`]).
 
-use crate::camera::{Camera, CameraParams, Projection};
-use crate::error_model::{ImageErrorModel, Sensitivity, ShadingBound};
+use crate::camera::{CameraParams, Projection};
 use crate::io;
-use crate::optics::{GradientSource, Integrator, Optics, Shading, DEFAULT_TOLERANCE};
+use crate::optics::{GradientSource, Integrator, DEFAULT_TOLERANCE};
 use crate::piecewise::PiecewiseLinear;
-use crate::selection::{ClipBox, Selection, SelectionParams};
 use crate::transfer::TransferFunction;
-use crate::tree::BonTree;
 use crate::volume::synthetic::Synthetic;
 use crate::volume::Volume;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::time::Instant;
 use thiserror::Error;
+
+pub use crate::prepared::{Prepared, WorldFrame};
 
 /// Built-in scenes, by name (the files under `scenes/`).
 pub const PRESETS: [(&str, &str); 5] = [
@@ -372,239 +370,8 @@ pub fn downsample_xy(v: &Volume) -> Result<Volume, crate::volume::VolumeError> {
     Volume::new([mx, my, nz], v.time_steps(), [sp[0] * 2.0, sp[1] * 2.0, sp[2]], crate::volume::VoxelType::F32, data)
 }
 
-/// Maps between sample indices and world space (see [`crate::camera`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WorldFrame {
-    /// Spacing ÷ the smallest spacing: world units per index step.
-    pub scale: Vec3,
-    /// World position of sample index 0.
-    pub origin: Vec3,
-}
-
-impl WorldFrame {
-    pub fn of(v: &Volume) -> WorldFrame {
-        let sp = Vec3::from(v.spacing());
-        let scale = sp / sp.min_element();
-        let extent = Vec3::from(v.cells().map(|c| c as f32)) * scale;
-        WorldFrame { scale, origin: -0.5 * extent }
-    }
-
-    pub fn to_index(&self, w: Vec3) -> Vec3 {
-        (w - self.origin) / self.scale
-    }
-
-    pub fn to_world(&self, i: Vec3) -> Vec3 {
-        self.origin + i * self.scale
-    }
-
-    /// Half the world diagonal of the volume.
-    pub fn radius(&self) -> f32 {
-        self.origin.length()
-    }
-}
-
-/// A scene ready to render: the same inputs for every method.
-#[derive(Debug)]
-pub struct Prepared {
-    pub scene: Scene,
-    pub label: String,
-    pub volume: Volume,
-    pub tree: BonTree,
-    pub selection: Selection,
-    pub camera: Camera,
-    pub optics: Optics,
-    pub world: WorldFrame,
-    pub time_step: usize,
-    pub background: [f32; 3],
-    /// Seconds to build the tree and the selection.
-    pub tree_seconds: f64,
-    /// What the camera's zoom is multiplied by: with the derived default transfer function, the
-    /// zoom that frames the part of the volume it shows ([`crate::framing::framing_zoom`]); 1 with a
-    /// scene's own.
-    pub framing: f32,
-}
-
-impl Prepared {
-    pub fn new(scene: Scene, volume: Volume, label: String) -> Result<Prepared, SceneError> {
-        let step = scene.data.time_step;
-        let frame = volume.frame(step)?;
-        let stats = crate::volume::stats_of(frame);
-        let tf = match &scene.transfer {
-            None => TransferFunction::default_for(&volume, step),
-            Some(t) => {
-                let tf = TransferFunction::new(&t.points)?;
-                if t.normalized {
-                    tf.rescaled(stats.min, stats.max)
-                } else {
-                    tf
-                }
-            }
-        };
-        let importance = match &scene.importance {
-            None => None,
-            Some(i) => {
-                let f = PiecewiseLinear::non_negative(i.points.clone())?;
-                Some(if i.normalized {
-                    let span = (stats.max - stats.min).max(f32::MIN_POSITIVE);
-                    PiecewiseLinear::non_negative(f.points().iter().map(|p| [stats.min + p[0] * span, p[1]]).collect())?
-                } else {
-                    f
-                })
-            }
-        };
-        validate(&scene)?;
-        if let Some(c) = scene.selection.clip {
-            let cells = volume.cells();
-            if (0..3).any(|a| c[a + 3] <= 0.0 || c[a] >= cells[a] as f32) {
-                return Err(SceneError::Invalid(format!(
-                    "selection.clip {c:?} leaves nothing of the volume, which spans sample indices [0, 0, 0]–{cells:?}"
-                )));
-            }
-        }
-        let world = WorldFrame::of(&volume);
-        let unframed = place_camera(&scene.camera, &scene.image, &world, 1.0);
-        let framing = if scene.transfer.is_none() {
-            crate::framing::framing_zoom(&volume, frame, &tf, &world, &unframed)
-        } else {
-            1.0
-        };
-        let camera = place_camera(&scene.camera, &scene.image, &world, framing);
-        let start = Instant::now();
-        let tree = BonTree::build(&volume, step, importance.as_ref())?;
-        let selection = select(&tree, frame, volume.dims(), &scene.selection, &tf, (&camera, &world, &scene.shading));
-        let tree_seconds = start.elapsed().as_secs_f64();
-        let sh = &scene.shading;
-        let shading = sh.enabled.then(|| {
-            let l = Vec3::from(sh.light).normalize_or(Vec3::Z);
-            Shading {
-                ambient: sh.ambient,
-                diffuse: sh.diffuse,
-                specular: sh.specular,
-                shininess: sh.shininess,
-                opacity: sh.opacity,
-                range: sh.range.unwrap_or([f32::NEG_INFINITY, f32::INFINITY]),
-                min_gradient: sh.min_gradient,
-                gradient: sh.gradient,
-                light_dir: (camera.right * l.x + camera.up * l.y - camera.forward * l.z).normalize(),
-                light_colour: sh.light_colour,
-            }
-        });
-        let mut optics = Optics::new(tf, scene.render.integrator, shading);
-        optics.tolerance = scene.render.tolerance;
-        optics.termination = scene.render.termination;
-        Ok(Prepared {
-            background: scene.image.background,
-            scene,
-            label,
-            volume,
-            tree,
-            selection,
-            camera,
-            optics,
-            world,
-            time_step: step,
-            tree_seconds,
-            framing,
-        })
-    }
-
-    /// The volume's cells in sample-index space (cell `i` spans `[i, i+1]`), cut by the clip box:
-    /// what every renderer draws.
-    pub fn clipped_box(&self) -> (Vec3, Vec3) {
-        let c = self.tree.cells();
-        let (mut lo, mut hi) = (Vec3::ZERO, Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32));
-        if let Some(clip) = &self.selection.params().clip {
-            lo = lo.max(Vec3::from(clip.lo));
-            hi = hi.min(Vec3::from(clip.hi));
-        }
-        (lo, hi)
-    }
-
-    /// Takes a new camera and image size. The selection is made again only when the image covers
-    /// another area of the volume (a zoom): the optical error model's budget depends on that alone.
-    pub fn set_camera(&mut self, camera: CameraSpec, image: ImageSpec) {
-        self.camera = place_camera(&camera, &image, &self.world, self.framing);
-        self.background = image.background;
-        self.scene.camera = camera;
-        self.scene.image = image;
-        let area = self.selection.params().image_error.as_ref().map(|m| m.view_area);
-        if area.is_some_and(|a| a != view_area(&self.camera)) {
-            self.set_selection(self.scene.selection.clone());
-        }
-    }
-
-    /// Takes a new error model and target, importance use and clip box: a new selection over the
-    /// same tree.
-    pub fn set_selection(&mut self, spec: SelectionSpec) {
-        let view = (&self.camera, &self.world, &self.scene.shading);
-        self.selection = select(&self.tree, self.samples(), self.volume.dims(), &spec, &self.optics.tf, view);
-        self.scene.selection = spec;
-    }
-
-    /// The samples of the rendered time step.
-    pub fn samples(&self) -> &[f32] {
-        self.volume.frame(self.time_step).expect("time step validated in Prepared::new")
-    }
-}
-
-/// The selection a scene asks for (importance only where the tree has an importance function). The
-/// image error model is always given, so every selection predicts its image RMS.
-fn select(
-    tree: &BonTree,
-    samples: &[f32],
-    dims: [usize; 3],
-    spec: &SelectionSpec,
-    tf: &TransferFunction,
-    (camera, world, shading): (&Camera, &WorldFrame, &ShadingSpec),
-) -> Selection {
-    let clip = spec.clip.map(|c| ClipBox { lo: [c[0], c[1], c[2]], hi: [c[3], c[4], c[5]] });
-    let stats = tree.stats();
-    let image_error = ImageErrorModel {
-        sensitivity: Arc::new(Sensitivity::new(tf, stats.min, stats.max)),
-        view_area: view_area(camera),
-        scale: world.scale.to_array(),
-        shading: shading.enabled.then(|| ShadingBound {
-            range: shading.range.unwrap_or([f32::NEG_INFINITY, f32::INFINITY]),
-            span: shading.diffuse + shading.specular,
-        }),
-    };
-    let params = SelectionParams {
-        tolerance: spec.tolerance,
-        max_error: (spec.error_model == ErrorModel::Optical).then_some(spec.max_error),
-        use_importance: spec.use_importance && tree.importance().is_some(),
-        clip,
-        opacity: Some(tf.opacity()),
-        image_error: Some(image_error),
-    };
-    Selection::new(tree, samples, dims, params)
-}
-
-/// The area of the image plane the image covers, in world units², at the volume's centre.
-fn view_area(camera: &Camera) -> f64 {
-    let half = match camera.projection {
-        Projection::Ortho => camera.half_height,
-        Projection::Persp => camera.half_height * camera.eye.length(),
-    } as f64;
-    let aspect = camera.width as f64 / camera.height.max(1) as f64;
-    4.0 * half * half * aspect
-}
-
-/// The camera a scene asks for, around the volume's bounding sphere.
-fn place_camera(c: &CameraSpec, image: &ImageSpec, world: &WorldFrame, framing: f32) -> Camera {
-    let params = CameraParams {
-        projection: c.projection,
-        azimuth_deg: c.azimuth,
-        elevation_deg: c.elevation,
-        zoom: c.zoom * framing,
-        fov_y_deg: c.fov,
-        roll_deg: c.roll,
-        distance: c.distance,
-    };
-    Camera::orbit(&params, world.radius(), image.width, image.height)
-}
-
 /// Range checks the TOML types cannot express.
-fn validate(s: &Scene) -> Result<(), SceneError> {
+pub(crate) fn validate(s: &Scene) -> Result<(), SceneError> {
     let bad = |m: String| Err(SceneError::Invalid(m));
     let finite = |v: f32| v.is_finite();
     let sel = &s.selection;
