@@ -4,7 +4,7 @@
 // table, or a pre-integrated 2-D table of front/back values), correct the opacity for the slab the
 // ray crosses (the same voxel unit as every other method), and emit premultiplied colour for
 // back-to-front "over" blending. The opacity correction mirrors src/optics (extinction, segment_opacity).
-layout(std140, binding = 1) uniform Params {
+layout(std140, binding = 0) uniform Params {
     mat4 view_proj;
     vec4 origin;
     vec4 scale;
@@ -14,13 +14,15 @@ layout(std140, binding = 1) uniform Params {
     uvec4 mode;    // x: perspective
     vec4 box_lo;   // the volume's box (world, clipped), to cut the first and last slab of each ray
     vec4 box_hi;
+    vec4 slices;
 } P;
-layout(push_constant) uniform Brick { vec4 lo; vec4 size; } B; // first sample of the brick's texture, its samples
+// The block's brick texture: its first sample and its samples (slice.vert).
+layout(push_constant) uniform Block { vec4 tex_lo; vec4 tex_size; vec4 box_lo; vec4 box_hi; } B;
 // The classification: 0 pre, 1 post, 2 preint; compiled into each pipeline, not branched on.
 layout(constant_id = 0) const uint CLASSIFY = 1u;
-layout(binding = 2) uniform sampler3D volume;
-layout(binding = 3) uniform sampler1D lut;
-layout(binding = 4) uniform sampler2D preint;
+layout(binding = 1) uniform sampler3D volume;
+layout(binding = 2) uniform sampler1D lut;
+layout(binding = 3) uniform sampler2D preint;
 layout(location = 0) in vec3 v_index;
 layout(location = 1) in vec3 v_world;
 layout(location = 0) out vec4 o_colour;
@@ -28,7 +30,7 @@ layout(location = 0) out vec4 o_colour;
 #include "opacity.glsl"
 #include "preint.glsl"
 
-vec3 texcoord(vec3 index) { return (index - B.lo.xyz + 0.5) / B.size.xyz; }
+vec3 texcoord(vec3 index) { return (index - B.tex_lo.xyz + 0.5) / B.tex_size.xyz; }
 
 // The part of this fragment's slab that lies inside the volume, as a length along the ray: a full
 // slab inside, less where the ray enters or leaves the box, so that a homogeneous slab integrates to

@@ -7,7 +7,7 @@ use crate::cpu::{self, Counts, CpuMethod};
 use crate::framebuffer::Framebuffer;
 use crate::gpu::projection;
 use crate::gpu::raycast::GpuRaycaster;
-use crate::gpu::slicing::{self, SliceOptions};
+use crate::gpu::slicing::{SliceOptions, Slicer};
 use crate::gpu::{Context, ContextOptions, GpuError};
 use crate::scene::Prepared;
 use thiserror::Error;
@@ -66,11 +66,11 @@ impl Method {
 #[derive(Debug, Clone)]
 pub struct Frame {
     pub image: Framebuffer,
-    /// Seconds for the frame: everything that recurs per frame (for the raster methods, which keep
-    /// nothing between frames yet, their uploads, tables and pipelines too).
+    /// Seconds for the frame: everything that recurs per frame (for projection, which keeps nothing
+    /// between frames yet, its uploads, tables and pipeline too).
     pub seconds: f64,
-    /// Seconds of one-off work the first frame needed first and later frames reuse (the GPU context,
-    /// the ray caster's pipeline, the CPU thread pool).
+    /// Seconds of one-off work this frame needed first and later frames reuse (the GPU context, the
+    /// ray caster's pipeline, slicing's textures, tables and pipeline, the CPU thread pool).
     pub setup_seconds: f64,
     /// CPU work counters (zero for the GPU methods).
     pub counts: Counts,
@@ -90,14 +90,15 @@ pub struct Renderers {
     threads: Option<usize>,
     /// The CPU methods' pool when `threads` asks for one, made by the first CPU frame.
     pool: Option<rayon::ThreadPool>,
-    // Field order is drop order: the pipeline before the context that made it.
+    // Field order is drop order: the methods' device state before the context that made it.
     caster: Option<GpuRaycaster>,
+    slicer: Option<Slicer>,
     context: Option<Context>,
 }
 
 impl Renderers {
     pub fn new(gpu_options: ContextOptions, threads: Option<usize>) -> Renderers {
-        Renderers { gpu_options, threads, pool: None, caster: None, context: None }
+        Renderers { gpu_options, threads, pool: None, caster: None, slicer: None, context: None }
     }
 
     /// The GPU context, and the seconds spent opening it now (0 when it was open).
@@ -148,8 +149,8 @@ impl Renderers {
                 setup_seconds += caster.take_setup_seconds();
                 Ok(Frame { counts: gpu_counts(&image), image, seconds, setup_seconds })
             }
-            // Both rebuild their pipeline, targets, tables and uploads every frame (#16), so all of
-            // it is the frame's time.
+            // Projection rebuilds its pipeline, targets, tables and uploads every frame (#16), so all
+            // of it is the frame's time.
             Method::Projection { preint } => {
                 let (ctx, opened) = self.context()?;
                 let (image, t) = projection::render(ctx, p, *preint)?;
@@ -161,13 +162,18 @@ impl Renderers {
                 })
             }
             Method::Slicing(opts) => {
-                let (ctx, opened) = self.context()?;
-                let (image, t) = slicing::render(ctx, p, opts)?;
+                let mut opened = 0.0;
+                if self.slicer.is_none() {
+                    let (ctx, seconds) = self.context()?;
+                    opened = seconds;
+                    self.slicer = Some(Slicer::new(ctx)?);
+                }
+                let (image, t) = self.slicer.as_mut().expect("just made").render(p, opts)?;
                 Ok(Frame {
                     counts: gpu_counts(&image),
                     image,
-                    seconds: t.upload_seconds + t.table_seconds + t.draw_seconds,
-                    setup_seconds: opened,
+                    seconds: t.draw_seconds,
+                    setup_seconds: opened + t.setup_seconds,
                 })
             }
         }

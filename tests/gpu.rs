@@ -251,7 +251,10 @@ fn exhausted_memory_is_a_clear_error() {
         let caster = GpuRaycaster::new(&ctx);
         let e = caster.render(&p).unwrap_err().to_string();
         assert!(e.contains("budget") && e.contains("--method cpu"), "{e}");
-        let e = bonvol::gpu::slicing::render(&ctx, &p, &Default::default()).unwrap_err().to_string();
+        let e = bonvol::gpu::slicing::Slicer::new(&ctx)
+            .and_then(|mut s| s.render(&p, &Default::default()))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("budget") && e.contains("--method cpu"), "{e}");
         // Small work still fits after the failures: nothing was left allocated.
         let small = scene("sphere:4", 4).prepare().unwrap();

@@ -53,7 +53,7 @@ fn draw(
     )
     .unwrap();
     let readback = Readback::new(dev, w, h).unwrap();
-    let cmds = Commands::new(dev).unwrap();
+    let mut cmds = Commands::new(dev).unwrap();
     target.begin(cmds.cmd, [0.0; 4]);
     let push: [f32; 4] = [w as f32, h as f32, lut_mode.unwrap_or(0.0), if lut_mode.is_some() { 1.0 } else { 0.0 }];
     unsafe {
@@ -84,7 +84,7 @@ fn textures(ctx: &Context, texels: &[u16], extent: vk::Extent3D, lut: &[[f32; 4]
     let table = Image::table_1d(dev, lut.len() as u32, "lut").unwrap();
     let s1 = Buffer::staging(dev, texels, "staging").unwrap();
     let s2 = Buffer::staging(dev, lut, "staging").unwrap();
-    let cmds = Commands::new(dev).unwrap();
+    let mut cmds = Commands::new(dev).unwrap();
     vol.record_upload(cmds.cmd, &s1);
     table.record_upload(cmds.cmd, &s2);
     cmds.submit_and_wait().unwrap();

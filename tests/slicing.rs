@@ -1,7 +1,7 @@
 //! 3-D texture slicing against the CPU reference, with validation on.
 //!
 //! Bounds: slicing integrates the same optical model as the ray caster but samples it on slabs
-//! about half a voxel thick (twice the samples along the long diagonal), so post-classification
+//! half a voxel thick (by default, whatever the view), so post-classification
 //! carries the midpoint rule's O(Δ²) error plus 12-bit quantisation, and pre-integration the error
 //! of treating the field as linear across one slab; both stay within a few 1e−3 RMS of the
 //! reference on these datasets. Pre-classification interpolates colour, the error the paper's §7.1
@@ -15,12 +15,17 @@ use bonvol::camera::Projection;
 use bonvol::compare::{compare, Metrics};
 use bonvol::cpu::{render, CpuMethod};
 use bonvol::framebuffer::Framebuffer;
-use bonvol::gpu::slicing::{self, Classify, SliceOptions, TextureFormat};
+use bonvol::gpu::slicing::{Classify, SliceOptions, SliceTimes, Slicer, TextureFormat};
 use bonvol::gpu::Context;
 use bonvol::scene::{Prepared, Scene, TransferSpec};
 
+/// One frame of a new slicer.
+fn slicing(ctx: &Context, p: &Prepared, opts: &SliceOptions) -> (Framebuffer, SliceTimes) {
+    Slicer::new(ctx).unwrap().render(p, opts).unwrap_or_else(|e| panic!("{e}"))
+}
+
 fn slice(ctx: &Context, p: &Prepared, texture: TextureFormat, classify: Classify) -> Framebuffer {
-    let (fb, _) = slicing::render(ctx, p, &SliceOptions { texture, classify, ..Default::default() }).unwrap();
+    let (fb, _) = slicing(ctx, p, &SliceOptions { texture, classify, ..Default::default() });
     assert!(fb.all_finite());
     fb
 }
@@ -43,7 +48,7 @@ fn synthetic(spec: &str, points: Vec<[f32; 5]>) -> Scene {
 /// RMS against `exact` of slicing with an `f32` texture and `slices` slices.
 fn float_slices_rms(ctx: &Context, exact: &Framebuffer, p: &Prepared, classify: Classify, slices: u32) -> f64 {
     let opts = SliceOptions { texture: TextureFormat::R32F, classify, slices: Some(slices), ..Default::default() };
-    compare(exact, &slicing::render(ctx, p, &opts).unwrap().0).unwrap().rms
+    compare(exact, &slicing(ctx, p, &opts).0).unwrap().rms
 }
 
 #[test]
@@ -141,7 +146,7 @@ fn opacity_correction_is_independent_of_slice_count() {
     with_gpu(|ctx| {
         let s = synthetic("constant:20x20x20", vec![[0.0, 0.3, 0.6, 0.9, 0.08], [1.0, 0.3, 0.6, 0.9, 0.08]]);
         let p = s.prepare().unwrap();
-        let draw = |n| slicing::render(ctx, &p, &SliceOptions { slices: Some(n), ..Default::default() }).unwrap().0;
+        let draw = |n| slicing(ctx, &p, &SliceOptions { slices: Some(n), ..Default::default() }).0;
         let m = compare(&draw(100), &draw(200)).unwrap();
         assert!(m.rms < 1e-3, "doubling the slices changed a homogeneous slab by rms {}", m.rms);
         let (cpu, _, _) = render(&p, CpuMethod::Tree, None);
@@ -154,10 +159,8 @@ fn bricks_leave_no_seams() {
     with_gpu(|ctx| {
         for classify in [Classify::Post, Classify::Preint] {
             let p = common::preset("neghip", 64).prepare().unwrap();
-            let whole = slicing::render(ctx, &p, &SliceOptions { classify, ..Default::default() }).unwrap();
-            let bricked =
-                slicing::render(ctx, &p, &SliceOptions { classify, budget_mib: Some(0.02), ..Default::default() })
-                    .unwrap();
+            let whole = slicing(ctx, &p, &SliceOptions { classify, ..Default::default() });
+            let bricked = slicing(ctx, &p, &SliceOptions { classify, budget_mib: Some(0.02), ..Default::default() });
             assert_eq!(whole.1.bricks, 1);
             assert!(
                 bricked.1.bricks + bricked.1.bricks_skipped >= 8,
@@ -175,14 +178,13 @@ fn bricks_leave_no_seams() {
             budget_mib,
             ..Default::default()
         };
-        let (whole, bricked) =
-            (slicing::render(ctx, &p, &opts(None)).unwrap(), slicing::render(ctx, &p, &opts(Some(0.02))).unwrap());
+        let (whole, bricked) = (slicing(ctx, &p, &opts(None)), slicing(ctx, &p, &opts(Some(0.02))));
         assert!(bricked.1.bricks + bricked.1.bricks_skipped >= 8, "{:?}", bricked.1);
         let m = compare(&whole.0, &bricked.0).unwrap();
         assert!(m.rms <= 1e-5, "preint at 32 slices: seams, rms {} max {}", m.rms, m.max);
         // Transparent bricks are skipped.
         let p = common::preset("cthead-bone", 32).prepare().unwrap();
-        let t = slicing::render(ctx, &p, &SliceOptions { budget_mib: Some(0.5), ..Default::default() }).unwrap().1;
+        let t = slicing(ctx, &p, &SliceOptions { budget_mib: Some(0.5), ..Default::default() }).1;
         assert!(t.bricks_skipped > 0, "{t:?}");
     });
 }
@@ -231,7 +233,38 @@ fn shading_is_refused_clearly() {
     with_gpu(|ctx| {
         let mut s = common::preset("neghip", 16);
         s.shading.enabled = true;
-        let e = slicing::render(ctx, &s.prepare().unwrap(), &SliceOptions::default()).unwrap_err().to_string();
+        let e =
+            Slicer::new(ctx).unwrap().render(&s.prepare().unwrap(), &SliceOptions::default()).unwrap_err().to_string();
         assert!(e.contains("does not shade"), "{e}");
+    });
+}
+
+/// A slicer keeps its textures, tables and pipeline: a camera-only frame makes none of them (no
+/// setup time) and draws what a new slicer draws; other options remake what they change.
+#[test]
+fn a_camera_only_frame_reuses_everything() {
+    with_gpu(|ctx| {
+        let s = common::preset("neghip", 48);
+        let mut p = s.prepare().unwrap();
+        let mut slicer = Slicer::new(ctx).unwrap();
+        for classify in [Classify::Post, Classify::Preint] {
+            let opts = SliceOptions { classify, ..Default::default() };
+            let (_, first) = slicer.render(&p, &opts).unwrap();
+            assert!(first.setup_seconds > 0.0 && first.table_seconds > 0.0, "{classify:?}: {first:?}");
+            for turn in [25.0, 140.0] {
+                let mut camera = s.camera.clone();
+                camera.azimuth += turn;
+                camera.elevation += 0.3 * turn;
+                p.set_camera(camera, s.image.clone());
+                let (image, t) = slicer.render(&p, &opts).unwrap();
+                assert_eq!(t.setup_seconds, 0.0, "{classify:?}, turned {turn}°: {t:?}");
+                assert!(t.blocks_skipped > 0, "neghip has empty blocks: {t:?}");
+                assert_eq!(image, slicing(ctx, &p, &opts).0, "{classify:?}, turned {turn}°: reuse changed the image");
+            }
+        }
+        let opts = SliceOptions { texture: TextureFormat::R8, ..Default::default() };
+        let (image, t) = slicer.render(&p, &opts).unwrap();
+        assert!(t.upload_seconds > 0.0, "a new texture format uploads: {t:?}");
+        assert_eq!(image, slicing(ctx, &p, &opts).0);
     });
 }

@@ -14,7 +14,7 @@ use bonvol::cpu::{render, CpuMethod};
 use bonvol::framebuffer::Framebuffer;
 use bonvol::gpu::projection;
 use bonvol::gpu::raycast::GpuRaycaster;
-use bonvol::gpu::slicing::{self, SliceOptions};
+use bonvol::gpu::slicing::{SliceOptions, Slicer};
 use bonvol::gpu::{Context, ContextOptions};
 use bonvol::scene::{Prepared, Scene, TransferSpec};
 use std::path::Path;
@@ -50,7 +50,8 @@ impl Gpu {
         assert!(gpu.all_finite() && m.rms <= 5e-4 && m.max <= 4.0 / 255.0, "{what}: gpu rms {} max {}", m.rms, m.max);
         // Slicing has neither shading nor error control: it is held to the reference where the selection is exact.
         if p.optics.shading.is_none() && p.selection.predicted_rms() == Some(0.0) {
-            let (sl, _) = slicing::render(&self.ctx, p, &SliceOptions::default())
+            let (sl, _) = Slicer::new(&self.ctx)
+                .and_then(|mut s| s.render(p, &SliceOptions::default()))
                 .unwrap_or_else(|e| panic!("{what}: slicing: {e}"));
             let m = compare(&cpu, &sl).unwrap();
             eprintln!("stability {what}: slicing rms {:.1e}", m.rms);

@@ -253,8 +253,8 @@ impl SceneArgs {
     }
 }
 
-/// Most slices `--slices` takes: far past where more slices change the image (the default is twice
-/// the samples along the long diagonal), and short of a frame that runs for minutes.
+/// Most slices `--slices` takes: far past where more slices change the image (the default is one
+/// every half voxel along the view), and short of a frame that runs for minutes.
 const MAX_SLICES: u32 = 16384;
 
 #[derive(Args, Debug)]
@@ -272,7 +272,7 @@ pub struct RenderArgs {
     /// Slicing: classification — pre-classified RGBA, post-classification LUT, or pre-integrated table.
     #[arg(long, value_enum, default_value = "post")]
     pub classify: ClassifyArg,
-    /// Slicing: number of slices, 1..=16384 (default twice the samples along the long diagonal).
+    /// Slicing: number of slices across the volume's depth, 1..=16384 (default: one every half voxel along the view, whatever its direction).
     #[arg(long)]
     pub slices: Option<u32>,
     /// Slicing: largest texture per brick, MiB (bricks the volume above it).

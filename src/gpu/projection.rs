@@ -114,7 +114,7 @@ pub fn render(ctx: &Context, p: &Prepared, preint: bool) -> Result<(Framebuffer,
         "projection preint",
     )?;
     let staging = Buffer::staging(dev, &table, "preint staging")?;
-    let cmds = Commands::new(dev)?;
+    let mut cmds = Commands::new(dev)?;
     table_img.record_upload(cmds.cmd, &staging);
     cmds.submit_and_wait()?;
     drop(staging);
@@ -171,7 +171,7 @@ pub fn render(ctx: &Context, p: &Prepared, preint: bool) -> Result<(Framebuffer,
                 Binding::Sampled(&table_img, &linear),
             ],
         )?;
-        let cmds = Commands::new(dev)?;
+        let mut cmds = Commands::new(dev)?;
         if k == 0 {
             target.begin(cmds.cmd, [0.0; 4]);
         } else {

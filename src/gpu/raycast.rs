@@ -207,7 +207,7 @@ impl GpuRaycaster {
         }
         let set = &set.as_ref().expect("just made").1;
 
-        let cmds = Commands::new(dev)?;
+        let mut cmds = Commands::new(dev)?;
         use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
         let image = &target.image;
         image.barrier(

@@ -60,7 +60,7 @@ impl SegmentPin {
             .chain([Binding::Uniform(&ubo), Binding::Storage(&input), Binding::Storage(&output)])
             .collect::<Vec<_>>();
         let set = DescriptorSet::new(dev, self.pipeline.set_layout, &bindings)?;
-        let cmds = Commands::new(dev)?;
+        let mut cmds = Commands::new(dev)?;
         let to_host = vk::MemoryBarrier::default()
             .src_access_mask(vk::AccessFlags::SHADER_WRITE)
             .dst_access_mask(vk::AccessFlags::HOST_READ);

@@ -91,6 +91,8 @@ pub struct Volume {
     range: (f32, f32),
     /// Where the file says the index axes point in the patient, when it says so.
     patient_axes: Option<PatientAxes>,
+    /// Unique per volume built; clones share it (the samples never change after construction).
+    id: u64,
 }
 
 impl Volume {
@@ -122,7 +124,15 @@ impl Volume {
             return Err(VolumeError::NonFinite { count, first });
         }
         let range = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-        Ok(Volume { dims, time_steps, spacing, voxel_type, data, range, patient_axes: None })
+        static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+        let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        Ok(Volume { dims, time_steps, spacing, voxel_type, data, range, patient_axes: None, id })
+    }
+
+    /// This volume's identity: equal only for it and its clones, so a renderer may keep the
+    /// textures it made from the samples while the id stays.
+    pub fn id(&self) -> u64 {
+        self.id
     }
 
     /// Samples per axis `[x, y, z]`.

@@ -1,5 +1,6 @@
 //! Command recording and submission: a pool, one primary command buffer, a fence; `submit_and_wait`
-//! runs it once to completion (with a timeout, so a hung GPU is an error, not a hang).
+//! runs it to completion (with a timeout, so a hung GPU is an error, not a hang), and `restart`
+//! records it again, so a renderer that keeps one allocates nothing per frame.
 
 use super::Device;
 use crate::gpu::{GpuError, VkContext};
@@ -42,7 +43,7 @@ impl Commands {
     }
 
     /// Ends recording, submits, waits.
-    pub fn submit_and_wait(mut self) -> Result<(), GpuError> {
+    pub fn submit_and_wait(&mut self) -> Result<(), GpuError> {
         let d = &self.device.raw;
         unsafe { d.end_command_buffer(self.cmd) }.vk("vkEndCommandBuffer")?;
         let cmds = [self.cmd];
@@ -53,10 +54,31 @@ impl Commands {
         }
         self.submitted = true;
         match unsafe { d.wait_for_fences(&[self.fence], true, TIMEOUT_NS) } {
-            Ok(()) => Ok(()),
+            Ok(()) => {
+                self.submitted = false;
+                Ok(())
+            }
             Err(vk::Result::TIMEOUT) => Err(GpuError::Unsupported("the GPU did not finish within 120 s".into())),
             Err(e) => Err(e).vk("vkWaitForFences"),
         }
+    }
+}
+
+impl Commands {
+    /// Begins recording the command buffer again, after its last submission finished.
+    pub fn restart(&mut self) -> Result<(), GpuError> {
+        let d = &self.device.raw;
+        if self.submitted {
+            // The last wait failed: the buffer may still be in flight.
+            return Err(GpuError::Unsupported("the previous submission did not finish".into()));
+        }
+        unsafe {
+            d.reset_fences(&[self.fence]).vk("vkResetFences")?;
+            d.reset_command_buffer(self.cmd, vk::CommandBufferResetFlags::empty()).vk("vkResetCommandBuffer")?;
+            let begin = vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
+            d.begin_command_buffer(self.cmd, &begin).vk("vkBeginCommandBuffer")?;
+        }
+        Ok(())
     }
 }
 

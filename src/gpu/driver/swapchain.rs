@@ -179,7 +179,7 @@ impl Swapchain {
             }
         }
         let image = self.images[index as usize];
-        let cmds = Commands::new(&self.device)?;
+        let mut cmds = Commands::new(&self.device)?;
         let staging = Buffer::staging(&self.device, &bytes, "present staging")?;
         let range =
             vk::ImageSubresourceRange::default().aspect_mask(vk::ImageAspectFlags::COLOR).level_count(1).layer_count(1);
