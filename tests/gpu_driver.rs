@@ -157,3 +157,32 @@ fn texture_through_lookup_table() {
     drop(ctx);
     assert_eq!(messages.count(), 0, "{:#?}", messages.texts());
 }
+
+/// Validation includes synchronisation validation: two copies into one buffer with no barrier
+/// between them are reported as a write-after-write hazard (and a reused command buffer records
+/// cleanly again after its submission finished).
+#[test]
+fn a_missing_barrier_is_reported() {
+    let ctx = context();
+    let dev = &ctx.device;
+    let usage = vk::BufferUsageFlags::TRANSFER_SRC | vk::BufferUsageFlags::TRANSFER_DST;
+    let location = gpu_allocator::MemoryLocation::GpuOnly;
+    let (src, dst) = (
+        Buffer::new(dev, 256, usage, location, "hazard src").unwrap(),
+        Buffer::new(dev, 256, usage, location, "hazard dst").unwrap(),
+    );
+    let mut cmds = Commands::new(dev).unwrap();
+    let region = [vk::BufferCopy { src_offset: 0, dst_offset: 0, size: 256 }];
+    unsafe {
+        dev.raw.cmd_copy_buffer(cmds.cmd, src.raw, dst.raw, &region);
+        dev.raw.cmd_copy_buffer(cmds.cmd, src.raw, dst.raw, &region);
+    }
+    cmds.submit_and_wait().unwrap();
+    let texts = ctx.messages().texts();
+    assert!(texts.iter().any(|t| t.contains("SYNC-HAZARD-WRITE-AFTER-WRITE")), "{texts:#?}");
+    let seen = texts.len();
+    cmds.restart().unwrap();
+    unsafe { dev.raw.cmd_copy_buffer(cmds.cmd, src.raw, dst.raw, &region) };
+    cmds.submit_and_wait().unwrap();
+    assert_eq!(ctx.messages().texts().len(), seen, "{:#?}", ctx.messages().texts());
+}

@@ -105,14 +105,7 @@ pub fn render(ctx: &Context, p: &Prepared, preint: bool) -> Result<(Framebuffer,
         vec![[0.0; 4]]
     };
     let n_table = if preint { PREINT_SIZE as u32 } else { 1 };
-    let table_img = Image::new(
-        dev,
-        vk::ImageType::TYPE_2D,
-        vk::Extent3D { width: n_table, height: n_table, depth: 1 },
-        vk::Format::R32G32B32A32_SFLOAT,
-        vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST,
-        "projection preint",
-    )?;
+    let table_img = Image::table_2d(dev, n_table, "projection preint")?;
     let staging = Buffer::staging(dev, &table, "preint staging")?;
     let mut cmds = Commands::new(dev)?;
     table_img.record_upload(cmds.cmd, &staging);

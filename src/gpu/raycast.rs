@@ -255,6 +255,12 @@ impl SceneBuffers {
 
 impl Target {
     fn new(dev: &Arc<Device>, w: u32, h: u32) -> Result<Target, GpuError> {
+        use vk::FormatFeatureFlags as F;
+        dev.require_format(
+            vk::Format::R32G32B32A32_SFLOAT,
+            F::STORAGE_IMAGE | F::TRANSFER_SRC,
+            "the ray caster's image",
+        )?;
         let image = Image::new(
             dev,
             vk::ImageType::TYPE_2D,

@@ -283,6 +283,9 @@ impl App {
             t += &format!("error: {e}");
         } else if let Some(d) = &self.last {
             t += &format!("{} regions — {:.0} ms", d.regions, d.seconds * 1000.0);
+            if d.setup_seconds > 0.0 {
+                t += &format!(" (+{:.0} ms setup)", d.setup_seconds * 1000.0);
+            }
         }
         if let Some(m) = &self.last_metrics {
             t += &format!(" — rms {:.4} max {:.3}", m.rms, m.max);

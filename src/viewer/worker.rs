@@ -40,7 +40,9 @@ pub struct Done {
     /// The scene that produced it.
     pub scene: Scene,
     pub method: usize,
+    /// The frame's recurring cost, and the one-off work it did first that later frames reuse.
     pub seconds: f64,
+    pub setup_seconds: f64,
     pub regions: u64,
     /// Time steps of the volume shown (1 for a 3-D one).
     pub time_steps: usize,
@@ -100,6 +102,7 @@ fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job)
         scene: job.scene.clone(),
         method: job.method,
         seconds: 0.0,
+        setup_seconds: 0.0,
         regions: 0,
         time_steps: 1,
         against_reference: None,
@@ -126,6 +129,7 @@ fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job)
     match renderers.render(p, &method) {
         Ok(frame) => {
             done.seconds = frame.seconds;
+            done.setup_seconds = frame.setup_seconds;
             done.regions = if method.uses_selection() { p.selection.counts().regions } else { 0 };
             if job.reference {
                 let reference = job

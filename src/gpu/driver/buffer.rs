@@ -57,8 +57,15 @@ impl Buffer {
         Ok(b)
     }
 
-    /// A storage buffer holding `data`.
+    /// A storage buffer holding `data`; no larger than a shader may bind (`maxStorageBufferRange`,
+    /// as little as 128 MiB).
     pub fn storage<T: Copy>(device: &Arc<Device>, data: &[T], name: &str) -> Result<Buffer, GpuError> {
+        let (bytes, limit) = (std::mem::size_of_val(data) as u64, device.limits.max_storage_buffer_range as u64);
+        if bytes > limit {
+            return Err(GpuError::Unsupported(format!(
+                "{name} is {bytes} bytes, more than one storage buffer may hold here (maxStorageBufferRange {limit}); use --method cpu or a smaller volume"
+            )));
+        }
         Buffer::filled(device, data, vk::BufferUsageFlags::STORAGE_BUFFER, name)
     }
 

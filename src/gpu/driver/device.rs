@@ -1,4 +1,6 @@
-//! Physical-device choice and the logical device with its one compute queue and memory allocator.
+//! Physical-device choice and the logical device with its one compute queue and memory allocator,
+//! and the checks of the capabilities the renderers rely on beyond Vulkan's guarantees (graphics on
+//! that queue, format features, buffer ranges), each failing with the feature it misses.
 //!
 //! Preference: discrete GPU, then integrated, then virtual, then CPU (lavapipe); `BONVOL_DEVICE` (an
 //! index into the listed devices or a name substring) overrides. The allocator lives in the device and
@@ -30,6 +32,8 @@ pub struct Device {
     pub raw: ash::Device,
     pub queue: Mutex<vk::Queue>,
     pub queue_family: u32,
+    /// Whether the queue also takes graphics work (slicing and projection need it).
+    pub graphics: bool,
     pub info: DeviceInfo,
     pub limits: vk::PhysicalDeviceLimits,
     allocator: ManuallyDrop<Mutex<Allocator>>,
@@ -49,9 +53,12 @@ fn kind_rank(t: vk::PhysicalDeviceType) -> (u32, &'static str) {
     }
 }
 
+/// A queue family with compute, one that also does graphics where there is one (the raster methods
+/// and the compute ray caster then share one queue).
 fn compute_family(instance: &Instance, pd: vk::PhysicalDevice) -> Option<u32> {
     let families = unsafe { instance.raw.get_physical_device_queue_family_properties(pd) };
-    families.iter().position(|f| f.queue_flags.contains(vk::QueueFlags::COMPUTE)).map(|i| i as u32)
+    let with = |flags: vk::QueueFlags| families.iter().position(|f| f.queue_flags.contains(flags));
+    with(vk::QueueFlags::COMPUTE | vk::QueueFlags::GRAPHICS).or_else(|| with(vk::QueueFlags::COMPUTE)).map(|i| i as u32)
 }
 
 /// Every physical device, in the loader's order.
@@ -124,6 +131,10 @@ impl Device {
         };
         let physical = pds[index];
         let queue_family = compute_family(&instance, physical).ok_or(GpuError::NoDevice)?;
+        let graphics = unsafe { instance.raw.get_physical_device_queue_family_properties(physical) }
+            [queue_family as usize]
+            .queue_flags
+            .contains(vk::QueueFlags::GRAPHICS);
         let limits = unsafe { instance.raw.get_physical_device_properties(physical) }.limits;
         let priorities = [1.0f32];
         let queues =
@@ -155,12 +166,42 @@ impl Device {
             raw,
             queue: Mutex::new(queue),
             queue_family,
+            graphics,
             limits,
             allocator: ManuallyDrop::new(Mutex::new(allocator)),
             debug,
             budget,
             used: AtomicU64::new(0),
         })
+    }
+
+    /// Fails unless images of `format` with optimal tiling support `needed`, naming `what` needs it.
+    pub fn require_format(
+        &self,
+        format: vk::Format,
+        needed: vk::FormatFeatureFlags,
+        what: &str,
+    ) -> Result<(), GpuError> {
+        let props = unsafe { self.instance.raw.get_physical_device_format_properties(self.physical, format) };
+        let missing = needed & !props.optimal_tiling_features;
+        if missing.is_empty() {
+            Ok(())
+        } else {
+            Err(GpuError::Unsupported(format!(
+                "{what} needs {format:?} images with {missing:?}, which this device lacks"
+            )))
+        }
+    }
+
+    /// Fails unless the queue takes graphics work, naming `what` needs it.
+    pub fn require_graphics(&self, what: &str) -> Result<(), GpuError> {
+        if self.graphics {
+            Ok(())
+        } else {
+            Err(GpuError::Unsupported(format!(
+                "{what} needs a queue with graphics, which this device's compute queue lacks; use --method gpu or cpu"
+            )))
+        }
     }
 
     pub fn instance(&self) -> &Instance {

@@ -96,9 +96,21 @@ impl Image {
 
     /// A 1-D RGBA32F table of `width` entries to sample (a colour lookup table), filled by upload.
     pub fn table_1d(device: &Arc<Device>, width: u32, name: &str) -> Result<Image, GpuError> {
+        Image::table(device, vk::ImageType::TYPE_1D, vk::Extent3D { width, height: 1, depth: 1 }, name)
+    }
+
+    /// An `n × n` RGBA32F table to sample (a pre-integration table), filled by upload.
+    pub fn table_2d(device: &Arc<Device>, n: u32, name: &str) -> Result<Image, GpuError> {
+        Image::table(device, vk::ImageType::TYPE_2D, vk::Extent3D { width: n, height: n, depth: 1 }, name)
+    }
+
+    /// An RGBA32F table sampled with linear filtering: checks the format can be.
+    fn table(device: &Arc<Device>, ty: vk::ImageType, extent: vk::Extent3D, name: &str) -> Result<Image, GpuError> {
+        use vk::FormatFeatureFlags as F;
+        let format = vk::Format::R32G32B32A32_SFLOAT;
+        device.require_format(format, F::SAMPLED_IMAGE | F::SAMPLED_IMAGE_FILTER_LINEAR | F::TRANSFER_DST, name)?;
         let usage = vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST;
-        let extent = vk::Extent3D { width, height: 1, depth: 1 };
-        Image::new(device, vk::ImageType::TYPE_1D, extent, vk::Format::R32G32B32A32_SFLOAT, usage, name)
+        Image::new(device, ty, extent, format, usage, name)
     }
 
     /// Records the upload of `staging` (tightly packed texels) into the whole image, leaving it in

@@ -98,12 +98,15 @@ impl Instance {
             )
             .pfn_user_callback(Some(on_message))
             .user_data(Arc::as_ptr(&messages) as *mut c_void);
+        // Synchronisation validation too: a missing barrier is reported like any other error.
+        let enables = [vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION];
+        let mut features = vk::ValidationFeaturesEXT::default().enabled_validation_features(&enables);
         let mut info = vk::InstanceCreateInfo::default()
             .application_info(&app)
             .enabled_layer_names(&layers)
             .enabled_extension_names(&extensions);
         if validation {
-            info = info.push_next(&mut debug_info);
+            info = info.push_next(&mut debug_info).push_next(&mut features);
         }
         // SAFETY: every pointer in `info` outlives the call.
         let raw = match unsafe { entry.create_instance(&info, None) } {

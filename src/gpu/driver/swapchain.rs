@@ -10,6 +10,7 @@ use super::{Buffer, Commands, Device, Instance};
 use crate::framebuffer::Framebuffer;
 use crate::gpu::{GpuError, VkContext};
 use ash::vk;
+use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
 /// The window's surface (destroyed after the swapchain that uses it).
@@ -57,6 +58,10 @@ pub struct Swapchain {
     bgra: bool,
     pub extent: vk::Extent2D,
     acquired: vk::Fence,
+    /// The frame's copy, recorded again each present, and the pixels it copies (grown when a
+    /// frame needs more): presenting allocates nothing once the window's size has been seen.
+    commands: Commands,
+    staging: Option<Buffer>,
 }
 
 /// What presenting a frame did.
@@ -72,6 +77,7 @@ pub enum Presented {
 impl Swapchain {
     pub fn new(device: &Arc<Device>, surface: &Arc<Surface>, width: u32, height: u32) -> Result<Swapchain, GpuError> {
         let loader = ash::khr::swapchain::Device::new(&device.instance().raw, &device.raw);
+        let commands = Commands::new(device)?;
         let acquired = unsafe { device.raw.create_fence(&vk::FenceCreateInfo::default(), None) }.vk("vkCreateFence")?;
         let mut s = Swapchain {
             device: device.clone(),
@@ -83,6 +89,8 @@ impl Swapchain {
             bgra: true,
             extent: vk::Extent2D { width: 0, height: 0 },
             acquired,
+            commands,
+            staging: None,
         };
         s.rebuild(width, height)?;
         Ok(s)
@@ -116,6 +124,17 @@ impl Swapchain {
             .find(|(f, _)| formats.iter().any(|s| s.format == *f))
             .ok_or_else(|| GpuError::Unsupported(format!("no 8-bit RGBA surface format among {formats:?}")))?;
         let colour_space = formats.iter().find(|s| s.format == format).expect("found above").color_space;
+        // Opaque where the surface offers it (the image's alpha is not the window's); else whatever
+        // it does (one bit is always set).
+        let alpha = [
+            vk::CompositeAlphaFlagsKHR::OPAQUE,
+            vk::CompositeAlphaFlagsKHR::INHERIT,
+            vk::CompositeAlphaFlagsKHR::PRE_MULTIPLIED,
+            vk::CompositeAlphaFlagsKHR::POST_MULTIPLIED,
+        ]
+        .into_iter()
+        .find(|&a| caps.supported_composite_alpha.contains(a))
+        .ok_or_else(|| GpuError::Unsupported("the window surface supports no composite alpha mode".into()))?;
         let count =
             (caps.min_image_count + 1).min(if caps.max_image_count == 0 { u32::MAX } else { caps.max_image_count });
         let old = self.raw;
@@ -129,7 +148,7 @@ impl Swapchain {
             .image_usage(vk::ImageUsageFlags::TRANSFER_DST)
             .image_sharing_mode(vk::SharingMode::EXCLUSIVE)
             .pre_transform(caps.current_transform)
-            .composite_alpha(vk::CompositeAlphaFlagsKHR::OPAQUE)
+            .composite_alpha(alpha)
             .present_mode(vk::PresentModeKHR::FIFO)
             .clipped(true)
             .old_swapchain(old);
@@ -179,8 +198,16 @@ impl Swapchain {
             }
         }
         let image = self.images[index as usize];
-        let mut cmds = Commands::new(&self.device)?;
-        let staging = Buffer::staging(&self.device, &bytes, "present staging")?;
+        if self.staging.as_ref().is_none_or(|b| b.size < bytes.len() as u64) {
+            self.staging = None;
+            let usage = vk::BufferUsageFlags::TRANSFER_SRC;
+            let size = bytes.len() as u64;
+            self.staging = Some(Buffer::new(&self.device, size, usage, MemoryLocation::CpuToGpu, "present staging")?);
+        }
+        let staging = self.staging.as_mut().expect("just made");
+        staging.write(&bytes)?;
+        self.commands.restart()?;
+        let cmds = &mut self.commands;
         let range =
             vk::ImageSubresourceRange::default().aspect_mask(vk::ImageAspectFlags::COLOR).level_count(1).layer_count(1);
         let barrier = |old, new, src, dst| {
@@ -239,7 +266,8 @@ impl Swapchain {
                 &[to_present],
             );
         }
-        // The copy is complete when this returns, so presenting needs no semaphore.
+        // The copy is complete when this returns, so presenting needs no semaphore (and the staging
+        // buffer may be written again next frame).
         cmds.submit_and_wait()?;
         let swapchains = [self.raw];
         let indices = [index];

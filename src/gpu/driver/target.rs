@@ -25,6 +25,9 @@ impl RenderTarget {
         format: vk::Format,
         name: &str,
     ) -> Result<RenderTarget, GpuError> {
+        device.require_graphics(name)?;
+        use vk::FormatFeatureFlags as F;
+        device.require_format(format, F::COLOR_ATTACHMENT | F::COLOR_ATTACHMENT_BLEND | F::TRANSFER_SRC, name)?;
         let usage = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC;
         let image =
             Image::new(device, vk::ImageType::TYPE_2D, vk::Extent3D { width, height, depth: 1 }, format, usage, name)?;
