@@ -5,7 +5,7 @@
 
 use crate::cpu::{self, Counts, CpuMethod};
 use crate::framebuffer::Framebuffer;
-use crate::gpu::projection;
+use crate::gpu::projection::Projector;
 use crate::gpu::raycast::GpuRaycaster;
 use crate::gpu::slicing::{SliceOptions, Slicer};
 use crate::gpu::{Context, ContextOptions, GpuError};
@@ -66,11 +66,11 @@ impl Method {
 #[derive(Debug, Clone)]
 pub struct Frame {
     pub image: Framebuffer,
-    /// Seconds for the frame: everything that recurs per frame (for projection, which keeps nothing
-    /// between frames yet, its uploads, tables and pipeline too).
+    /// Seconds for the frame: everything that recurs per frame (for projection, walking the
+    /// selection in view order, its templates and their upload too).
     pub seconds: f64,
     /// Seconds of one-off work this frame needed first and later frames reuse (the GPU context, the
-    /// ray caster's pipeline, slicing's textures, tables and pipeline, the CPU thread pool).
+    /// methods' pipelines, slicing's textures, the tables, the CPU thread pool).
     pub setup_seconds: f64,
     /// CPU work counters (zero for the GPU methods).
     pub counts: Counts,
@@ -92,13 +92,14 @@ pub struct Renderers {
     pool: Option<rayon::ThreadPool>,
     // Field order is drop order: the methods' device state before the context that made it.
     caster: Option<GpuRaycaster>,
+    projector: Option<Projector>,
     slicer: Option<Slicer>,
     context: Option<Context>,
 }
 
 impl Renderers {
     pub fn new(gpu_options: ContextOptions, threads: Option<usize>) -> Renderers {
-        Renderers { gpu_options, threads, pool: None, caster: None, slicer: None, context: None }
+        Renderers { gpu_options, threads, pool: None, caster: None, projector: None, slicer: None, context: None }
     }
 
     /// The GPU context, and the seconds spent opening it now (0 when it was open).
@@ -149,16 +150,19 @@ impl Renderers {
                 setup_seconds += caster.take_setup_seconds();
                 Ok(Frame { counts: gpu_counts(&image), image, seconds, setup_seconds })
             }
-            // Projection rebuilds its pipeline, targets, tables and uploads every frame (#16), so all
-            // of it is the frame's time.
             Method::Projection { preint } => {
-                let (ctx, opened) = self.context()?;
-                let (image, t) = projection::render(ctx, p, *preint)?;
+                let mut opened = 0.0;
+                if self.projector.is_none() {
+                    let (ctx, seconds) = self.context()?;
+                    opened = seconds;
+                    self.projector = Some(Projector::new(ctx)?);
+                }
+                let (image, t) = self.projector.as_mut().expect("just made").render(p, *preint)?;
                 Ok(Frame {
                     counts: Counts { segments: t.regions, ..gpu_counts(&image) },
                     image,
-                    seconds: t.setup_seconds + t.regions_seconds + t.template_seconds + t.draw_seconds,
-                    setup_seconds: opened,
+                    seconds: t.regions_seconds + t.template_seconds + t.draw_seconds,
+                    setup_seconds: opened + t.setup_seconds,
                 })
             }
             Method::Slicing(opts) => {

@@ -21,12 +21,12 @@ use bonvol::camera::Projection;
 use bonvol::compare::compare;
 use bonvol::cpu::{render, CpuMethod};
 use bonvol::framebuffer::Framebuffer;
-use bonvol::gpu::projection;
+use bonvol::gpu::projection::Projector;
 use bonvol::gpu::Context;
 use bonvol::scene::{Prepared, Scene, TransferSpec};
 
 fn project(ctx: &Context, p: &Prepared, preint: bool) -> Framebuffer {
-    let (fb, _) = projection::render(ctx, p, preint).unwrap_or_else(|e| panic!("{e}"));
+    let (fb, _) = Projector::new(ctx).and_then(|mut r| r.render(p, preint)).unwrap_or_else(|e| panic!("{e}"));
     assert!(fb.all_finite());
     if p.optics.shading.is_none() {
         // Blending's rounding must not leave the physical range (backgrounds are in [0, 1]).
@@ -193,11 +193,42 @@ fn what_projection_cannot_draw_is_refused() {
     with_gpu(|ctx| {
         let mut s = opaque_box(9, Projection::Persp, 16);
         s.camera.distance = Some(0.1); // the eye inside the volume
-        let err = projection::render(ctx, &s.prepare().unwrap(), false).unwrap_err().to_string();
+        let err = Projector::new(ctx).unwrap().render(&s.prepare().unwrap(), false).unwrap_err().to_string();
         assert!(err.contains("eye outside the volume"), "{err}");
         let mut s = opaque_box(9, Projection::Ortho, 16);
         s.shading.enabled = true;
-        let err = projection::render(ctx, &s.prepare().unwrap(), true).unwrap_err().to_string();
+        let err = Projector::new(ctx).unwrap().render(&s.prepare().unwrap(), true).unwrap_err().to_string();
         assert!(err.contains("does not shade"), "{err}");
+    });
+}
+
+/// A projector keeps its pipeline, tables, target and chunk buffers: a camera-only frame makes
+/// none of them (no setup time) and draws what a new projector draws, in both projections.
+#[test]
+fn a_camera_only_frame_reuses_everything() {
+    with_gpu(|ctx| {
+        for projection in [Projection::Ortho, Projection::Persp] {
+            let mut s = common::preset("neghip", 48);
+            s.camera.projection = projection;
+            let mut p = s.prepare().unwrap();
+            let mut projector = Projector::new(ctx).unwrap();
+            for preint in [false, true] {
+                let (_, first) = projector.render(&p, preint).unwrap();
+                assert!(first.setup_seconds > 0.0, "{projection:?} preint {preint}: {first:?}");
+                for turn in [25.0, 140.0] {
+                    let mut camera = s.camera.clone();
+                    camera.azimuth += turn;
+                    p.set_camera(camera, s.image.clone());
+                    let (image, t) = projector.render(&p, preint).unwrap();
+                    assert_eq!(t.setup_seconds, 0.0, "{projection:?} preint {preint}, turned {turn}°: {t:?}");
+                    assert_eq!(
+                        image,
+                        project(ctx, &p, preint),
+                        "{projection:?} preint {preint}: reuse changed the image"
+                    );
+                }
+                p.set_camera(s.camera.clone(), s.image.clone());
+            }
+        }
     });
 }

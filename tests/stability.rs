@@ -12,7 +12,7 @@ use bonvol::camera::Projection;
 use bonvol::compare::compare;
 use bonvol::cpu::{render, CpuMethod};
 use bonvol::framebuffer::Framebuffer;
-use bonvol::gpu::projection;
+use bonvol::gpu::projection::Projector;
 use bonvol::gpu::raycast::GpuRaycaster;
 use bonvol::gpu::slicing::{SliceOptions, Slicer};
 use bonvol::gpu::{Context, ContextOptions};
@@ -63,7 +63,7 @@ impl Gpu {
             if preint && p.optics.shading.is_some() {
                 continue; // refused with a clear error (tests/projection.rs)
             }
-            let pr = match projection::render(&self.ctx, p, preint) {
+            let pr = match Projector::new(&self.ctx).and_then(|mut r| r.render(p, preint)) {
                 Ok((pr, _)) => pr,
                 // An eye inside the volume is refused, not drawn wrong.
                 Err(e) if e.to_string().contains("eye outside the volume") => continue,

@@ -16,14 +16,16 @@
 //! projection, interpolating values is not where the model twists).
 //!
 //! Regions are drawn in chunks, each its own submission onto what the last one left, so a frame of
-//! millions of cells never needs all its region data at once. A region cut by the clip box is drawn
+//! millions of cells never needs all its region data at once. [`Projector`] keeps the pipelines,
+//! the transfer function's buffers and table, the target and the chunks' buffers between frames; a
+//! frame remakes only the view-dependent part, the order and the templates. A region cut by the clip box is drawn
 //! as its clipped box with the model restricted to it (a trilinear function stays trilinear).
 //!
 //! Differences from the ray casters, by design: no early ray termination (a region behind an opaque
 //! one is still blended, under it), shading with the model's own gradient only, and the eye must be
 //! outside the volume under perspective.
 
-use super::driver::{as_bytes, Image, Readback, RenderTarget, Sampler};
+use super::driver::{as_bytes, Device, Image, Readback, RenderTarget, Sampler};
 use super::driver::{Binding, Blend, Buffer, Commands, Context, DescriptorSet, GraphicsDesc, GraphicsPipeline};
 use super::optics_data::modes::{ACCURATE, PREINT};
 use super::optics_data::{Params, TfBuffers};
@@ -35,10 +37,12 @@ use crate::optics::{GradientSource, Integrator};
 use crate::scene::Prepared;
 use crate::selection::{Model, Region, ViewOrder};
 use crate::template::{indexed, template, TemplateVertex, Viewpoint, MAX_VERTICES};
+use crate::transfer::TransferFunction;
 use ash::vk;
 use glam::Vec3;
 use rayon::prelude::*;
 use std::collections::HashMap;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// `Region` of `projection.vert` (std430, 64 bytes).
@@ -68,139 +72,277 @@ pub struct ProjectionTimes {
     pub template_seconds: f64,
     /// Uploading, drawing and reading back.
     pub draw_seconds: f64,
-    /// The pre-integrated table and the pipeline (the first-frame cost).
+    /// Making what later frames reuse (the transfer function's buffers and table, the target, the
+    /// pipeline); 0 when everything was there.
     pub setup_seconds: f64,
     pub regions: u64,
     pub templates: u64,
     pub chunks: u32,
 }
 
-/// Renders the scene by projection (`preint`: with the pre-integrated table).
-pub fn render(ctx: &Context, p: &Prepared, preint: bool) -> Result<(Framebuffer, ProjectionTimes), GpuError> {
-    check(p, preint)?;
-    let dev = &ctx.device;
-    let mut times = ProjectionTimes::default();
-    let t0 = Instant::now();
-    let regions = regions(p);
-    times.regions = regions.len() as u64;
-    times.regions_seconds = t0.elapsed().as_secs_f64();
+const BINDINGS: [vk::DescriptorType; 7] = [
+    vk::DescriptorType::STORAGE_BUFFER, // regions
+    vk::DescriptorType::STORAGE_BUFFER, // template vertices
+    vk::DescriptorType::STORAGE_BUFFER, // tf x
+    vk::DescriptorType::STORAGE_BUFFER, // tf rgba
+    vk::DescriptorType::STORAGE_BUFFER, // splits
+    vk::DescriptorType::UNIFORM_BUFFER, // params
+    vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
+];
 
-    let t_setup = Instant::now();
-    let (w, h) = (p.camera.width, p.camera.height);
-    let target = RenderTarget::new(dev, w, h, vk::Format::R32G32B32A32_SFLOAT, "projection target")?;
-    let kinds = [
-        vk::DescriptorType::STORAGE_BUFFER,
-        vk::DescriptorType::STORAGE_BUFFER,
-        vk::DescriptorType::STORAGE_BUFFER,
-        vk::DescriptorType::STORAGE_BUFFER,
-        vk::DescriptorType::STORAGE_BUFFER,
-        vk::DescriptorType::UNIFORM_BUFFER,
-        vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
-    ];
-    let (lo, hi) = p.volume.range();
-    let span = if hi > lo { hi - lo } else { 1.0 };
-    let table: Vec<[f32; 4]> = if preint {
-        p.optics.preintegrated_table(lo, span, PREINT_LENGTH, PREINT_SIZE, Integrator::Accurate)
-    } else {
-        vec![[0.0; 4]]
-    };
-    let n_table = if preint { PREINT_SIZE as u32 } else { 1 };
-    let table_img = Image::table_2d(dev, n_table, "projection preint")?;
-    let staging = Buffer::staging(dev, &table, "preint staging")?;
-    let mut cmds = Commands::new(dev)?;
-    table_img.record_upload(cmds.cmd, &staging);
-    cmds.submit_and_wait()?;
-    drop(staging);
-    let linear = Sampler::new(dev, vk::Filter::LINEAR, "linear")?;
-    let tf = TfBuffers::new(dev, p)?;
-    let mut params = Params::new(p, &tf);
-    params.counts[3] &= !ACCURATE; // the paper integrator at the vertices, whatever the scene says
-    if preint {
-        params.counts[3] |= PREINT;
+/// The projection renderer: its pipelines (one per variant and set of modes), the transfer
+/// function's buffers and pre-integrated table (while the transfer function stays), the target
+/// (while the size stays) and each chunk's buffers (grown when a frame needs more), kept between
+/// frames. A frame walks the selection, assigns templates and writes its regions into those
+/// buffers: the order and the templates follow the camera, nothing else is remade for it.
+pub struct Projector {
+    // Field order is drop order: the sets (in the chunks) before what they refer to.
+    chunks: Vec<ChunkBuffers>,
+    pipelines: Vec<((bool, u32), GraphicsPipeline)>,
+    optics: Option<OpticsData>,
+    target: Option<(u32, u32, RenderTarget, Readback)>,
+    params: Buffer,
+    commands: Commands,
+    sampler: Sampler,
+    device: Arc<Device>,
+    /// Counts remakes of the optics data, so the chunks' sets know when to follow.
+    generation: u64,
+}
+
+/// The transfer function's buffers and the pre-integrated table made from it.
+struct OpticsData {
+    tf: TransferFunction,
+    splits: Vec<f32>,
+    range: (f32, f32),
+    preint: bool,
+    buffers: TfBuffers,
+    table: Image,
+    generation: u64,
+}
+
+/// One chunk's region, template and index buffers, and the descriptor set over them.
+struct ChunkBuffers {
+    set: Option<((bool, u32), u64, DescriptorSet)>,
+    instances: Buffer,
+    vertices: Buffer,
+    indices: Buffer,
+}
+
+impl Projector {
+    pub fn new(ctx: &Context) -> Result<Projector, GpuError> {
+        let device = ctx.device.clone();
+        Ok(Projector {
+            chunks: Vec::new(),
+            pipelines: Vec::new(),
+            optics: None,
+            target: None,
+            params: Buffer::uniform(&device, &Params::default(), "projection params")?,
+            commands: Commands::new(&device)?,
+            sampler: Sampler::new(&device, vk::Filter::LINEAR, "linear")?,
+            device,
+            generation: 0,
+        })
     }
-    let pipeline = GraphicsPipeline::new(
-        dev,
-        &GraphicsDesc {
-            vert: super::shaders::PROJECTION_VERT,
-            frag: if preint { super::shaders::PROJECTION_PREINT_FRAG } else { super::shaders::PROJECTION_FRAG },
-            bindings: &kinds,
-            push_constant_bytes: 16,
-            topology: vk::PrimitiveTopology::TRIANGLE_LIST,
-            blend: Blend::Over,
-            render_pass: target.render_pass,
-            name: if preint { "projection-preint" } else { "projection" },
-            // The modes compiled into the shaders (see params.glsl).
-            constants: &[params.counts[3]],
-        },
-    )?;
-    let ubo = Buffer::uniform(dev, &params, "projection params")?;
-    times.setup_seconds = t_setup.elapsed().as_secs_f64();
 
-    let persp = p.camera.projection == Projection::Persp;
-    let mut shapes = Shapes::new(p);
-    let chunk = if persp { CHUNK_PERSPECTIVE } else { CHUNK_PARALLEL };
-    let readback = Readback::new(dev, w, h)?;
-    let push = [lo, 1.0 / span, PREINT_LENGTH, 0.0];
-    let t_draw = Instant::now();
-    let mut template_seconds = 0.0;
-    let chunks: Vec<&[DrawnRegion]> = if regions.is_empty() { vec![&[]] } else { regions.chunks(chunk).collect() };
-    for (k, part) in chunks.iter().enumerate() {
-        let t_tpl = Instant::now();
-        let data = if persp { shapes.per_region(part) } else { shapes.shared(part) };
-        template_seconds += t_tpl.elapsed().as_secs_f64();
-        let inst_buf = Buffer::storage(dev, &data.instances, "projection regions")?;
-        let tpl_buf = Buffer::storage(dev, &data.vertices, "projection templates")?;
-        let idx_buf = Buffer::filled(dev, &data.indices, vk::BufferUsageFlags::INDEX_BUFFER, "projection indices")?;
-        let set = DescriptorSet::new(
-            dev,
-            pipeline.set_layout,
-            &[
-                Binding::Storage(&inst_buf),
-                Binding::Storage(&tpl_buf),
-                Binding::Storage(&tf.x),
-                Binding::Storage(&tf.rgba),
-                Binding::Storage(&tf.splits),
-                Binding::Uniform(&ubo),
-                Binding::Sampled(&table_img, &linear),
-            ],
-        )?;
-        let mut cmds = Commands::new(dev)?;
-        if k == 0 {
-            target.begin(cmds.cmd, [0.0; 4]);
-        } else {
-            target.begin_load(cmds.cmd);
-        }
-        let d = &dev.raw;
-        // SAFETY: recording; every resource outlives the submission below.
-        unsafe {
-            d.cmd_bind_pipeline(cmds.cmd, vk::PipelineBindPoint::GRAPHICS, pipeline.raw);
-            d.cmd_bind_descriptor_sets(cmds.cmd, vk::PipelineBindPoint::GRAPHICS, pipeline.layout, 0, &[set.raw], &[]);
-            d.cmd_push_constants(
-                cmds.cmd,
-                pipeline.layout,
-                vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
-                0,
-                as_bytes(&push),
-            );
-            if !data.indices.is_empty() {
-                d.cmd_bind_index_buffer(cmds.cmd, idx_buf.raw, 0, vk::IndexType::UINT32);
-                d.cmd_draw_indexed(cmds.cmd, data.indices.len() as u32, 1, 0, 0, 0);
+    /// Renders the scene by projection (`preint`: with the pre-integrated table).
+    pub fn render(&mut self, p: &Prepared, preint: bool) -> Result<(Framebuffer, ProjectionTimes), GpuError> {
+        check(p, preint)?;
+        let mut times = ProjectionTimes::default();
+        let t0 = Instant::now();
+        let regions = regions(p);
+        times.regions = regions.len() as u64;
+        times.regions_seconds = t0.elapsed().as_secs_f64();
+
+        let (modes, setup) = self.prepare(p, preint)?;
+        times.setup_seconds = setup;
+        let dev = self.device.clone();
+        let optics = self.optics.as_ref().expect("prepared");
+        let mut params = Params::new(p, &optics.buffers);
+        params.counts[3] = modes;
+        self.params.write(as_bytes(std::slice::from_ref(&params)))?;
+
+        let persp = p.camera.projection == Projection::Persp;
+        let mut shapes = Shapes::new(p);
+        let chunk = if persp { CHUNK_PERSPECTIVE } else { CHUNK_PARALLEL };
+        let (lo, hi) = p.volume.range();
+        let push = [lo, 1.0 / if hi > lo { hi - lo } else { 1.0 }, PREINT_LENGTH, 0.0];
+        let t_draw = Instant::now();
+        let mut template_seconds = 0.0;
+        let parts: Vec<&[DrawnRegion]> = if regions.is_empty() { vec![&[]] } else { regions.chunks(chunk).collect() };
+        let key = (preint, modes);
+        let pipeline = &self.pipelines.iter().find(|(k, _)| *k == key).expect("prepared").1;
+        let (_, _, target, readback) = self.target.as_ref().expect("prepared");
+        for (k, part) in parts.iter().enumerate() {
+            let t_tpl = Instant::now();
+            let data = if persp { shapes.per_region(part) } else { shapes.shared(part) };
+            template_seconds += t_tpl.elapsed().as_secs_f64();
+            if self.chunks.len() == k {
+                self.chunks.push(ChunkBuffers::new(&dev, &data)?);
             }
+            let bufs = &mut self.chunks[k];
+            bufs.write(&dev, &data)?;
+            if bufs.set.as_ref().is_none_or(|(k, g, _)| *k != key || *g != optics.generation) {
+                bufs.set = None;
+                let set = DescriptorSet::new(
+                    &dev,
+                    pipeline.set_layout,
+                    &[
+                        Binding::Storage(&bufs.instances),
+                        Binding::Storage(&bufs.vertices),
+                        Binding::Storage(&optics.buffers.x),
+                        Binding::Storage(&optics.buffers.rgba),
+                        Binding::Storage(&optics.buffers.splits),
+                        Binding::Uniform(&self.params),
+                        Binding::Sampled(&optics.table, &self.sampler),
+                    ],
+                )?;
+                bufs.set = Some((key, optics.generation, set));
+            }
+            let set = &bufs.set.as_ref().expect("just made").2;
+            self.commands.restart()?;
+            let cmd = self.commands.cmd;
+            if k == 0 {
+                target.begin(cmd, [0.0; 4]);
+            } else {
+                target.begin_load(cmd);
+            }
+            let d = &dev.raw;
+            // SAFETY: recording; every resource outlives the submission below.
+            unsafe {
+                d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::GRAPHICS, pipeline.raw);
+                d.cmd_bind_descriptor_sets(cmd, vk::PipelineBindPoint::GRAPHICS, pipeline.layout, 0, &[set.raw], &[]);
+                let stages = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
+                d.cmd_push_constants(cmd, pipeline.layout, stages, 0, as_bytes(&push));
+                if !data.indices.is_empty() {
+                    d.cmd_bind_index_buffer(cmd, bufs.indices.raw, 0, vk::IndexType::UINT32);
+                    d.cmd_draw_indexed(cmd, data.indices.len() as u32, 1, 0, 0, 0);
+                }
+            }
+            target.end(cmd);
+            if k + 1 == parts.len() {
+                readback.record(&dev, cmd, &target.image);
+            }
+            self.commands.submit_and_wait()?;
+            times.chunks += 1;
         }
-        target.end(cmds.cmd);
-        if k + 1 == chunks.len() {
-            readback.record(dev, cmds.cmd, &target.image);
-        }
-        cmds.submit_and_wait()?;
-        times.chunks += 1;
+        let mut fb = readback.framebuffer()?;
+        fb.clamp_blending(p.optics.shading.is_none());
+        fb.composite_over(p.background);
+        times.templates = shapes.templates;
+        times.template_seconds = template_seconds;
+        times.draw_seconds = t_draw.elapsed().as_secs_f64() - template_seconds;
+        Ok((fb, times))
     }
-    let mut fb = readback.framebuffer()?;
-    fb.clamp_blending(p.optics.shading.is_none());
-    fb.composite_over(p.background);
-    times.templates = shapes.templates;
-    times.template_seconds = template_seconds;
-    times.draw_seconds = t_draw.elapsed().as_secs_f64() - template_seconds;
-    Ok((fb, times))
+
+    /// Makes what the frame needs that an earlier frame did not leave: the optics data for this
+    /// transfer function, the target for this size, the pipeline for these modes. Returns the modes
+    /// and the seconds spent making things.
+    fn prepare(&mut self, p: &Prepared, preint: bool) -> Result<(u32, f64), GpuError> {
+        let mut made = std::time::Duration::ZERO;
+        let range = p.volume.range();
+        let fresh = |o: &OpticsData| {
+            o.preint == preint && o.range == range && o.tf == p.optics.tf && o.splits == p.optics.splits()
+        };
+        if self.optics.as_ref().is_none_or(|o| !fresh(o)) {
+            let t0 = Instant::now();
+            self.generation += 1;
+            for c in &mut self.chunks {
+                c.set = None;
+            }
+            self.optics = None;
+            self.optics = Some(OpticsData::new(&self.device, p, preint, self.generation)?);
+            made += t0.elapsed();
+        }
+        let (w, h) = (p.camera.width, p.camera.height);
+        if self.target.as_ref().is_none_or(|t| (t.0, t.1) != (w, h)) {
+            let t0 = Instant::now();
+            self.target = None;
+            let target = RenderTarget::new(&self.device, w, h, vk::Format::R32G32B32A32_SFLOAT, "projection target")?;
+            self.target = Some((w, h, target, Readback::new(&self.device, w, h)?));
+            made += t0.elapsed();
+        }
+        let mut modes = Params::new(p, &self.optics.as_ref().expect("made").buffers).counts[3];
+        modes &= !ACCURATE; // the paper integrator at the vertices, whatever the scene says
+        if preint {
+            modes |= PREINT;
+        }
+        if !self.pipelines.iter().any(|(k, _)| *k == (preint, modes)) {
+            let t0 = Instant::now();
+            let render_pass = self.target.as_ref().expect("made").2.render_pass;
+            let pipeline = GraphicsPipeline::new(
+                &self.device,
+                &GraphicsDesc {
+                    vert: super::shaders::PROJECTION_VERT,
+                    frag: if preint { super::shaders::PROJECTION_PREINT_FRAG } else { super::shaders::PROJECTION_FRAG },
+                    bindings: &BINDINGS,
+                    push_constant_bytes: 16,
+                    topology: vk::PrimitiveTopology::TRIANGLE_LIST,
+                    blend: Blend::Over,
+                    render_pass,
+                    name: if preint { "projection-preint" } else { "projection" },
+                    // The modes compiled into the shaders (see params.glsl).
+                    constants: &[modes],
+                },
+            )?;
+            self.pipelines.push(((preint, modes), pipeline));
+            made += t0.elapsed();
+        }
+        Ok((modes, made.as_secs_f64()))
+    }
+}
+
+impl OpticsData {
+    fn new(dev: &Arc<Device>, p: &Prepared, preint: bool, generation: u64) -> Result<OpticsData, GpuError> {
+        let (lo, hi) = p.volume.range();
+        let span = if hi > lo { hi - lo } else { 1.0 };
+        let (table, n) = if preint {
+            (
+                p.optics.preintegrated_table(lo, span, PREINT_LENGTH, PREINT_SIZE, Integrator::Accurate),
+                PREINT_SIZE as u32,
+            )
+        } else {
+            (vec![[0.0; 4]], 1)
+        };
+        let image = Image::table_2d(dev, n, "projection preint")?;
+        let staging = Buffer::staging(dev, &table, "preint staging")?;
+        let mut cmds = Commands::new(dev)?;
+        image.record_upload(cmds.cmd, &staging);
+        cmds.submit_and_wait()?;
+        Ok(OpticsData {
+            tf: p.optics.tf.clone(),
+            splits: p.optics.splits().to_vec(),
+            range: (lo, hi),
+            preint,
+            buffers: TfBuffers::new(dev, p)?,
+            table: image,
+            generation,
+        })
+    }
+}
+
+impl ChunkBuffers {
+    fn new(dev: &Arc<Device>, data: &ChunkData) -> Result<ChunkBuffers, GpuError> {
+        Ok(ChunkBuffers {
+            set: None,
+            instances: Buffer::storage(dev, &data.instances, "projection regions")?,
+            vertices: Buffer::storage(dev, &data.vertices, "projection templates")?,
+            indices: Buffer::filled(dev, &data.indices, vk::BufferUsageFlags::INDEX_BUFFER, "projection indices")?,
+        })
+    }
+
+    /// Writes a chunk's data, remaking (and unbinding) a buffer only where it has grown past it.
+    fn write(&mut self, dev: &Arc<Device>, data: &ChunkData) -> Result<(), GpuError> {
+        let fits = |b: &Buffer, bytes: &[u8]| bytes.len() as u64 <= b.size;
+        let (inst, verts, idx) = (as_bytes(&data.instances), as_bytes(&data.vertices), as_bytes(&data.indices));
+        if !(fits(&self.instances, inst) && fits(&self.vertices, verts) && fits(&self.indices, idx)) {
+            self.set = None;
+            *self = ChunkBuffers::new(dev, data)?;
+            return Ok(());
+        }
+        self.instances.write(inst)?;
+        self.vertices.write(verts)?;
+        self.indices.write(idx)
+    }
 }
 
 /// What projection cannot draw faithfully is refused, naming the alternative.
