@@ -3,7 +3,7 @@
 //! vertex shader, so both read camera, optics and shading from one layout), and the transfer-function
 //! buffers `shaders/include/optics.glsl` reads.
 
-use super::driver::{Buffer, Device};
+use super::driver::{as_bytes, Buffer, Device};
 use super::GpuError;
 use crate::camera::Projection;
 use crate::optics::{GradientSource, Integrator};
@@ -128,12 +128,9 @@ impl TfBuffers {
         let xs: Vec<f32> = tf.breakpoints().to_vec();
         let rgba: Vec<[f32; 4]> = tf.points().iter().map(|q| [q[1], q[2], q[3], q[4]]).collect();
         let splits = p.optics.splits();
-        Ok(TfBuffers {
-            points: xs.len() as u32,
-            splits_len: splits.len() as u32,
-            x: Buffer::storage(dev, &xs, "tf x")?,
-            rgba: Buffer::storage(dev, &rgba, "tf rgba")?,
-            splits: Buffer::storage(dev, splits, "splits")?,
-        })
+        let data = [(as_bytes(&xs), "tf x"), (as_bytes(&rgba), "tf rgba"), (as_bytes(splits), "splits")];
+        let [x, rgba, splits_buf]: [Buffer; 3] =
+            Buffer::device_storage(dev, &data)?.try_into().unwrap_or_else(|_| unreachable!("three buffers"));
+        Ok(TfBuffers { points: xs.len() as u32, splits_len: splits.len() as u32, x, rgba, splits: splits_buf })
     }
 }

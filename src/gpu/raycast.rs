@@ -1,10 +1,11 @@
 //! `--method gpu`: the compute ray caster (`shaders/raycast.comp`).
 //!
-//! Uploads only what the selection reaches: the nodes it decided on (re-indexed, children stay
-//! contiguous because a refined node's children are all decided), their fits and decisions, and the
-//! block of samples the drawn cells need (plus a one-sample border for central differences). The
-//! shader mirrors the CPU traversal and optical model; the image is an RGBA32F storage image read back
-//! into a [`Framebuffer`].
+//! Uploads, once per selection and transfer function and into device-local buffers, only what the
+//! selection reaches: the nodes it decided on (re-indexed, children stay contiguous because a
+//! refined node's children are all decided), their fits and decisions, and the block of samples the
+//! drawn cells need (plus a one-sample border for central differences). The shader mirrors the CPU
+//! traversal and optical model; the image is an RGBA32F storage image read back into a
+//! [`Framebuffer`].
 
 use super::driver::{
     as_bytes, Binding, Buffer, Commands, ComputePipeline, Context, DescriptorSet, Device, Image, Readback,
@@ -235,16 +236,20 @@ impl SceneBuffers {
         let (lo, hi) = p.volume.range();
         let zero = ZeroTable::new(&p.optics.tf.opacity(), lo, hi, 4096);
         let (zlo, zinv, prefix) = zero.parts();
+        let data = [
+            (as_bytes(&packed.nodes), "nodes"),
+            (as_bytes(&packed.fits), "fits"),
+            (as_bytes(&packed.decisions), "decisions"),
+            (as_bytes(&packed.samples), "samples"),
+            (as_bytes(prefix), "zero table"),
+        ];
+        let [nodes, fits, decisions, samples, zero]: [Buffer; 5] =
+            Buffer::device_storage(dev, &data)?.try_into().unwrap_or_else(|_| unreachable!("five buffers"));
         Ok(SceneBuffers {
             key,
-            bufs: [
-                Buffer::storage(dev, &packed.nodes, "nodes")?,
-                Buffer::storage(dev, &packed.fits, "fits")?,
-                Buffer::storage(dev, &packed.decisions, "decisions")?,
-                Buffer::storage(dev, &packed.samples, "samples")?,
-            ],
+            bufs: [nodes, fits, decisions, samples],
             tf: TfBuffers::new(dev, p)?,
-            zero: Buffer::storage(dev, prefix, "zero table")?,
+            zero,
             zero_params: [zlo, zinv],
             zero_bins: (prefix.len() - 1) as u32,
             sample_lo: packed.sample_lo,

@@ -1,5 +1,6 @@
-//! A buffer with its memory: host-visible for uploads and readback (lavapipe and integrated GPUs
-//! share memory; on discrete GPUs the driver places `CpuToGpu` memory in BAR or system memory).
+//! A buffer with its memory: host-visible for uploads, readback and what a frame rewrites (lavapipe
+//! and integrated GPUs share memory; on discrete GPUs the driver places `CpuToGpu` memory in BAR or
+//! system memory), device-local for what shaders read frame after frame ([`Buffer::device_storage`]).
 
 use super::Device;
 use crate::gpu::{GpuError, VkContext};
@@ -67,6 +68,54 @@ impl Buffer {
             )));
         }
         Buffer::filled(device, data, vk::BufferUsageFlags::STORAGE_BUFFER, name)
+    }
+
+    /// Device-local storage buffers holding `data` (one per entry, with its name), uploaded through
+    /// staging buffers in one submission and made visible to the shaders: for what they read frame
+    /// after frame, which host-visible memory would serve across the bus on a discrete GPU.
+    pub fn device_storage(device: &Arc<Device>, data: &[(&[u8], &str)]) -> Result<Vec<Buffer>, GpuError> {
+        let limit = device.limits.max_storage_buffer_range as u64;
+        let mut out = Vec::with_capacity(data.len());
+        let mut staging = Vec::with_capacity(data.len());
+        for (bytes, name) in data {
+            if bytes.len() as u64 > limit {
+                return Err(GpuError::Unsupported(format!(
+                    "{name} is {} bytes, more than one storage buffer may hold here (maxStorageBufferRange {limit}); use --method cpu or a smaller volume",
+                    bytes.len()
+                )));
+            }
+            let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST;
+            out.push(Buffer::new(device, bytes.len() as u64, usage, MemoryLocation::GpuOnly, name)?);
+            staging.push(Buffer::staging(device, bytes, name)?);
+        }
+        let mut cmds = super::Commands::new(device)?;
+        let mut shaders = vk::PipelineStageFlags::COMPUTE_SHADER;
+        if device.graphics {
+            shaders |= vk::PipelineStageFlags::VERTEX_SHADER | vk::PipelineStageFlags::FRAGMENT_SHADER;
+        }
+        let visible = vk::MemoryBarrier::default()
+            .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
+            .dst_access_mask(vk::AccessFlags::SHADER_READ);
+        // SAFETY: recording; the buffers outlive the submission, which is waited for.
+        unsafe {
+            for ((bytes, _), (dst, src)) in data.iter().zip(out.iter().zip(&staging)) {
+                if !bytes.is_empty() {
+                    let region = [vk::BufferCopy { src_offset: 0, dst_offset: 0, size: bytes.len() as u64 }];
+                    device.raw.cmd_copy_buffer(cmds.cmd, src.raw, dst.raw, &region);
+                }
+            }
+            device.raw.cmd_pipeline_barrier(
+                cmds.cmd,
+                vk::PipelineStageFlags::TRANSFER,
+                shaders,
+                vk::DependencyFlags::empty(),
+                &[visible],
+                &[],
+                &[],
+            );
+        }
+        cmds.submit_and_wait()?;
+        Ok(out)
     }
 
     /// A uniform buffer holding one `#[repr(C)]` block.
