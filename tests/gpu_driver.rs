@@ -186,3 +186,32 @@ fn a_missing_barrier_is_reported() {
     cmds.submit_and_wait().unwrap();
     assert_eq!(ctx.messages().texts().len(), seen, "{:#?}", ctx.messages().texts());
 }
+
+/// The pipeline cache is written to the folder it is given when the device closes (the driver's
+/// header: its length, version 1, vendor and device ids) and read back by the next device
+/// without complaint.
+#[test]
+fn the_pipeline_cache_is_kept_on_disk() {
+    let dir = tempfile::tempdir().unwrap();
+    let open = || {
+        let opts = ContextOptions { validation: true, cache_dir: Some(dir.path().to_path_buf()), ..Default::default() };
+        Context::new(&opts).unwrap_or_else(|e| panic!("{e}"))
+    };
+    let ctx = open();
+    let props = unsafe { ctx.device.instance().raw.get_physical_device_properties(ctx.device.physical) };
+    let (vol, lut) = textures(&ctx, &[0u16; 8], vk::Extent3D { width: 2, height: 2, depth: 2 }, &[[0.0; 4]; 2]);
+    draw(&ctx, 4, 4, &[[0.0, 0.0, 4.0, 4.0], [0.5, 0.5, 0.5, 0.5]], None, &vol, &lut);
+    drop((vol, lut));
+    let messages = ctx.messages();
+    drop(ctx);
+    let files: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(files.len(), 1, "{files:?}");
+    let data = std::fs::read(&files[0]).unwrap();
+    let word = |k: usize| u32::from_le_bytes(data[4 * k..4 * k + 4].try_into().unwrap());
+    assert!(data.len() >= 32 && word(0) >= 32 && word(1) == 1, "{} bytes", data.len());
+    assert_eq!((word(2), word(3)), (props.vendor_id, props.device_id));
+    let again = open();
+    let messages_again = again.messages();
+    drop(again);
+    assert_eq!(messages.count() + messages_again.count(), 0, "{:#?}", messages.texts());
+}

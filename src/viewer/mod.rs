@@ -81,7 +81,12 @@ impl Presenter {
             .vk("vkCreateSurfaceKHR")?;
         let surface = Arc::new(Surface::new(&instance, raw));
         let presents = |pd, family| surface.supports(pd, family);
-        let needs = DeviceNeeds { presents: Some(&presents), extensions: &[ash::khr::swapchain::NAME.as_ptr()] };
+        // It makes no pipelines, so it keeps no pipeline cache.
+        let needs = DeviceNeeds {
+            presents: Some(&presents),
+            extensions: &[ash::khr::swapchain::NAME.as_ptr()],
+            ..Default::default()
+        };
         let device = Arc::new(Device::with_needs(instance.clone(), None, None, &needs)?);
         let size = window.inner_size();
         let swapchain = Swapchain::new(&device, &surface, size.width, size.height)?;

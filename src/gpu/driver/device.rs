@@ -6,6 +6,7 @@
 //! index into the listed devices or a name substring) overrides. The allocator lives in the device and
 //! is dropped before `vkDestroyDevice`; every resource holds an `Arc<Device>`, so it cannot outlive it.
 
+use super::pipeline_cache::PipelineCache;
 use super::Instance;
 use crate::gpu::{GpuError, VkContext};
 use ash::vk;
@@ -37,6 +38,8 @@ pub struct Device {
     pub info: DeviceInfo,
     pub limits: vk::PhysicalDeviceLimits,
     allocator: ManuallyDrop<Mutex<Allocator>>,
+    /// Every pipeline is made through it (`pipeline_cache`).
+    cache: Mutex<PipelineCache>,
     debug: Option<ash::ext::debug_utils::Device>,
     /// Most bytes of device memory the renderers may hold (`--gpu-budget`), and what they hold.
     budget: Option<u64>,
@@ -87,6 +90,8 @@ fn describe(instance: &Instance, pd: vk::PhysicalDevice, index: usize) -> Device
 pub struct DeviceNeeds<'a> {
     pub presents: Option<&'a dyn Fn(vk::PhysicalDevice, u32) -> bool>,
     pub extensions: &'a [*const std::ffi::c_char],
+    /// Where the pipeline cache is kept between runs.
+    pub cache_dir: Option<&'a std::path::Path>,
 }
 
 impl Device {
@@ -158,6 +163,15 @@ impl Device {
                 return Err(e.into());
             }
         };
+        let props = unsafe { instance.raw.get_physical_device_properties(physical) };
+        let cache = match PipelineCache::open(&raw, &props, needs.cache_dir) {
+            Ok(c) => c,
+            Err(e) => {
+                drop(allocator);
+                unsafe { raw.destroy_device(None) };
+                return Err(e);
+            }
+        };
         let debug = instance.validating().then(|| ash::ext::debug_utils::Device::new(&instance.raw, &raw));
         Ok(Device {
             info: infos[index].clone(),
@@ -169,6 +183,7 @@ impl Device {
             graphics,
             limits,
             allocator: ManuallyDrop::new(Mutex::new(allocator)),
+            cache: Mutex::new(cache),
             debug,
             budget,
             used: AtomicU64::new(0),
@@ -202,6 +217,11 @@ impl Device {
                 "{what} needs a queue with graphics, which this device's compute queue lacks; use --method gpu or cpu"
             )))
         }
+    }
+
+    /// The pipeline cache every pipeline is made through.
+    pub fn pipeline_cache(&self) -> vk::PipelineCache {
+        self.cache.lock().unwrap_or_else(|p| p.into_inner()).raw
     }
 
     pub fn instance(&self) -> &Instance {
@@ -271,6 +291,7 @@ impl Drop for Device {
         // are freed before the device is destroyed.
         unsafe {
             let _ = self.raw.device_wait_idle();
+            self.cache.get_mut().unwrap_or_else(|p| p.into_inner()).close(&self.raw);
             ManuallyDrop::drop(&mut self.allocator);
             self.raw.destroy_device(None);
         }

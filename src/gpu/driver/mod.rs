@@ -12,6 +12,7 @@ mod device;
 mod image;
 mod instance;
 mod pipeline;
+mod pipeline_cache;
 mod readback;
 mod sampler;
 mod shader;
@@ -45,13 +46,21 @@ pub struct ContextOptions {
     pub device: Option<String>,
     /// Most device memory the renderers may allocate, MiB (`--gpu-budget`).
     pub budget_mib: Option<f64>,
+    /// Where the pipeline cache is kept between runs; `None` keeps it in memory only.
+    pub cache_dir: Option<std::path::PathBuf>,
 }
 
 impl ContextOptions {
-    /// Validation from `BONVOL_VALIDATION=1` (tests and CI set it) or a debug build.
+    /// Validation from `BONVOL_VALIDATION=1` (tests and CI set it) or a debug build; the pipeline
+    /// cache in `BONVOL_CACHE_DIR` (`off`: none), else the user's cache folder.
     pub fn from_env() -> ContextOptions {
         let validation = cfg!(debug_assertions) || std::env::var("BONVOL_VALIDATION").is_ok_and(|v| v != "0");
-        ContextOptions { validation, device: std::env::var("BONVOL_DEVICE").ok(), budget_mib: None }
+        ContextOptions {
+            validation,
+            device: std::env::var("BONVOL_DEVICE").ok(),
+            budget_mib: None,
+            cache_dir: pipeline_cache::default_dir(),
+        }
     }
 }
 
@@ -64,7 +73,8 @@ impl Context {
     pub fn new(opts: &ContextOptions) -> Result<Context, GpuError> {
         let instance = Arc::new(Instance::new(opts.validation)?);
         let budget = opts.budget_mib.map(|m| (m * 1024.0 * 1024.0) as u64);
-        let device = Arc::new(Device::new(instance, opts.device.as_deref(), budget)?);
+        let needs = DeviceNeeds { cache_dir: opts.cache_dir.as_deref(), ..Default::default() };
+        let device = Arc::new(Device::with_needs(instance, opts.device.as_deref(), budget, &needs)?);
         Ok(Context { device })
     }
 

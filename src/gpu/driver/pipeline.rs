@@ -47,7 +47,7 @@ impl ComputePipeline {
             .name(c"main")
             .specialization_info(&specialization);
         let info = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(p.layout)];
-        p.raw = unsafe { device.raw.create_compute_pipelines(vk::PipelineCache::null(), &info, None) }
+        p.raw = unsafe { device.raw.create_compute_pipelines(device.pipeline_cache(), &info, None) }
             .map_err(|(_, e)| e)
             .vk("vkCreateComputePipelines")?[0];
         device.name(p.raw, name);
@@ -190,7 +190,7 @@ impl GraphicsPipeline {
             .layout(p.layout)
             .render_pass(d.render_pass)
             .subpass(0)];
-        p.raw = unsafe { device.raw.create_graphics_pipelines(vk::PipelineCache::null(), &info, None) }
+        p.raw = unsafe { device.raw.create_graphics_pipelines(device.pipeline_cache(), &info, None) }
             .map_err(|(_, e)| e)
             .vk("vkCreateGraphicsPipelines")?[0];
         device.name(p.raw, d.name);
