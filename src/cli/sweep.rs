@@ -1,6 +1,7 @@
 //! `bonvol sweep`: speed against error, laid out like the paper's Tables 2–4. For every method ×
 //! setting (the optical model's target RMS, or the paper rule's tolerance) × importance: the median
-//! frame time over repeats (the camera turned by half a degree each time so nothing is reused), the
+//! frame time over repeats (the camera turned by half a degree each time: camera-only frames, which
+//! reuse what each method keeps between frames and redo the rest), the
 //! first frame and its setup apart, the regions drawn, the selection's predicted RMS, and the RMS and
 //! max error against the zero-error `cpu` reference (accurate integrator) of the same view.
 //! Writes `report.md`, `report.json` and `speed_vs_error.png`; `--matrix` adds every method against
@@ -259,7 +260,7 @@ pub fn run(a: &SweepArgs) -> Result<()> {
                     let err = compare(&reference, &first.image).map_err(|e| InputError(e.to_string()))?;
                     let mut times = Vec::with_capacity(a.repeats);
                     for r in 1..=a.repeats {
-                        // Turned by another half degree each time, so nothing is reused.
+                        // Turned by another half degree each time: a camera-only frame.
                         let mut camera = s.camera.clone();
                         camera.azimuth += 0.5 * r as f32;
                         p.set_camera(camera, s.image.clone());
