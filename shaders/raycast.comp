@@ -23,7 +23,7 @@ layout(rgba32f, binding = 9) writeonly uniform image2D out_image;
 
 #include "optics.glsl"
 
-const uint UNREACHED = 0u, DESCEND = 1u, CONSTANT = 2u, TRILINEAR = 3u, CELL = 4u;
+const uint UNREACHED = 0u, DESCEND = 1u, CONSTANT = 2u, TRILINEAR = 3u, CELL = 4u, EMPTY = 5u, CLIPPED = 6u;
 const uint STACK = 64u;
 
 // Ray state (src/cpu/ray.rs RayState).
@@ -169,8 +169,12 @@ void traverse(float t0, float t1) {
                 }
             } else {
                 for (uint k = ns; k > 0u; k--) {
+                    uint child = n.first_child + octant_rank(mask, seg_oct[k - 1u]);
+                    // Skipped without a push, as the CPU skips them without a call.
+                    uint dc = decisions[child];
+                    if (dc == EMPTY || dc == CLIPPED || dc == UNREACHED) continue;
                     if (sp >= STACK) return; // cannot happen: depth × 3 + 4 < 64 for any tree bonvol builds
-                    st_node[sp] = n.first_child + octant_rank(mask, seg_oct[k - 1u]);
+                    st_node[sp] = child;
                     st_a[sp] = seg_a[k - 1u];
                     st_b[sp] = seg_b[k - 1u];
                     sp++;

@@ -198,12 +198,14 @@ fn shader_constants_mirror_the_rust() {
     let comp = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/raycast.comp")).unwrap();
     use bonvol::selection::Decision;
     let codes = format!(
-        "const uint UNREACHED = {}u, DESCEND = {}u, CONSTANT = {}u, TRILINEAR = {}u, CELL = {}u;",
+        "const uint UNREACHED = {}u, DESCEND = {}u, CONSTANT = {}u, TRILINEAR = {}u, CELL = {}u, EMPTY = {}u, CLIPPED = {}u;",
         Decision::Unreached as u32,
         Decision::Descend as u32,
         Decision::Constant as u32,
         Decision::Trilinear as u32,
-        Decision::Cell as u32
+        Decision::Cell as u32,
+        Decision::Empty as u32,
+        Decision::Clipped as u32
     );
     assert!(comp.contains(&codes), "raycast.comp decision codes differ from selection::Decision");
     // The mode bits of the parameter block.
