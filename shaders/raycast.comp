@@ -173,7 +173,7 @@ void traverse(float t0, float t1) {
                     // Skipped without a push, as the CPU skips them without a call.
                     uint dc = decisions[child];
                     if (dc == EMPTY || dc == CLIPPED || dc == UNREACHED) continue;
-                    if (sp >= STACK) return; // cannot happen: depth × 3 + 4 < 64 for any tree bonvol builds
+                    if (sp >= STACK) return; // never: the host refuses trees deeper than (STACK − 1) / 3 levels
                     st_node[sp] = child;
                     st_a[sp] = seg_a[k - 1u];
                     st_b[sp] = seg_b[k - 1u];

@@ -208,6 +208,8 @@ fn shader_constants_mirror_the_rust() {
         Decision::Clipped as u32
     );
     assert!(comp.contains(&codes), "raycast.comp decision codes differ from selection::Decision");
+    let stack = format!("const uint STACK = {}u;", bonvol::gpu::raycast::TRAVERSAL_STACK);
+    assert!(comp.contains(&stack), "raycast.comp STACK differs from TRAVERSAL_STACK");
     // The mode bits of the parameter block.
     use bonvol::gpu::modes::*;
     let modes = format!(

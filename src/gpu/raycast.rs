@@ -24,6 +24,9 @@ use std::cell::{Cell, RefCell};
 use std::sync::Arc;
 use std::time::Instant;
 
+/// `STACK` of `shaders/raycast.comp` (pinned by the shader-constants test).
+pub const TRAVERSAL_STACK: u32 = 64;
+
 const BINDINGS: [vk::DescriptorType; 10] = [
     vk::DescriptorType::STORAGE_BUFFER, // nodes
     vk::DescriptorType::STORAGE_BUFFER, // fits
@@ -53,6 +56,8 @@ pub struct GpuRaycaster {
     /// rasteriser the integrator and shading branches otherwise all run (2× the neghip frame on
     /// lavapipe).
     pipelines: RefCell<Vec<(u32, ComputePipeline)>>,
+    /// The frame's command buffer, recorded again each frame.
+    commands: RefCell<Option<Commands>>,
     device: Arc<Device>,
     /// Seconds spent creating pipelines, not yet reported ([`GpuRaycaster::take_setup_seconds`]).
     setup: Cell<f64>,
@@ -117,6 +122,7 @@ impl GpuRaycaster {
             reused: Cell::new(false),
             target: RefCell::new(None),
             pipelines: RefCell::new(Vec::new()),
+            commands: RefCell::new(None),
             device: ctx.device.clone(),
             setup: Cell::new(0.0),
         }
@@ -168,6 +174,15 @@ impl GpuRaycaster {
                 "image {w}x{h} exceeds the device's 2-D limit {max2d}; use --method cpu"
             )));
         }
+        // The traversal stack takes at most 3 more entries per level below the root (a node's 4
+        // segments, one of them taken at once) plus the root's: refused here, so the shader's
+        // guard never cuts a ray short.
+        let levels = p.tree.nodes().first().map_or(0, |n| n.level());
+        if 3 * levels + 1 > TRAVERSAL_STACK {
+            return Err(GpuError::Unsupported(format!(
+                "a tree of {levels} levels needs more than the ray caster's {TRAVERSAL_STACK}-entry stack; use --method cpu"
+            )));
+        }
         let mut scene = self.scene.borrow_mut();
         let reuse = scene.as_ref().is_some_and(|s| s.key.matches(p));
         self.reused.set(reuse);
@@ -208,7 +223,12 @@ impl GpuRaycaster {
         }
         let set = &set.as_ref().expect("just made").1;
 
-        let mut cmds = Commands::new(dev)?;
+        let mut commands = self.commands.borrow_mut();
+        match commands.as_mut() {
+            Some(c) => c.restart()?,
+            None => *commands = Some(Commands::new(dev)?),
+        }
+        let cmds = commands.as_mut().expect("just made");
         use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
         let image = &target.image;
         image.barrier(
