@@ -129,6 +129,15 @@ struct Params {
     slices: [f32; 4],
 }
 
+/// One draw of a frame: a run of blocks, its brick, and how many slices cut it.
+struct Draw {
+    /// Back-to-front order: larger is drawn first ([`BlockOrder::key`]).
+    key: (f32, f32),
+    brick: usize,
+    constants: BlockConstants,
+    slices: u32,
+}
+
 /// A block's push constants (`slice.vert`): its brick's texture (w of the first: the block's first
 /// slice) and its box in world space.
 #[repr(C)]
@@ -379,8 +388,7 @@ impl Slicer {
         times: &mut SliceTimes,
     ) -> Result<Framebuffer, GpuError> {
         let cam = &p.camera;
-        let textures = self.textures.as_ref().expect("prepared");
-        let (vbox, clipped) = (volume_box(p), p.clipped_box());
+        let vbox = volume_box(p);
         let (_, d_max) = depth_range(p, &vbox);
         // Post/pre classification samples each slab at its middle; pre-integration at its front
         // face (the back sample lies one spacing farther), so its slabs start one spacing in.
@@ -399,7 +407,52 @@ impl Slicer {
         };
         self.params.write(as_bytes(std::slice::from_ref(&params)))?;
 
-        // The visible blocks' runs, back to front, with the slices that cut each.
+        let draws = self.draw_list(p, (spacing, n_slices, offset), d_max, times);
+
+        let target = self.target.as_ref().expect("prepared");
+        let pipeline = &self.pipelines.iter().find(|(c, _)| *c == opts.classify).expect("prepared").1;
+        let sets = &self.sets.as_ref().expect("prepared").sets;
+        self.commands.restart()?;
+        let cmd = self.commands.cmd;
+        target.target.begin(cmd, [0.0; 4]);
+        let d = &self.device.raw;
+        let stages = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
+        // SAFETY: recording; every resource outlives the submission below.
+        unsafe {
+            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::GRAPHICS, pipeline.raw);
+            let mut bound = None;
+            for draw in &draws {
+                if bound != Some(draw.brick) {
+                    let set = [sets[draw.brick].raw];
+                    d.cmd_bind_descriptor_sets(cmd, vk::PipelineBindPoint::GRAPHICS, pipeline.layout, 0, &set, &[]);
+                    bound = Some(draw.brick);
+                }
+                let constants = as_bytes(std::slice::from_ref(&draw.constants));
+                d.cmd_push_constants(cmd, pipeline.layout, stages, 0, constants);
+                d.cmd_draw(cmd, 12, draw.slices, 0, 0);
+            }
+        }
+        target.target.end(cmd);
+        target.readback.record(&self.device, cmd, &target.target.image);
+        self.commands.submit_and_wait()?;
+        let mut fb = target.readback.framebuffer()?;
+        fb.clamp_blending(true);
+        fb.composite_over(p.background);
+        Ok(fb)
+    }
+
+    /// The visible blocks' runs, back to front, with the slices that cut each: slice `k` lies at
+    /// depth `d_max − (k + offset)·spacing`.
+    fn draw_list(
+        &self,
+        p: &Prepared,
+        (spacing, n_slices, offset): (f32, u32, f32),
+        d_max: f32,
+        times: &mut SliceTimes,
+    ) -> Vec<Draw> {
+        let textures = self.textures.as_ref().expect("prepared");
+        let (vbox, clipped) = (volume_box(p), p.clipped_box());
+        let cam = &p.camera;
         let opacity = p.optics.tf.opacity();
         let order = BlockOrder::new(cam, &p.world, textures.layout.side);
         let blocks = &self.blocks.as_ref().expect("prepared").list;
@@ -407,7 +460,7 @@ impl Slicer {
         let visible = blocks.iter().filter(|b| !opacity.is_zero_over(b.range.0, b.range.1)).filter(inside);
         times.blocks = blocks.len();
         times.blocks_skipped = blocks.len() - visible.clone().count();
-        let mut draws: Vec<((f32, f32), usize, BlockConstants, u32)> = Vec::new();
+        let mut draws: Vec<Draw> = Vec::new();
         let mut drawn_bricks = vec![false; textures.images.len()];
         for r in runs(visible) {
             let lo = Vec3::from(r.lo.map(|v| v as f32)).max(clipped.0);
@@ -441,41 +494,14 @@ impl Slicer {
                 box_hi: hi.extend(0.0).to_array(),
             };
             drawn_bricks[r.brick] = true;
-            draws.push((order.key(r.lo), r.brick, constants, (last - first as i64 + 1) as u32));
+            let slices = (last - first as i64 + 1) as u32;
+            draws.push(Draw { key: order.key(r.lo), brick: r.brick, constants, slices });
         }
-        draws.sort_by(|a, b| b.0 .0.total_cmp(&a.0 .0).then(b.0 .1.total_cmp(&a.0 .1)));
+        draws.sort_by(|a, b| b.key.0.total_cmp(&a.key.0).then(b.key.1.total_cmp(&a.key.1)));
         times.bricks = textures.images.len();
         times.bricks_skipped = drawn_bricks.iter().filter(|d| !**d).count();
 
-        let target = self.target.as_ref().expect("prepared");
-        let pipeline = &self.pipelines.iter().find(|(c, _)| *c == opts.classify).expect("prepared").1;
-        let sets = &self.sets.as_ref().expect("prepared").sets;
-        self.commands.restart()?;
-        let cmd = self.commands.cmd;
-        target.target.begin(cmd, [0.0; 4]);
-        let d = &self.device.raw;
-        let stages = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
-        // SAFETY: recording; every resource outlives the submission below.
-        unsafe {
-            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::GRAPHICS, pipeline.raw);
-            let mut bound = None;
-            for (_, brick, constants, count) in &draws {
-                if bound != Some(*brick) {
-                    let set = [sets[*brick].raw];
-                    d.cmd_bind_descriptor_sets(cmd, vk::PipelineBindPoint::GRAPHICS, pipeline.layout, 0, &set, &[]);
-                    bound = Some(*brick);
-                }
-                d.cmd_push_constants(cmd, pipeline.layout, stages, 0, as_bytes(std::slice::from_ref(constants)));
-                d.cmd_draw(cmd, 12, *count, 0, 0);
-            }
-        }
-        target.target.end(cmd);
-        target.readback.record(&self.device, cmd, &target.target.image);
-        self.commands.submit_and_wait()?;
-        let mut fb = target.readback.framebuffer()?;
-        fb.clamp_blending(true);
-        fb.composite_over(p.background);
-        Ok(fb)
+        draws
     }
 }
 
