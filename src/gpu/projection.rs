@@ -18,8 +18,9 @@
 //! Regions are drawn in chunks, each its own submission onto what the last one left, so a frame of
 //! millions of cells never needs all its region data at once. [`Projector`] keeps the pipelines,
 //! the transfer function's buffers and table, the target and the chunks' buffers between frames; a
-//! frame remakes only the view-dependent part, the order and the templates. A region cut by the clip box is drawn
-//! as its clipped box with the model restricted to it (a trilinear function stays trilinear).
+//! frame remakes only the view-dependent part, the order and the templates. A region cut by the
+//! clip box is drawn as its clipped box with the model restricted to it (a trilinear function stays
+//! trilinear).
 //!
 //! Differences from the ray casters, by design: no early ray termination (a region behind an opaque
 //! one is still blended, under it), shading with the model's own gradient only, and the eye must be
@@ -155,9 +156,7 @@ impl Projector {
 
         let (modes, setup) = self.prepare(p, preint)?;
         times.setup_seconds = setup;
-        let dev = self.device.clone();
-        let optics = self.optics.as_ref().expect("prepared");
-        let mut params = Params::new(p, &optics.buffers);
+        let mut params = Params::new(p, &self.optics.as_ref().expect("prepared").buffers);
         params.counts[3] = modes;
         self.params.write(as_bytes(std::slice::from_ref(&params)))?;
 
@@ -170,68 +169,85 @@ impl Projector {
         let mut template_seconds = 0.0;
         let parts: Vec<&[DrawnRegion]> = if regions.is_empty() { vec![&[]] } else { regions.chunks(chunk).collect() };
         let key = (preint, modes);
-        let pipeline = &self.pipelines.iter().find(|(k, _)| *k == key).expect("prepared").1;
-        let (_, _, target, readback) = self.target.as_ref().expect("prepared");
         for (k, part) in parts.iter().enumerate() {
             let t_tpl = Instant::now();
             let data = if persp { shapes.per_region(part) } else { shapes.shared(part) };
             template_seconds += t_tpl.elapsed().as_secs_f64();
-            if self.chunks.len() == k {
-                self.chunks.push(ChunkBuffers::new(&dev, &data)?);
-            }
-            let bufs = &mut self.chunks[k];
-            bufs.write(&dev, &data)?;
-            if bufs.set.as_ref().is_none_or(|(k, g, _)| *k != key || *g != optics.generation) {
-                bufs.set = None;
-                let set = DescriptorSet::new(
-                    &dev,
-                    pipeline.set_layout,
-                    &[
-                        Binding::Storage(&bufs.instances),
-                        Binding::Storage(&bufs.vertices),
-                        Binding::Storage(&optics.buffers.x),
-                        Binding::Storage(&optics.buffers.rgba),
-                        Binding::Storage(&optics.buffers.splits),
-                        Binding::Uniform(&self.params),
-                        Binding::Sampled(&optics.table, &self.sampler),
-                    ],
-                )?;
-                bufs.set = Some((key, optics.generation, set));
-            }
-            let set = &bufs.set.as_ref().expect("just made").2;
-            self.commands.restart()?;
-            let cmd = self.commands.cmd;
-            if k == 0 {
-                target.begin(cmd, [0.0; 4]);
-            } else {
-                target.begin_load(cmd);
-            }
-            let d = &dev.raw;
-            // SAFETY: recording; every resource outlives the submission below.
-            unsafe {
-                d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::GRAPHICS, pipeline.raw);
-                d.cmd_bind_descriptor_sets(cmd, vk::PipelineBindPoint::GRAPHICS, pipeline.layout, 0, &[set.raw], &[]);
-                let stages = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
-                d.cmd_push_constants(cmd, pipeline.layout, stages, 0, as_bytes(&push));
-                if !data.indices.is_empty() {
-                    d.cmd_bind_index_buffer(cmd, bufs.indices.raw, 0, vk::IndexType::UINT32);
-                    d.cmd_draw_indexed(cmd, data.indices.len() as u32, 1, 0, 0, 0);
-                }
-            }
-            target.end(cmd);
-            if k + 1 == parts.len() {
-                readback.record(&dev, cmd, &target.image);
-            }
-            self.commands.submit_and_wait()?;
+            let last = k + 1 == parts.len();
+            self.draw_chunk(k, &data, key, push, last)?;
             times.chunks += 1;
         }
-        let mut fb = readback.framebuffer()?;
+        let mut fb = self.target.as_ref().expect("prepared").3.framebuffer()?;
         fb.clamp_blending(p.optics.shading.is_none());
         fb.composite_over(p.background);
         times.templates = shapes.templates;
         times.template_seconds = template_seconds;
         times.draw_seconds = t_draw.elapsed().as_secs_f64() - template_seconds;
         Ok((fb, times))
+    }
+
+    /// Writes chunk `k`'s data into its buffers (made or grown when it needs) and draws it onto
+    /// what the chunks before it left (clearing first for chunk 0); the last reads the image back.
+    fn draw_chunk(
+        &mut self,
+        k: usize,
+        data: &ChunkData,
+        key: (bool, u32),
+        push: [f32; 4],
+        last: bool,
+    ) -> Result<(), GpuError> {
+        let dev = self.device.clone();
+        let optics = self.optics.as_ref().expect("prepared");
+        let pipeline = &self.pipelines.iter().find(|(k, _)| *k == key).expect("prepared").1;
+        let (_, _, target, readback) = self.target.as_ref().expect("prepared");
+        if self.chunks.len() == k {
+            self.chunks.push(ChunkBuffers::new(&dev, data)?);
+        }
+        let bufs = &mut self.chunks[k];
+        bufs.write(&dev, data)?;
+        if bufs.set.as_ref().is_none_or(|(k, g, _)| *k != key || *g != optics.generation) {
+            bufs.set = None;
+            let set = DescriptorSet::new(
+                &dev,
+                pipeline.set_layout,
+                &[
+                    Binding::Storage(&bufs.instances),
+                    Binding::Storage(&bufs.vertices),
+                    Binding::Storage(&optics.buffers.x),
+                    Binding::Storage(&optics.buffers.rgba),
+                    Binding::Storage(&optics.buffers.splits),
+                    Binding::Uniform(&self.params),
+                    Binding::Sampled(&optics.table, &self.sampler),
+                ],
+            )?;
+            bufs.set = Some((key, optics.generation, set));
+        }
+        let set = &bufs.set.as_ref().expect("just made").2;
+        self.commands.restart()?;
+        let cmd = self.commands.cmd;
+        if k == 0 {
+            target.begin(cmd, [0.0; 4]);
+        } else {
+            target.begin_load(cmd);
+        }
+        let d = &dev.raw;
+        // SAFETY: recording; every resource outlives the submission below.
+        unsafe {
+            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::GRAPHICS, pipeline.raw);
+            d.cmd_bind_descriptor_sets(cmd, vk::PipelineBindPoint::GRAPHICS, pipeline.layout, 0, &[set.raw], &[]);
+            let stages = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
+            d.cmd_push_constants(cmd, pipeline.layout, stages, 0, as_bytes(&push));
+            if !data.indices.is_empty() {
+                d.cmd_bind_index_buffer(cmd, bufs.indices.raw, 0, vk::IndexType::UINT32);
+                d.cmd_draw_indexed(cmd, data.indices.len() as u32, 1, 0, 0, 0);
+            }
+        }
+        target.end(cmd);
+        if last {
+            readback.record(&dev, cmd, &target.image);
+        }
+        self.commands.submit_and_wait()?;
+        Ok(())
     }
 
     /// Makes what the frame needs that an earlier frame did not leave: the optics data for this
