@@ -118,20 +118,17 @@ impl Prepared {
         let selection = select(&tree, frame, volume.dims(), &scene.selection, &tf, (&camera, &world, &scene.shading));
         let tree_seconds = start.elapsed().as_secs_f64();
         let sh = &scene.shading;
-        let shading = sh.enabled.then(|| {
-            let l = Vec3::from(sh.light).normalize_or(Vec3::Z);
-            Shading {
-                ambient: sh.ambient,
-                diffuse: sh.diffuse,
-                specular: sh.specular,
-                shininess: sh.shininess,
-                opacity: sh.opacity,
-                range: sh.range.unwrap_or([f32::NEG_INFINITY, f32::INFINITY]),
-                min_gradient: sh.min_gradient,
-                gradient: sh.gradient,
-                light_dir: (camera.right * l.x + camera.up * l.y - camera.forward * l.z).normalize(),
-                light_colour: sh.light_colour,
-            }
+        let shading = sh.enabled.then(|| Shading {
+            ambient: sh.ambient,
+            diffuse: sh.diffuse,
+            specular: sh.specular,
+            shininess: sh.shininess,
+            opacity: sh.opacity,
+            range: sh.range.unwrap_or([f32::NEG_INFINITY, f32::INFINITY]),
+            min_gradient: sh.min_gradient,
+            gradient: sh.gradient,
+            light_dir: light_dir(sh, &camera),
+            light_colour: sh.light_colour,
         });
         let mut optics = Optics::new(tf, scene.render.integrator, shading);
         optics.tolerance = scene.render.tolerance;
@@ -171,6 +168,10 @@ impl Prepared {
         self.background = image.background;
         self.scene.camera = camera;
         self.scene.image = image;
+        // The light is given in camera space: it turns with the camera.
+        if let Some(sh) = &mut self.optics.shading {
+            sh.light_dir = light_dir(&self.scene.shading, &self.camera);
+        }
         let area = self.selection.params().image_error.as_ref().map(|m| m.view_area);
         if area.is_some_and(|a| a != view_area(&self.camera)) {
             self.set_selection(self.scene.selection.clone());
@@ -221,6 +222,13 @@ fn select(
         image_error: Some(image_error),
     };
     Selection::new(tree, samples, dims, params)
+}
+
+/// The direction toward the light in world space, from the scene's (camera space: x right, y up,
+/// z toward the viewer).
+fn light_dir(sh: &ShadingSpec, camera: &Camera) -> Vec3 {
+    let l = Vec3::from(sh.light).normalize_or(Vec3::Z);
+    (camera.right * l.x + camera.up * l.y - camera.forward * l.z).normalize()
 }
 
 /// The area of the image plane the image covers, in world units², at the volume's centre.

@@ -264,3 +264,20 @@ fn gradient_sources_and_depth_cue() {
         assert!((a[3] - b[3]).abs() < 1e-6 && b[0] < a[0] && b[1] <= a[1], "pixel {k}: {a:?} vs {b:?}");
     }
 }
+
+/// A new camera on a prepared scene draws what a scene prepared with that camera draws, shading
+/// included: the light is given in camera space and turns with it.
+#[test]
+fn a_turned_camera_draws_what_a_fresh_scene_draws() {
+    let mut s = common::preset("hipip", 48);
+    s.shading.enabled = true;
+    let mut p = s.prepare().unwrap();
+    let mut turned = s.clone();
+    turned.camera.azimuth += 70.0;
+    turned.camera.elevation -= 30.0;
+    p.set_camera(turned.camera.clone(), turned.image.clone());
+    let (moved, _, _) = render(&p, CpuMethod::Tree, None);
+    let (fresh, _, _) = render(&turned.prepare().unwrap(), CpuMethod::Tree, None);
+    let m = compare(&fresh, &moved).unwrap();
+    assert!(m.max == 0.0, "turning a prepared scene's camera: rms {} max {}", m.rms, m.max);
+}
