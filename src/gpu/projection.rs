@@ -26,7 +26,7 @@
 //! one is still blended, under it), shading with the model's own gradient only, and the eye must be
 //! outside the volume under perspective.
 
-use super::driver::{as_bytes, Device, Image, Readback, RenderTarget, Sampler};
+use super::driver::{as_bytes, Device, Image, ReadableTarget, Sampler};
 use super::driver::{Binding, Blend, Buffer, Commands, Context, DescriptorSet, GraphicsDesc, GraphicsPipeline};
 use super::optics_data::modes::{ACCURATE, PREINT};
 use super::optics_data::{Params, TfBuffers};
@@ -101,7 +101,7 @@ pub struct Projector {
     chunks: Vec<ChunkBuffers>,
     pipelines: Vec<((bool, u32), GraphicsPipeline)>,
     optics: Option<OpticsData>,
-    target: Option<(u32, u32, RenderTarget, Readback)>,
+    target: Option<ReadableTarget>,
     params: Buffer,
     commands: Commands,
     sampler: Sampler,
@@ -177,7 +177,7 @@ impl Projector {
             self.draw_chunk(k, &data, key, push, last)?;
             times.chunks += 1;
         }
-        let mut fb = self.target.as_ref().expect("prepared").3.framebuffer()?;
+        let mut fb = self.target.as_ref().expect("prepared").readback.framebuffer()?;
         fb.clamp_blending(p.optics.shading.is_none());
         fb.composite_over(p.background);
         times.templates = shapes.templates;
@@ -199,7 +199,7 @@ impl Projector {
         let dev = self.device.clone();
         let optics = self.optics.as_ref().expect("prepared");
         let pipeline = &self.pipelines.iter().find(|(k, _)| *k == key).expect("prepared").1;
-        let (_, _, target, readback) = self.target.as_ref().expect("prepared");
+        let ReadableTarget { target, readback, .. } = self.target.as_ref().expect("prepared");
         if self.chunks.len() == k {
             self.chunks.push(ChunkBuffers::new(&dev, data)?);
         }
@@ -270,11 +270,10 @@ impl Projector {
             made += t0.elapsed();
         }
         let (w, h) = (p.camera.width, p.camera.height);
-        if self.target.as_ref().is_none_or(|t| (t.0, t.1) != (w, h)) {
+        if self.target.as_ref().is_none_or(|t| t.size != (w, h)) {
             let t0 = Instant::now();
             self.target = None;
-            let target = RenderTarget::new(&self.device, w, h, vk::Format::R32G32B32A32_SFLOAT, "projection target")?;
-            self.target = Some((w, h, target, Readback::new(&self.device, w, h)?));
+            self.target = Some(ReadableTarget::new(&self.device, w, h, "projection target")?);
             made += t0.elapsed();
         }
         let mut modes = Params::new(p, &self.optics.as_ref().expect("made").buffers).counts[3];
@@ -284,7 +283,7 @@ impl Projector {
         }
         if !self.pipelines.iter().any(|(k, _)| *k == (preint, modes)) {
             let t0 = Instant::now();
-            let render_pass = self.target.as_ref().expect("made").2.render_pass;
+            let render_pass = self.target.as_ref().expect("made").target.render_pass;
             let pipeline = GraphicsPipeline::new(
                 &self.device,
                 &GraphicsDesc {

@@ -9,6 +9,17 @@ use gpu_allocator::vulkan::Allocation;
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
+/// Fails unless `bytes` fit one storage buffer binding (`maxStorageBufferRange`).
+fn storage_fits(device: &Device, bytes: usize, name: &str) -> Result<(), GpuError> {
+    let limit = device.limits.max_storage_buffer_range as u64;
+    if bytes as u64 > limit {
+        return Err(GpuError::Unsupported(format!(
+            "{name} is {bytes} bytes, more than one storage buffer may hold here (maxStorageBufferRange {limit}); use --method cpu or a smaller volume"
+        )));
+    }
+    Ok(())
+}
+
 /// Plain `Copy` data viewed as bytes (buffer contents, push constants).
 pub fn as_bytes<T: Copy>(v: &[T]) -> &[u8] {
     // SAFETY: `T: Copy` plain data; the slice covers exactly its bytes.
@@ -61,12 +72,7 @@ impl Buffer {
     /// A storage buffer holding `data`; no larger than a shader may bind (`maxStorageBufferRange`,
     /// as little as 128 MiB).
     pub fn storage<T: Copy>(device: &Arc<Device>, data: &[T], name: &str) -> Result<Buffer, GpuError> {
-        let (bytes, limit) = (std::mem::size_of_val(data) as u64, device.limits.max_storage_buffer_range as u64);
-        if bytes > limit {
-            return Err(GpuError::Unsupported(format!(
-                "{name} is {bytes} bytes, more than one storage buffer may hold here (maxStorageBufferRange {limit}); use --method cpu or a smaller volume"
-            )));
-        }
+        storage_fits(device, std::mem::size_of_val(data), name)?;
         Buffer::filled(device, data, vk::BufferUsageFlags::STORAGE_BUFFER, name)
     }
 
@@ -74,16 +80,10 @@ impl Buffer {
     /// staging buffers in one submission and made visible to the shaders: for what they read frame
     /// after frame, which host-visible memory would serve across the bus on a discrete GPU.
     pub fn device_storage(device: &Arc<Device>, data: &[(&[u8], &str)]) -> Result<Vec<Buffer>, GpuError> {
-        let limit = device.limits.max_storage_buffer_range as u64;
         let mut out = Vec::with_capacity(data.len());
         let mut staging = Vec::with_capacity(data.len());
         for (bytes, name) in data {
-            if bytes.len() as u64 > limit {
-                return Err(GpuError::Unsupported(format!(
-                    "{name} is {} bytes, more than one storage buffer may hold here (maxStorageBufferRange {limit}); use --method cpu or a smaller volume",
-                    bytes.len()
-                )));
-            }
+            storage_fits(device, bytes.len(), name)?;
             let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST;
             out.push(Buffer::new(device, bytes.len() as u64, usage, MemoryLocation::GpuOnly, name)?);
             staging.push(Buffer::staging(device, bytes, name)?);

@@ -31,7 +31,7 @@ pub use sampler::Sampler;
 pub use shader::ShaderModule;
 pub use submit::Commands;
 pub use swapchain::{Presented, Surface, Swapchain};
-pub use target::RenderTarget;
+pub use target::{ReadableTarget, RenderTarget};
 
 use super::GpuError;
 use std::sync::Arc;

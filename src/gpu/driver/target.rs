@@ -2,7 +2,7 @@
 //! leaves it ready to copy out, a compatible one that keeps what is there (for drawing in several
 //! submissions, so a frame's geometry need not fit in memory at once), and the framebuffer.
 
-use super::{Device, Image};
+use super::{Device, Image, Readback};
 use crate::gpu::{GpuError, VkContext};
 use ash::vk;
 use std::sync::Arc;
@@ -147,4 +147,19 @@ fn pass(device: &Device, format: vk::Format, load: bool) -> Result<vk::RenderPas
     ];
     let info = vk::RenderPassCreateInfo::default().attachments(&attachment).subpasses(&subpass).dependencies(&deps);
     unsafe { device.raw.create_render_pass(&info, None) }.vk("vkCreateRenderPass")
+}
+
+/// An RGBA32F render target with the buffer its image is read back into: what a raster method
+/// draws its frames into while the image size stays.
+pub struct ReadableTarget {
+    pub size: (u32, u32),
+    pub target: RenderTarget,
+    pub readback: Readback,
+}
+
+impl ReadableTarget {
+    pub fn new(device: &Arc<Device>, width: u32, height: u32, name: &str) -> Result<ReadableTarget, GpuError> {
+        let target = RenderTarget::new(device, width, height, vk::Format::R32G32B32A32_SFLOAT, name)?;
+        Ok(ReadableTarget { size: (width, height), target, readback: Readback::new(device, width, height)? })
+    }
 }

@@ -37,7 +37,7 @@ mod layout;
 
 use super::driver::{
     as_bytes, Binding, Blend, Buffer, Commands, Context, DescriptorSet, Device, GraphicsDesc, GraphicsPipeline, Image,
-    Readback, RenderTarget, Sampler,
+    ReadableTarget, Sampler,
 };
 use super::GpuError;
 use crate::camera::Projection;
@@ -165,7 +165,7 @@ pub struct Slicer {
     textures: Option<Textures>,
     blocks: Option<Blocks>,
     tables: Option<Tables>,
-    target: Option<Target>,
+    target: Option<ReadableTarget>,
     params: Buffer,
     commands: Commands,
     sampler: Sampler,
@@ -201,7 +201,7 @@ impl TextureKey {
             texture: opts.texture,
             pre: (opts.classify == Classify::Pre).then(|| p.optics.tf.clone()),
             border,
-            budget_bytes: opts.budget_mib.map(|m| (m * 1024.0 * 1024.0) as u64),
+            budget_bytes: budget_bytes(opts),
         }
     }
 
@@ -216,8 +216,13 @@ impl TextureKey {
             && self.time_step == p.time_step
             && self.texture == opts.texture
             && self.border == border
-            && self.budget_bytes == opts.budget_mib.map(|m| (m * 1024.0 * 1024.0) as u64)
+            && self.budget_bytes == budget_bytes(opts)
     }
+}
+
+/// `--texture-budget` in bytes.
+fn budget_bytes(opts: &SliceOptions) -> Option<u64> {
+    opts.budget_mib.map(|m| (m * 1024.0 * 1024.0) as u64)
 }
 
 /// Every block of the layout with the range of samples drawing it reads.
@@ -255,12 +260,6 @@ impl TableKey {
 struct Sets {
     key: (Classify, u64, u64),
     sets: Vec<DescriptorSet>,
-}
-
-struct Target {
-    size: (u32, u32),
-    target: RenderTarget,
-    readback: Readback,
 }
 
 impl Slicer {
@@ -340,8 +339,7 @@ impl Slicer {
         if self.target.as_ref().is_none_or(|t| t.size != (w, h)) {
             let t0 = Instant::now();
             self.target = None;
-            let target = RenderTarget::new(&self.device, w, h, vk::Format::R32G32B32A32_SFLOAT, "slicing target")?;
-            self.target = Some(Target { size: (w, h), target, readback: Readback::new(&self.device, w, h)? });
+            self.target = Some(ReadableTarget::new(&self.device, w, h, "slicing target")?);
             made += t0.elapsed();
         }
         if !self.pipelines.iter().any(|(c, _)| *c == opts.classify) {
@@ -355,28 +353,31 @@ impl Slicer {
         if self.sets.as_ref().is_none_or(|s| s.key != sets_key) {
             let t0 = Instant::now();
             self.sets = None;
-            let pipeline = &self.pipelines.iter().find(|(c, _)| *c == opts.classify).expect("made").1;
-            let sets = textures
-                .images
-                .iter()
-                .map(|img| {
-                    DescriptorSet::new(
-                        &self.device,
-                        pipeline.set_layout,
-                        &[
-                            Binding::Uniform(&self.params),
-                            Binding::Sampled(img, &self.sampler),
-                            Binding::Sampled(&tables.lut, &self.sampler),
-                            Binding::Sampled(&tables.preint, &self.sampler),
-                        ],
-                    )
-                })
-                .collect::<Result<_, _>>()?;
+            let sets = self.descriptor_sets(opts.classify)?;
             self.sets = Some(Sets { key: sets_key, sets });
             made += t0.elapsed();
         }
         times.setup_seconds = times.upload_seconds + times.table_seconds + times.pipeline_seconds + made.as_secs_f64();
         Ok(())
+    }
+
+    /// One descriptor set per brick, for the pipeline of `classify` and the current tables.
+    fn descriptor_sets(&self, classify: Classify) -> Result<Vec<DescriptorSet>, GpuError> {
+        let (textures, tables) = (self.textures.as_ref().expect("made"), self.tables.as_ref().expect("made"));
+        let pipeline = &self.pipelines.iter().find(|(c, _)| *c == classify).expect("made").1;
+        let bindings = |img| {
+            [
+                Binding::Uniform(&self.params),
+                Binding::Sampled(img, &self.sampler),
+                Binding::Sampled(&tables.lut, &self.sampler),
+                Binding::Sampled(&tables.preint, &self.sampler),
+            ]
+        };
+        textures
+            .images
+            .iter()
+            .map(|img| DescriptorSet::new(&self.device, pipeline.set_layout, &bindings(img)))
+            .collect()
     }
 
     /// Draws the visible blocks back to front, each its slices back to front, and reads back.
