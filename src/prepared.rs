@@ -73,17 +73,7 @@ impl Prepared {
         let step = scene.data.time_step;
         let frame = volume.frame(step)?;
         let stats = crate::volume::stats_of(frame);
-        let tf = match &scene.transfer {
-            None => TransferFunction::default_for(&volume, step),
-            Some(t) => {
-                let tf = TransferFunction::new(&t.points)?;
-                if t.normalized {
-                    tf.rescaled(stats.min, stats.max)
-                } else {
-                    tf
-                }
-            }
-        };
+        let tf = resolve_transfer(&scene, &volume, step)?;
         let importance = match &scene.importance {
             None => None,
             Some(i) => {
@@ -117,22 +107,7 @@ impl Prepared {
         let tree = BonTree::build(&volume, step, importance.as_ref())?;
         let selection = select(&tree, frame, volume.dims(), &scene.selection, &tf, (&camera, &world, &scene.shading));
         let tree_seconds = start.elapsed().as_secs_f64();
-        let sh = &scene.shading;
-        let shading = sh.enabled.then(|| Shading {
-            ambient: sh.ambient,
-            diffuse: sh.diffuse,
-            specular: sh.specular,
-            shininess: sh.shininess,
-            opacity: sh.opacity,
-            range: sh.range.unwrap_or([f32::NEG_INFINITY, f32::INFINITY]),
-            min_gradient: sh.min_gradient,
-            gradient: sh.gradient,
-            light_dir: light_dir(sh, &camera),
-            light_colour: sh.light_colour,
-        });
-        let mut optics = Optics::new(tf, scene.render.integrator, shading);
-        optics.tolerance = scene.render.tolerance;
-        optics.termination = scene.render.termination;
+        let optics = make_optics(&scene, tf, &camera);
         Ok(Prepared {
             background: scene.image.background,
             scene,
@@ -178,6 +153,25 @@ impl Prepared {
         }
     }
 
+    /// Takes the scene's transfer function, integrator and shading (a viewer's edit): new optics
+    /// and a new selection over the same volume and tree. A scene that names its transfer function
+    /// is not framed by the derived one's extent (as `Prepared::new` would not frame it), so the
+    /// camera is placed again.
+    pub fn set_optics(&mut self, scene: &Scene) -> Result<(), SceneError> {
+        let tf = resolve_transfer(scene, &self.volume, self.time_step)?;
+        validate(scene)?;
+        self.scene.transfer = scene.transfer.clone();
+        self.scene.render = scene.render.clone();
+        self.scene.shading = scene.shading.clone();
+        if scene.transfer.is_some() && self.framing != 1.0 {
+            self.framing = 1.0;
+            self.camera = place_camera(&self.scene.camera, &self.scene.image, &self.world, self.framing);
+        }
+        self.optics = make_optics(&self.scene, tf, &self.camera);
+        self.set_selection(self.scene.selection.clone());
+        Ok(())
+    }
+
     /// Takes a new error model and target, importance use and clip box: a new selection over the
     /// same tree.
     pub fn set_selection(&mut self, spec: SelectionSpec) {
@@ -190,6 +184,44 @@ impl Prepared {
     pub fn samples(&self) -> &[f32] {
         self.volume.frame(self.time_step).expect("time step validated in Prepared::new")
     }
+}
+
+/// The transfer function a scene asks for on time step `step`: its own (rescaled from fractions
+/// of the data range when it says so), or the one derived from the data's histogram.
+fn resolve_transfer(scene: &Scene, volume: &Volume, step: usize) -> Result<TransferFunction, SceneError> {
+    Ok(match &scene.transfer {
+        None => TransferFunction::default_for(volume, step),
+        Some(t) => {
+            let tf = TransferFunction::new(&t.points)?;
+            if t.normalized {
+                let stats = crate::volume::stats_of(volume.frame(step)?);
+                tf.rescaled(stats.min, stats.max)
+            } else {
+                tf
+            }
+        }
+    })
+}
+
+/// The optical model of a scene's transfer function, integrator and shading, lit for `camera`.
+fn make_optics(scene: &Scene, tf: TransferFunction, camera: &Camera) -> Optics {
+    let sh = &scene.shading;
+    let shading = sh.enabled.then(|| Shading {
+        ambient: sh.ambient,
+        diffuse: sh.diffuse,
+        specular: sh.specular,
+        shininess: sh.shininess,
+        opacity: sh.opacity,
+        range: sh.range.unwrap_or([f32::NEG_INFINITY, f32::INFINITY]),
+        min_gradient: sh.min_gradient,
+        gradient: sh.gradient,
+        light_dir: light_dir(sh, camera),
+        light_colour: sh.light_colour,
+    });
+    let mut optics = Optics::new(tf, scene.render.integrator, shading);
+    optics.tolerance = scene.render.tolerance;
+    optics.termination = scene.render.termination;
+    optics
 }
 
 /// The selection a scene asks for (importance only where the tree has an importance function). The

@@ -6,10 +6,17 @@
 //! saved PNG within 8-bit rounding (the viewer copies the PNG's bytes to the swapchain). Validation
 //! is on; any message, including leaked objects at exit, makes the viewer exit non-zero.
 //!
-//! The test starts its own Xvfb on a free display; `./run` installs xvfb and x11-apps (xwd).
+//! A second session drives the side panel's script commands: the window's `screenshot` shows the
+//! panel with the histogram beside the frame, equals what xwd reads from the screen, a scripted
+//! transfer-function edit changes the frame, and the scene saved after the edit renders to the
+//! same PNG bytes with `bonvol render`.
+//!
+//! Each test starts its own Xvfb on a free display; `./run` installs xvfb and x11-apps (xwd).
 
 use bonvol::compare::compare;
 use bonvol::framebuffer::Framebuffer;
+use bonvol::viewer::panel::WIDTH as PANEL_WIDTH;
+use bonvol::viewer::transfer_editor::HISTOGRAM_COLOUR;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -26,7 +33,7 @@ impl Xvfb {
                 continue;
             }
             let child = Command::new("Xvfb")
-                .args([&format!(":{n}"), "-screen", "0", "320x240x24", "-nolisten", "tcp"])
+                .args([&format!(":{n}"), "-screen", "0", "1024x768x24", "-nolisten", "tcp"])
                 .stdout(Stdio::null())
                 .stderr(Stdio::null())
                 .spawn()
@@ -36,8 +43,12 @@ impl Xvfb {
             while !socket.exists() && start.elapsed() < Duration::from_secs(10) {
                 std::thread::sleep(Duration::from_millis(50));
             }
+            let mut x = Xvfb { child, display: format!(":{n}") };
+            if x.child.try_wait().ok().flatten().is_some() {
+                continue; // another test took this display first
+            }
             assert!(socket.exists(), "Xvfb :{n} did not come up");
-            return Xvfb { child, display: format!(":{n}") };
+            return x;
         }
         panic!("no free X display in :90..:140");
     }
@@ -71,25 +82,27 @@ fn read_xwd(bytes: &[u8]) -> (u32, u32, Vec<[u8; 3]>) {
     (w, h, px)
 }
 
-#[test]
-fn scripted_session_saves_what_render_makes_and_shows_what_it_saves() {
+/// What a scripted viewer session left: its folder, stderr, and xwd's dump of the window taken
+/// when the script reached `touch READY`.
+struct Session {
+    dir: tempfile::TempDir,
+    screen: (u32, u32, Vec<[u8; 3]>),
+}
+
+/// Runs `bonvol view ARGS --script` with `script` (where `READY` is replaced by the file to
+/// touch), takes an xwd dump of the window at that point, and waits for a clean exit.
+fn run_session(args: &[&str], script: &str) -> Session {
     let x = Xvfb::start();
     let dir = tempfile::tempdir().unwrap();
     let ready = dir.path().join("ready");
-    let script = dir.path().join("script.txt");
-    std::fs::write(
-        &script,
-        format!(
-            "key 1\nkey 2\nkey 3\nkey 4\nkey 5\nkey 6\nkey ]\nkey ]\nkey [\nkey i\nkey p\ndrag 30 10\nwheel 1\nresize 112 84\n\
-             key 5\nkey r\nkey s\ntouch {}\nwait 2500\nkey esc\n",
-            ready.display()
-        ),
-    )
-    .unwrap();
-    let exe = env!("CARGO_BIN_EXE_bonvol");
-    let viewer = Command::new(exe)
-        .args(["view", "neghip", "--size", "96x72", "--script"])
-        .arg(&script)
+    let script_file = dir.path().join("script.txt");
+    let text = script.replace("READY", ready.to_str().unwrap()).replace("DIR", dir.path().to_str().unwrap());
+    std::fs::write(&script_file, text).unwrap();
+    let viewer = Command::new(env!("CARGO_BIN_EXE_bonvol"))
+        .arg("view")
+        .args(args)
+        .arg("--script")
+        .arg(&script_file)
         .arg("--save-dir")
         .arg(dir.path())
         .env("DISPLAY", &x.display)
@@ -117,7 +130,36 @@ fn scripted_session_saves_what_render_makes_and_shows_what_it_saves() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "viewer failed: {stderr}");
     assert!(!stderr.contains("alidation"), "validation messages: {stderr}");
+    Session { dir, screen: read_xwd(&shot.stdout) }
+}
 
+/// The largest difference, in 8-bit levels, between the window's pixels right of the panel and
+/// a frame.
+fn frame_area_difference((w, _, screen): &(u32, u32, Vec<[u8; 3]>), frame: &Framebuffer) -> f32 {
+    let left = PANEL_WIDTH as u32;
+    let mut worst = 0.0f32;
+    for y in 0..frame.height {
+        for x in 0..frame.width {
+            let (s, p) = (screen[(y * w + left + x) as usize], frame.pixels[(y * frame.width + x) as usize]);
+            worst = (0..3).map(|c| (s[c] as f32 - p[c] * 255.0).abs()).fold(worst, f32::max);
+        }
+    }
+    worst
+}
+
+#[test]
+fn scripted_session_saves_what_render_makes_and_shows_what_it_saves() {
+    // The window is the frame plus the panel: 412 × 84 leaves a 112 × 84 frame.
+    let width = 112 + PANEL_WIDTH as u32;
+    let session = run_session(
+        &["neghip", "--size", "96x72"],
+        &format!(
+            "key 1\nkey 2\nkey 3\nkey 4\nkey 5\nkey 6\nkey ]\nkey ]\nkey [\nkey i\nkey p\ndrag 30 10\nwheel 1\n\
+             resize {width} 84\nkey 5\nkey r\nkey s\ntouch READY\nwait 2500\nkey esc\n"
+        ),
+    );
+    let dir = &session.dir;
+    let exe = env!("CARGO_BIN_EXE_bonvol");
     // The saved framebuffer is `bonvol render` of the saved scene.
     let stem = dir.path().join("bonvol-view-000");
     let toml = std::fs::read_to_string(stem.with_extension("toml")).unwrap();
@@ -135,15 +177,70 @@ fn scripted_session_saves_what_render_makes_and_shows_what_it_saves() {
     assert!(m.rms <= 1e-5, "saved vs render: rms {}", m.rms);
     assert!(saved.pixels.iter().any(|p| p[3] > 0.1), "the saved frame is empty");
 
-    // The window shows the saved PNG.
-    let (w, h, screen) = read_xwd(&shot.stdout);
+    // The window shows the saved PNG beside the panel.
     let png = Framebuffer::load(&stem.with_extension("png")).unwrap().0;
-    assert_eq!((png.width, png.height), (112, 84), "the frame is rendered at the resized window's size");
-    assert_eq!((w, h), (png.width, png.height), "window size");
-    let worst = screen
-        .iter()
-        .zip(&png.pixels)
-        .map(|(s, p)| (0..3).map(|c| (s[c] as f32 - p[c] * 255.0).abs()).fold(0.0, f32::max))
-        .fold(0.0, f32::max);
+    assert_eq!((png.width, png.height), (112, 84), "the frame is rendered at the size the resized window leaves");
+    assert_eq!((session.screen.0, session.screen.1), (width, 84), "window size");
+    let worst = frame_area_difference(&session.screen, &png);
     assert!(worst <= 1.0, "window differs from the saved PNG by {worst} levels");
+}
+
+#[test]
+fn the_panel_shows_the_histogram_and_its_edits_render_as_saved() {
+    let session = run_session(
+        &["neghip", "--size", "160x560"],
+        "screenshot DIR/before.png\ntf-preset viridis\ntf-point 1 50 0.2\ntf-colour 1 1 0.2 0\nkey s\n\
+         screenshot DIR/after.png\ntouch READY\nwait 2500\nkey esc\n",
+    );
+    let dir = session.dir.path();
+    let load = |name: &str| image::open(dir.join(name)).unwrap().to_rgb8();
+    let (before, after) = (load("before.png"), load("after.png"));
+    let window = (160 + PANEL_WIDTH as u32, 560);
+    assert_eq!(before.dimensions(), window, "the screenshot is the whole window");
+
+    // The panel is drawn left of the frame, with the histogram's bars in it.
+    let bars = before
+        .enumerate_pixels()
+        .filter(|(x, _, p)| (*x as f32) < PANEL_WIDTH && (0..3).all(|c| p[c].abs_diff(HISTOGRAM_COLOUR[c]) <= 2))
+        .count();
+    assert!(bars > 2000, "{bars} pixels of histogram bars in the panel");
+    let panel_lit = before.enumerate_pixels().filter(|(x, _, p)| (*x as f32) < PANEL_WIDTH && p[0] > 150).count();
+    assert!(panel_lit > 500, "{panel_lit} bright pixels (text, controls) in the panel");
+
+    // The screenshot is what the screen shows (xwd, taken after it).
+    let (w, h, screen) = &session.screen;
+    assert_eq!((*w, *h), window);
+    let off = screen.iter().zip(after.pixels()).filter(|(s, p)| **s != p.0).count();
+    assert_eq!(off, 0, "{off} pixels differ between `screenshot` and xwd");
+
+    // The edit changed the frame, and the frame shown is the one saved.
+    let left = PANEL_WIDTH as u32;
+    let (mut sum, mut n) = (0.0f64, 0u32);
+    for ((x, _, a), b) in before.enumerate_pixels().zip(after.pixels()) {
+        if x >= left {
+            sum += (0..3).map(|c| ((a[c] as f64 - b[c] as f64) / 255.0).powi(2)).sum::<f64>();
+            n += 3;
+        }
+    }
+    let changed = (sum / n as f64).sqrt();
+    assert!(changed > 0.01, "the transfer-function edit changed the frame by only {changed} RMS");
+    let stem = dir.join("bonvol-view-000");
+    let saved = Framebuffer::load(&stem.with_extension("png")).unwrap().0;
+    let worst = frame_area_difference(&session.screen, &saved);
+    assert!(worst <= 1.0, "window differs from the saved PNG by {worst} levels");
+
+    // The saved scene names the edited function and renders to the same PNG bytes.
+    let toml = std::fs::read_to_string(stem.with_extension("toml")).unwrap();
+    assert!(toml.contains("[transfer]") && toml.contains("[50.0, 1.0, 0.2, 0.0, 0.2]"), "{toml}");
+    let rendered = dir.join("render.png");
+    let r = Command::new(env!("CARGO_BIN_EXE_bonvol"))
+        .args(["render", stem.with_extension("toml").to_str().unwrap(), "--out"])
+        .arg(&rendered)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(
+        std::fs::read(&rendered).unwrap() == std::fs::read(stem.with_extension("png")).unwrap(),
+        "render of the saved scene differs from the saved PNG"
+    );
 }

@@ -3,11 +3,17 @@
 //! without a display.
 //!
 //! Script lines (blank lines and `#` comments ignored):
-//! `key K` (K as on the keyboard: `1`–`6`, `[`, `]`, `,`, `.`, `e`, `i`, `l`, `p`, `s`, `r`, `h`, `esc`),
-//! `drag DX DY` (pixels, as a mouse drag), `wheel N` (notches), `resize W H` (asks the window system
-//! for that inner size and waits for it), `wait MS`, `touch PATH` (writes the window's X11 id, or 0,
-//! to PATH once everything before it is on screen), `quit`.
+//! `key K` (K as on the keyboard: `1`–`6`, `[`, `]`, `,`, `.`, `e`, `i`, `l`, `p`, `u`, `s`, `r`,
+//! `h`, `esc`), `drag DX DY` (pixels, as a mouse drag), `wheel N` (notches), `resize W H` (asks the
+//! window system for that inner size and waits for it), `wait MS`, `touch PATH` (writes the
+//! window's X11 id, or 0, to PATH once everything before it is on screen), `quit`; and what the
+//! panel does: `set max-error E`, `set tolerance T`, `set time-step N`, `set integrator NAME`,
+//! `tf-point I VALUE OPACITY` (moves control point I, kept between its neighbours), `tf-add VALUE
+//! OPACITY`, `tf-colour I R G B`, `tf-delete I`, `tf-preset NAME`, `importance-point I VALUE
+//! WEIGHT`, and `screenshot PATH` (the whole window, interface included, as PNG, once everything
+//! before it is on screen).
 
+use crate::optics::Integrator;
 use crate::render::Method;
 use std::path::PathBuf;
 
@@ -33,6 +39,29 @@ pub enum Action {
     Orbit(f32, f32),
     /// Zoom by this many wheel notches.
     Zoom(f32),
+    /// Show or hide the side panel.
+    TogglePanel,
+    SetMaxError(f32),
+    SetTolerance(f32),
+    SetTimeStep(usize),
+    SetIntegrator(Integrator),
+    /// Replace the transfer function's control points (data units), as the editor does.
+    SetTransfer(Vec<[f32; 5]>),
+    EditTransfer(TransferEdit),
+    /// Replace the importance function's points (data units).
+    SetImportance(Vec<[f32; 2]>),
+    /// Move importance point `i` to `(value, weight)`.
+    MoveImportance(usize, f32, f32),
+}
+
+/// One edit of the transfer function's control points (see [`super::transfer_editor`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum TransferEdit {
+    Move { index: usize, value: f32, opacity: f32 },
+    Add { value: f32, opacity: f32 },
+    Colour { index: usize, rgb: [f32; 3] },
+    Delete(usize),
+    Preset(String),
 }
 
 /// Script-only steps.
@@ -42,6 +71,7 @@ pub enum Step {
     Wait(u64),
     Touch(PathBuf),
     Resize(u32, u32),
+    Screenshot(PathBuf),
 }
 
 /// The paper rule's tolerance ladder `[`/`]` move along (fractions of σ).
@@ -71,6 +101,7 @@ pub fn key(k: &str) -> Option<Action> {
         "i" => Action::ToggleImportance,
         "l" => Action::ToggleShading,
         "p" => Action::TogglePerspective,
+        "u" => Action::TogglePanel,
         "s" => Action::Save,
         "r" => Action::Reference,
         "h" => Action::Help,
@@ -87,13 +118,31 @@ pub fn help() -> String {
          [ / ]: lower / raise the target RMS ({:?}) or, under the paper's rule, the tolerance ({:?})\n\
          E: optical error model / the paper's rule   , / .: previous / next time step\n\
          I: importance on/off   L: shading on/off\n\
-         P: perspective/orthographic   S: save the framebuffer (PNG + EXR) and its scene (TOML)\n\
+         P: perspective/orthographic   U: side panel on/off\n\
+         S: save the framebuffer (PNG + EXR) and its scene (TOML)\n\
          R: render the zero-error CPU reference for this view and show RMS/max against it\n\
          H: this help   Esc: quit",
         methods.join("   "),
         MAX_ERRORS,
         TOLERANCES
     )
+}
+
+/// A `set NAME VALUE` script line's action.
+fn setting(name: &str, value: &str) -> Option<Action> {
+    let number = || value.parse::<f32>().ok().filter(|v| v.is_finite() && *v >= 0.0);
+    Some(match name {
+        "max-error" => Action::SetMaxError(number()?),
+        "tolerance" => Action::SetTolerance(number()?),
+        "time-step" => Action::SetTimeStep(value.parse().ok()?),
+        "integrator" => Action::SetIntegrator(match value {
+            "fast" => Integrator::Fast,
+            "accurate" => Integrator::Accurate,
+            "paper" => Integrator::Paper,
+            _ => return None,
+        }),
+        _ => return None,
+    })
 }
 
 /// Parses a script; errors name the line.
@@ -118,6 +167,32 @@ pub fn parse_script(text: &str) -> Result<Vec<Step>, String> {
                 Step::Resize(size(1).ok_or_else(bad)?, size(2).ok_or_else(bad)?)
             }
             "quit" if words.len() == 1 => Step::Do(Action::Quit),
+            "screenshot" if words.len() == 2 => Step::Screenshot(PathBuf::from(words[1])),
+            "set" if words.len() == 3 => Step::Do(setting(words[1], words[2]).ok_or_else(bad)?),
+            "tf-point" if words.len() == 4 => {
+                let index = words[1].parse().map_err(|_| bad())?;
+                let (value, opacity) = (num(2).ok_or_else(bad)?, num(3).ok_or_else(bad)?);
+                Step::Do(Action::EditTransfer(TransferEdit::Move { index, value, opacity }))
+            }
+            "tf-add" if words.len() == 3 => {
+                let (value, opacity) = (num(1).ok_or_else(bad)?, num(2).ok_or_else(bad)?);
+                Step::Do(Action::EditTransfer(TransferEdit::Add { value, opacity }))
+            }
+            "tf-colour" if words.len() == 5 => {
+                let index = words[1].parse().map_err(|_| bad())?;
+                let c = |i: usize| num(i).filter(|v| (0.0..=1.0).contains(v)).ok_or_else(bad);
+                Step::Do(Action::EditTransfer(TransferEdit::Colour { index, rgb: [c(2)?, c(3)?, c(4)?] }))
+            }
+            "tf-delete" if words.len() == 2 => {
+                Step::Do(Action::EditTransfer(TransferEdit::Delete(words[1].parse().map_err(|_| bad())?)))
+            }
+            "tf-preset" if words.len() == 2 && super::transfer_editor::PRESETS.contains(&words[1]) => {
+                Step::Do(Action::EditTransfer(TransferEdit::Preset(words[1].to_string())))
+            }
+            "importance-point" if words.len() == 4 => {
+                let index = words[1].parse().map_err(|_| bad())?;
+                Step::Do(Action::MoveImportance(index, num(2).ok_or_else(bad)?, num(3).ok_or_else(bad)?))
+            }
             _ => return Err(bad()),
         };
         steps.push(step);
@@ -172,5 +247,41 @@ mod tests {
         assert_eq!(parse_script("key 4\nkey 9").unwrap_err(), "script line 2: cannot read 'key 9'");
         assert!(parse_script("drag 1").is_err() && parse_script("wait soon").is_err());
         assert!(parse_script("resize 0 10").is_err());
+    }
+
+    #[test]
+    fn the_panel_s_script_lines_parse_and_bad_ones_are_named() {
+        let s = parse_script(
+            "set max-error 0.01\nset integrator accurate\nset time-step 3\ntf-point 2 120 0.4\ntf-add 50 0.1\n\
+             tf-colour 1 1 0.5 0\ntf-delete 3\ntf-preset viridis\nimportance-point 0 10 2\nscreenshot /tmp/w.png\nkey u\n",
+        )
+        .unwrap();
+        let edit = |e| Step::Do(Action::EditTransfer(e));
+        assert_eq!(
+            s,
+            vec![
+                Step::Do(Action::SetMaxError(0.01)),
+                Step::Do(Action::SetIntegrator(Integrator::Accurate)),
+                Step::Do(Action::SetTimeStep(3)),
+                edit(TransferEdit::Move { index: 2, value: 120.0, opacity: 0.4 }),
+                edit(TransferEdit::Add { value: 50.0, opacity: 0.1 }),
+                edit(TransferEdit::Colour { index: 1, rgb: [1.0, 0.5, 0.0] }),
+                edit(TransferEdit::Delete(3)),
+                edit(TransferEdit::Preset("viridis".into())),
+                Step::Do(Action::MoveImportance(0, 10.0, 2.0)),
+                Step::Screenshot(PathBuf::from("/tmp/w.png")),
+                Step::Do(Action::TogglePanel),
+            ]
+        );
+        for bad in [
+            "set max-error -1",
+            "set integrator exact",
+            "set zoom 2",
+            "tf-colour 1 2 0 0",
+            "tf-preset jet",
+            "tf-point x 1 1",
+        ] {
+            assert_eq!(parse_script(bad).unwrap_err(), format!("script line 1: cannot read '{bad}'"));
+        }
     }
 }

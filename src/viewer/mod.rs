@@ -1,5 +1,8 @@
-//! `bonvol view`: a winit window with a Vulkan swapchain showing any method's framebuffer, with
-//! live tolerance, importance, shading and projection ([`controls`] lists the keys).
+//! `bonvol view`: a winit window with a Vulkan swapchain showing any method's framebuffer beside
+//! a side panel ([`panel`], egui) with the method, the error model and its target, importance,
+//! integrator, shading, projection, time step, the frame's numbers and the transfer-function and
+//! importance editors ([`transfer_editor`]); everything is on keys too ([`controls`] lists them)
+//! and scriptable.
 //!
 //! Frames come from the render thread ([`worker`]), which runs exactly the renderers `bonvol render`
 //! and the tests use, at the window's size; the window thread only puts the framebuffer on screen
@@ -8,26 +11,34 @@
 //! has the renderers' own.
 
 pub mod controls;
+pub mod overlay;
+pub mod panel;
+pub mod transfer_editor;
 pub mod worker;
 
 use crate::compare::Metrics;
-use crate::gpu::driver::{Device, DeviceNeeds, Instance, Presented, Surface, Swapchain};
+use crate::gpu::driver::{
+    Capture, Device, DeviceNeeds, Instance, Overlay, PresentRequest, Presented, Surface, Swapchain,
+};
 use crate::gpu::{ContextOptions, GpuError, VkContext};
 use crate::render::Method;
 use crate::scene::{ErrorModel, Scene};
-use controls::{Action, Step};
+use controls::{Action, Step, TransferEdit};
+use overlay::EguiOverlay;
+use panel::{FrameNumbers, PanelState, PanelView};
 use raw_window_handle::{HasDisplayHandle, HasWindowHandle, RawWindowHandle};
 use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use transfer_editor::ControlPoints;
 use winit::application::ApplicationHandler;
 use winit::dpi::PhysicalSize;
 use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop, EventLoopProxy};
 use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
-use worker::{Change, Done, Job, Worker};
+use worker::{Change, DataInfo, Done, Job, Worker};
 
 /// What `bonvol view` was asked for.
 pub struct ViewerOptions {
@@ -62,8 +73,10 @@ pub fn run(opts: ViewerOptions) -> Result<(), ViewerError> {
     app.finish()
 }
 
-/// The window's side of Vulkan. Field order is drop order: swapchain, surface, device, instance.
+/// The window's side of Vulkan. Field order is drop order: overlay, swapchain, surface, device,
+/// instance.
 struct Presenter {
+    overlay: EguiOverlay,
     swapchain: Swapchain,
     _surface: Arc<Surface>,
     _device: Arc<Device>,
@@ -90,7 +103,25 @@ impl Presenter {
         let device = Arc::new(Device::with_needs(instance.clone(), None, None, &needs)?);
         let size = window.inner_size();
         let swapchain = Swapchain::new(&device, &surface, size.width, size.height)?;
-        Ok(Presenter { swapchain, _surface: surface, _device: device, instance })
+        let overlay = EguiOverlay::new(&device, swapchain.format)?;
+        Ok(Presenter { overlay, swapchain, _surface: surface, _device: device, instance })
+    }
+}
+
+/// The interface's input side: egui's context, its winit glue, and the panel's own state.
+struct Interface {
+    ctx: egui::Context,
+    state: egui_winit::State,
+    panel: PanelState,
+    shown: bool,
+}
+
+impl Interface {
+    fn new(window: &Window) -> Interface {
+        let ctx = egui::Context::default();
+        let id = ctx.viewport_id();
+        let state = egui_winit::State::new(ctx.clone(), id, window, Some(window.scale_factor() as f32), None, None);
+        Interface { ctx, state, panel: PanelState::default(), shown: true }
     }
 }
 
@@ -99,9 +130,14 @@ struct App {
     scene: Scene,
     method: usize,
     proxy: EventLoopProxy<()>,
-    // Drop order: the presenter (and its surface) before the window.
+    // Drop order: the interface, the presenter (and its surface) before the window.
+    interface: Option<Interface>,
     presenter: Option<Presenter>,
     window: Option<Window>,
+    /// The window's inner size last seen.
+    window_size: (u32, u32),
+    /// Where the next present's capture of the whole window goes (`screenshot`).
+    screenshot: Option<PathBuf>,
     worker: Option<Worker>,
     busy: bool,
     pending: Option<(Change, bool)>,
@@ -128,8 +164,11 @@ impl App {
             script: opts.script.iter().cloned().collect(),
             opts,
             proxy,
+            interface: None,
             presenter: None,
             window: None,
+            window_size: (0, 0),
+            screenshot: None,
             worker: None,
             busy: false,
             pending: None,
@@ -225,7 +264,7 @@ impl App {
             }
             Action::ToggleShading => {
                 self.scene.shading.enabled ^= true;
-                self.request(Change::All, false);
+                self.request(Change::Optics, false);
             }
             Action::TogglePerspective => {
                 use crate::camera::Projection::*;
@@ -241,11 +280,122 @@ impl App {
                 c.zoom = (c.zoom * 1.1f32.powf(n)).clamp(0.05, 50.0);
                 self.request(Change::Camera, false);
             }
+            Action::TogglePanel => {
+                if let Some(ui) = &mut self.interface {
+                    ui.shown ^= true;
+                }
+                self.relayout();
+                self.redraw();
+            }
+            Action::SetMaxError(e) => {
+                self.scene.selection.use_optical_target(e);
+                self.request(Change::Selection, false);
+            }
+            Action::SetTolerance(t) => {
+                self.scene.selection.use_paper_rule(t);
+                self.request(Change::Selection, false);
+            }
+            Action::SetTimeStep(t) => {
+                let steps = self.last.as_ref().map_or(1, |d| d.time_steps);
+                let t = t.min(steps - 1);
+                if t != self.scene.data.time_step {
+                    self.scene.data.time_step = t;
+                    self.request(Change::All, false);
+                }
+            }
+            Action::SetIntegrator(i) => {
+                self.scene.render.integrator = i;
+                self.request(Change::Optics, false);
+            }
+            Action::SetTransfer(points) => self.set_transfer(points),
+            Action::EditTransfer(edit) => {
+                if let Some(points) = self.edited_transfer(&edit) {
+                    self.set_transfer(points);
+                }
+            }
+            Action::SetImportance(points) => self.set_importance(points),
+            Action::MoveImportance(i, value, weight) => {
+                let Some(mut points) = self.info().and_then(|d| d.importance.clone()) else {
+                    println!("this scene has no importance function");
+                    return;
+                };
+                if i >= points.len() {
+                    println!("no importance point {i}: there are {}", points.len());
+                    return;
+                }
+                points.move_to(i, value, weight);
+                self.set_importance(points);
+            }
             Action::Save => self.save(),
             Action::Reference => self.request(Change::Nothing, true),
             Action::Help => println!("{}", controls::help()),
             Action::Quit => event_loop.exit(),
         }
+    }
+
+    /// What the interface shows of the data, from the last frame.
+    fn info(&self) -> Option<&DataInfo> {
+        self.last.as_ref().and_then(|d| d.info.as_deref())
+    }
+
+    /// The transfer function's points after `edit`, or `None` (said why) when it does not apply.
+    fn edited_transfer(&self, edit: &TransferEdit) -> Option<Vec<[f32; 5]>> {
+        let Some(info) = self.info() else {
+            println!("no frame yet: nothing to edit");
+            return None;
+        };
+        let mut points = info.transfer.clone();
+        let exists = |i: usize| {
+            let ok = i < points.len();
+            if !ok {
+                println!("no transfer-function point {i}: there are {}", points.len());
+            }
+            ok
+        };
+        match edit {
+            TransferEdit::Move { index, value, opacity } if exists(*index) => points.move_to(*index, *value, *opacity),
+            TransferEdit::Add { value, opacity } => {
+                points.add(*value, *opacity);
+            }
+            TransferEdit::Colour { index, rgb } if exists(*index) => points[*index][1..4].copy_from_slice(rgb),
+            TransferEdit::Delete(index) if exists(*index) => {
+                if !points.delete(*index) {
+                    println!("a transfer function keeps at least two points");
+                    return None;
+                }
+            }
+            TransferEdit::Preset(name) => {
+                points = transfer_editor::preset(name, info.histogram.range, &info.derived)?;
+            }
+            _ => return None,
+        }
+        Some(points)
+    }
+
+    /// Draws with these transfer-function points (data units) from now on. The first edit of a
+    /// scene without its own function keeps the view: that scene's zoom was multiplied by the
+    /// derived function's framing, and a scene with a function is not framed.
+    fn set_transfer(&mut self, points: Vec<[f32; 5]>) {
+        if let Err(e) = crate::transfer::TransferFunction::new(&points) {
+            println!("transfer function: {e}");
+            return;
+        }
+        if self.scene.transfer.is_none() {
+            self.scene.camera.zoom *= self.info().map_or(1.0, |i| i.framing);
+        }
+        self.scene.transfer = Some(crate::scene::TransferSpec { points, normalized: false });
+        self.request(Change::Optics, false);
+    }
+
+    /// Uses these importance points (data units): the tree's fits are weighted by them, so the
+    /// scene is prepared again.
+    fn set_importance(&mut self, points: Vec<[f32; 2]>) {
+        if let Err(e) = crate::piecewise::PiecewiseLinear::non_negative(points.clone()) {
+            println!("importance function: {e}");
+            return;
+        }
+        self.scene.importance = Some(crate::scene::ImportanceSpec { points, normalized: false });
+        self.request(Change::All, false);
     }
 
     /// Writes the frame on screen as PNG and EXR, with the scene that made it.
@@ -304,27 +454,115 @@ impl App {
         t
     }
 
-    fn present(&mut self) {
-        let (Some(p), Some(w)) = (&mut self.presenter, &self.window) else { return };
-        let Some(Done { image: Ok(fb), .. }) = &self.last else { return };
-        let size = w.inner_size();
+    /// The panel's width in pixels (0 while hidden).
+    fn panel_pixels(&self) -> u32 {
+        match (&self.interface, &self.window) {
+            (Some(ui), Some(w)) if ui.shown => (panel::WIDTH * w.scale_factor() as f32).round() as u32,
+            _ => 0,
+        }
+    }
+
+    /// The frame's size in a window of this inner size: what the panel leaves.
+    fn frame_size(&self, (w, h): (u32, u32)) -> (u32, u32) {
+        (w.saturating_sub(self.panel_pixels()).max(1), h.max(1))
+    }
+
+    fn redraw(&self) {
+        if let Some(w) = &self.window {
+            w.request_redraw();
+        }
+    }
+
+    /// Draws the panel (when shown) and the last good frame beside it, and writes the window's
+    /// capture where a `screenshot` asked.
+    fn present(&mut self, event_loop: &ActiveEventLoop) {
+        let actions = match self.draw_interface() {
+            Ok(a) => a,
+            Err(e) => {
+                self.error = Some(e.into());
+                event_loop.exit();
+                return;
+            }
+        };
+        let offset = [self.panel_pixels(), 0];
+        let shown = self.interface.as_ref().is_some_and(|ui| ui.shown);
+        let (Some(p), Some(_)) = (&mut self.presenter, &self.window) else { return };
+        let frame = match &self.last {
+            Some(Done { image: Ok(fb), .. }) => Some(fb),
+            _ => None,
+        };
+        let mut captured = None;
         for _ in 0..3 {
-            match p.swapchain.present(fb, size.width, size.height) {
-                Ok(Presented::Rebuilt) => continue,
-                Ok(_) => return,
+            let overlay = shown.then_some(&mut p.overlay as &mut dyn Overlay);
+            let req = PresentRequest { frame, offset, overlay, capture: self.screenshot.is_some() };
+            match p.swapchain.present(req) {
+                Ok((Presented::Rebuilt, _)) => continue,
+                Ok((_, shot)) => {
+                    captured = shot;
+                    break;
+                }
                 Err(e) => {
                     self.error = Some(e.into());
+                    event_loop.exit();
                     return;
                 }
             }
         }
+        if let Some(path) = self.screenshot.take() {
+            if let Err(e) = save_capture(captured, &path) {
+                self.error = Some(ViewerError::Io(format!("screenshot {}: {e}", path.display())));
+                event_loop.exit();
+                return;
+            }
+            println!("screenshot {}", path.display());
+        }
+        for a in actions {
+            self.apply(a, event_loop);
+        }
+    }
+
+    /// Runs one egui frame of the panel and hands its meshes to the overlay; returns what was
+    /// asked for in it.
+    fn draw_interface(&mut self) -> Result<Vec<Action>, GpuError> {
+        let (Some(ui), Some(w), Some(p)) = (&mut self.interface, &self.window, &mut self.presenter) else {
+            return Ok(Vec::new());
+        };
+        if !ui.shown {
+            return Ok(Vec::new());
+        }
+        let last = self.last.as_ref();
+        let view = PanelView {
+            scene: &self.scene,
+            method: self.method,
+            info: last.and_then(|d| d.info.as_deref()),
+            frame: last.map(|d| FrameNumbers {
+                seconds: d.seconds,
+                setup_seconds: d.setup_seconds,
+                regions: d.regions,
+                predicted_rms: d.predicted_rms,
+            }),
+            metrics: self.last_metrics.as_ref(),
+            error: self.last_error.as_deref(),
+            busy: self.busy,
+            time_steps: last.map_or(1, |d| d.time_steps),
+        };
+        let raw = ui.state.take_egui_input(w);
+        let mut actions = Vec::new();
+        let output = ui.ctx.run_ui(raw, |root| actions = panel::show(root, &view, &mut ui.panel));
+        let again = output.viewport_output.get(&egui::ViewportId::ROOT).is_some_and(|v| v.repaint_delay.is_zero());
+        ui.state.handle_platform_output(w, output.platform_output.clone());
+        p.overlay.prepare(&ui.ctx, output)?;
+        if again {
+            w.request_redraw();
+        }
+        Ok(actions)
     }
 
     /// Runs script steps while nothing is rendering (and no asked-for resize is outstanding).
     fn run_script(&mut self, event_loop: &ActiveEventLoop) {
-        while !self.busy && self.pending.is_none() {
+        while !self.busy && self.pending.is_none() && self.screenshot.is_none() {
             if let Some(size) = self.resizing {
-                if (self.scene.image.width, self.scene.image.height) != size {
+                if self.window_size != size {
                     return; // the Resized event comes later
                 }
                 self.resizing = None;
@@ -348,6 +586,10 @@ impl App {
                         }
                     }
                 }
+                Step::Screenshot(path) => {
+                    self.screenshot = Some(path);
+                    self.redraw();
+                }
                 Step::Touch(path) => {
                     let id = self.window.as_ref().map(window_id).unwrap_or(0);
                     if let Err(e) = std::fs::write(&path, id.to_string()) {
@@ -361,8 +603,10 @@ impl App {
 }
 
 impl App {
-    /// The window has a new (non-zero) size: rebuild the swapchain and render at that size.
+    /// The window has a new (non-zero) size: rebuild the swapchain and render at the size the
+    /// panel leaves.
     fn resized(&mut self, size: PhysicalSize<u32>, event_loop: &ActiveEventLoop) {
+        self.window_size = (size.width, size.height);
         if let Some(p) = &mut self.presenter {
             if let Err(e) = p.swapchain.rebuild(size.width, size.height) {
                 self.error = Some(e.into());
@@ -370,12 +614,25 @@ impl App {
                 return;
             }
         }
-        if (size.width, size.height) != (self.scene.image.width, self.scene.image.height) {
-            self.scene.image.width = size.width;
-            self.scene.image.height = size.height;
+        self.relayout();
+    }
+
+    /// Renders at the size the window and the panel leave, if that changed.
+    fn relayout(&mut self) {
+        let (w, h) = self.frame_size(self.window_size);
+        if (w, h) != (self.scene.image.width, self.scene.image.height) {
+            self.scene.image.width = w;
+            self.scene.image.height = h;
             self.request(Change::Camera, false);
         }
     }
+}
+
+/// Writes a window capture as PNG.
+fn save_capture(shot: Option<Capture>, path: &std::path::Path) -> Result<(), String> {
+    let shot = shot.ok_or("this window system's surface cannot be read back")?;
+    let bytes: Vec<u8> = shot.rgb.iter().flatten().copied().collect();
+    image::save_buffer(path, &bytes, shot.width, shot.height, image::ColorType::Rgb8).map_err(|e| e.to_string())
 }
 
 /// The X11 window id (for `xwd -id`), or 0 on other window systems.
@@ -392,7 +649,9 @@ impl ApplicationHandler for App {
         if self.window.is_some() {
             return;
         }
-        let size = PhysicalSize::new(self.scene.image.width, self.scene.image.height);
+        // The frame keeps the size asked for; the panel is beside it (at one pixel per point
+        // until the window says otherwise).
+        let size = PhysicalSize::new(self.scene.image.width + panel::WIDTH as u32, self.scene.image.height);
         let attrs = Window::default_attributes().with_title("bonvol").with_inner_size(size);
         let window = match event_loop.create_window(attrs) {
             Ok(w) => w,
@@ -410,7 +669,11 @@ impl ApplicationHandler for App {
                 return;
             }
         }
+        self.interface = Some(Interface::new(&window));
+        let inner = window.inner_size();
+        self.window_size = (inner.width, inner.height);
         self.window = Some(window);
+        self.relayout();
         let proxy = self.proxy.clone();
         self.worker = Some(Worker::spawn(self.opts.gpu.clone(), move || {
             let _ = proxy.send_event(());
@@ -436,7 +699,7 @@ impl ApplicationHandler for App {
         } else {
             self.last_error = None;
             self.last = Some(done);
-            self.present();
+            self.present(event_loop);
         }
         let title = self.set_title();
         if !self.opts.script.is_empty() {
@@ -447,11 +710,25 @@ impl ApplicationHandler for App {
     }
 
     fn window_event(&mut self, event_loop: &ActiveEventLoop, _: WindowId, event: WindowEvent) {
+        if let (Some(ui), Some(w)) = (&mut self.interface, &self.window) {
+            if ui.shown {
+                let r = ui.state.on_window_event(w, &event);
+                if r.repaint {
+                    w.request_redraw();
+                }
+                if r.consumed {
+                    return;
+                }
+            }
+        }
         match event {
             WindowEvent::CloseRequested => event_loop.exit(),
             // Minimised windows are zero-sized: keep the last size until one comes back.
             WindowEvent::Resized(size) if size.width > 0 && size.height > 0 => self.resized(size, event_loop),
-            WindowEvent::RedrawRequested => self.present(),
+            WindowEvent::RedrawRequested => {
+                self.present(event_loop);
+                self.run_script(event_loop);
+            }
             WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => {
                 let k = match &event.logical_key {
                     Key::Character(s) => s.to_string(),
@@ -488,6 +765,7 @@ impl ApplicationHandler for App {
     }
 
     fn exiting(&mut self, _: &ActiveEventLoop) {
+        self.interface = None;
         if let Some(p) = self.presenter.take() {
             let messages = p.instance.messages();
             drop(p);

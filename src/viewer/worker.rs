@@ -3,12 +3,14 @@
 //! frame (a CPU method on a big volume) never freezes the window. Jobs queued while a frame renders
 //! are merged: only the newest view is drawn.
 
+use super::transfer_editor::Histogram;
 use crate::compare::{compare, Metrics};
 use crate::framebuffer::Framebuffer;
 use crate::gpu::driver::Messages;
 use crate::gpu::ContextOptions;
 use crate::render::{Method, Renderers};
 use crate::scene::{Prepared, Scene};
+use crate::transfer::TransferFunction;
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -20,8 +22,39 @@ pub enum Change {
     Nothing,
     Camera,
     Selection,
-    /// Data, transfer function, shading: prepare again.
+    /// Transfer function, integrator, shading: new optics and selection on the same volume.
+    Optics,
+    /// Data (another time step): prepare again.
     All,
+}
+
+/// What the interface shows of the data and the functions in force, made when they change.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DataInfo {
+    pub histogram: Histogram,
+    /// The transfer function drawn, in data units (the derived one where the scene has none).
+    pub transfer: Vec<[f32; 5]>,
+    /// The function derived from the histogram (the `default` preset).
+    pub derived: Vec<[f32; 5]>,
+    /// The importance function in force, in data units.
+    pub importance: Option<Vec<[f32; 2]>>,
+    /// What the scene's zoom is multiplied by (the derived function's framing).
+    pub framing: f32,
+}
+
+impl DataInfo {
+    fn of(p: &Prepared) -> DataInfo {
+        let stats = p.tree.stats();
+        let range = (stats.min, stats.max);
+        let importance = p.tree.importance().map(|f| f.points().to_vec());
+        DataInfo {
+            histogram: Histogram::of(p.samples(), range),
+            transfer: p.optics.tf.points(),
+            derived: TransferFunction::default_for(&p.volume, p.time_step).points(),
+            importance,
+            framing: p.framing,
+        }
+    }
 }
 
 pub struct Job {
@@ -44,9 +77,13 @@ pub struct Done {
     pub seconds: f64,
     pub setup_seconds: f64,
     pub regions: u64,
+    /// The selection's predicted image RMS (0 for the methods without one).
+    pub predicted_rms: f64,
     /// Time steps of the volume shown (1 for a 3-D one).
     pub time_steps: usize,
     pub against_reference: Option<Metrics>,
+    /// What the interface shows of the data (shared until it changes).
+    pub info: Option<Arc<DataInfo>>,
 }
 
 pub struct Worker {
@@ -63,13 +100,18 @@ impl Worker {
         let thread = std::thread::spawn(move || {
             let mut renderers = Renderers::new(gpu, None);
             let mut prepared: Option<Prepared> = None;
+            let mut info: Option<Arc<DataInfo>> = None;
             while let Ok(mut job) = rx.recv() {
                 while let Ok(newer) = rx.try_recv() {
                     let change = job.change.max(newer.change);
                     let reference = job.reference || newer.reference;
                     job = Job { change, reference, ..newer };
                 }
-                let result = render(&mut renderers, &mut prepared, &job);
+                let mut result = render(&mut renderers, &mut prepared, &job);
+                if let Some(p) = prepared.as_ref().filter(|_| job.change >= Change::Optics || info.is_none()) {
+                    info = Some(Arc::new(DataInfo::of(p)));
+                }
+                result.info = info.clone();
                 if tx.send(result).is_err() {
                     break;
                 }
@@ -104,8 +146,10 @@ fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job)
         seconds: 0.0,
         setup_seconds: 0.0,
         regions: 0,
+        predicted_rms: 0.0,
         time_steps: 1,
         against_reference: None,
+        info: None,
     };
     let fail = |mut d: Done, e: String| {
         d.image = Err(e);
@@ -117,6 +161,13 @@ fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job)
         (Some(p), Change::Selection) => {
             p.set_selection(job.scene.selection.clone());
             p.set_camera(job.scene.camera.clone(), job.scene.image.clone());
+        }
+        (Some(p), Change::Optics) => {
+            p.set_camera(job.scene.camera.clone(), job.scene.image.clone());
+            p.scene.selection = job.scene.selection.clone();
+            if let Err(e) = p.set_optics(&job.scene) {
+                return fail(done, e.to_string());
+            }
         }
         _ => match job.scene.prepare() {
             Ok(p) => *prepared = Some(p),
@@ -131,6 +182,7 @@ fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job)
             done.seconds = frame.seconds;
             done.setup_seconds = frame.setup_seconds;
             done.regions = if method.uses_selection() { p.selection.counts().regions } else { 0 };
+            done.predicted_rms = if method.uses_selection() { p.selection.predicted_rms().unwrap_or(0.0) } else { 0.0 };
             if job.reference {
                 let reference = job
                     .scene

@@ -30,7 +30,7 @@ pub use readback::Readback;
 pub use sampler::Sampler;
 pub use shader::ShaderModule;
 pub use submit::Commands;
-pub use swapchain::{Presented, Surface, Swapchain};
+pub use swapchain::{Capture, Overlay, OverlayTarget, PresentRequest, Presented, Surface, Swapchain};
 pub use target::{ReadableTarget, RenderTarget};
 
 use super::GpuError;
