@@ -19,6 +19,7 @@ pub mod memory;
 pub mod optics;
 pub mod piecewise;
 pub mod prepared;
+pub mod probe;
 pub mod render;
 pub mod scene;
 pub mod selection;

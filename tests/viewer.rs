@@ -7,7 +7,8 @@
 //! is on; any message, including leaked objects at exit, makes the viewer exit non-zero.
 //!
 //! A second session drives the side panel's script commands: the window's `screenshot` shows the
-//! panel with the histogram beside the frame, equals what xwd reads from the screen, a scripted
+//! panel with the histogram beside the frame and the orientation axes over it (until `B`), equals
+//! what xwd reads from the screen, a scripted
 //! transfer-function edit changes the frame, and the scene saved after the edit renders to the
 //! same PNG bytes with `bonvol render`.
 //!
@@ -21,18 +22,30 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// One X server per test, one test at a time: two servers started at once can both see a display
+/// free and one viewer end up on the other's server (windows overlapping in xwd's dump).
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 struct Xvfb {
     child: Child,
     display: String,
 }
 
 impl Xvfb {
+    /// Starts Xvfb on the first display whose lock no live server holds (Xvfb clears a stale
+    /// lock itself; a display taken by a test running beside this one makes it exit, and the
+    /// next is tried).
     fn start() -> Xvfb {
         for n in 90..140 {
-            if Path::new(&format!("/tmp/.X{n}-lock")).exists() {
+            let lock = format!("/tmp/.X{n}-lock");
+            let held = std::fs::read_to_string(&lock)
+                .ok()
+                .and_then(|pid| pid.trim().parse::<i32>().ok())
+                .is_some_and(|pid| Path::new(&format!("/proc/{pid}")).exists());
+            if held {
                 continue;
             }
-            let child = Command::new("Xvfb")
+            let mut child = Command::new("Xvfb")
                 .args([&format!(":{n}"), "-screen", "0", "1024x768x24", "-nolisten", "tcp"])
                 .stdout(Stdio::null())
                 .stderr(Stdio::null())
@@ -40,23 +53,26 @@ impl Xvfb {
                 .unwrap_or_else(|e| panic!("cannot start Xvfb ({e}): install xvfb (./run does)"));
             let socket = PathBuf::from(format!("/tmp/.X11-unix/X{n}"));
             let start = Instant::now();
-            while !socket.exists() && start.elapsed() < Duration::from_secs(10) {
+            while start.elapsed() < Duration::from_secs(10) {
+                if child.try_wait().ok().flatten().is_some() {
+                    break;
+                }
+                if socket.exists() {
+                    return Xvfb { child, display: format!(":{n}") };
+                }
                 std::thread::sleep(Duration::from_millis(50));
             }
-            let mut x = Xvfb { child, display: format!(":{n}") };
-            if x.child.try_wait().ok().flatten().is_some() {
-                continue; // another test took this display first
-            }
-            assert!(socket.exists(), "Xvfb :{n} did not come up");
-            return x;
+            let _ = child.kill();
+            let _ = child.wait();
         }
         panic!("no free X display in :90..:140");
     }
 }
 
 impl Drop for Xvfb {
+    /// SIGTERM, so the server removes its lock and socket.
     fn drop(&mut self) {
-        let _ = self.child.kill();
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
         let _ = self.child.wait();
     }
 }
@@ -92,6 +108,7 @@ struct Session {
 /// Runs `bonvol view ARGS --script` with `script` (where `READY` is replaced by the file to
 /// touch), takes an xwd dump of the window at that point, and waits for a clean exit.
 fn run_session(args: &[&str], script: &str) -> Session {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let x = Xvfb::start();
     let dir = tempfile::tempdir().unwrap();
     let ready = dir.path().join("ready");
@@ -154,7 +171,7 @@ fn scripted_session_saves_what_render_makes_and_shows_what_it_saves() {
     let session = run_session(
         &["neghip", "--size", "96x72"],
         &format!(
-            "key 1\nkey 2\nkey 3\nkey 4\nkey 5\nkey 6\nkey ]\nkey ]\nkey [\nkey i\nkey p\ndrag 30 10\nwheel 1\n\
+            "key b\nkey 1\nkey 2\nkey 3\nkey 4\nkey 5\nkey 6\nkey ]\nkey ]\nkey [\nkey i\nkey p\ndrag 30 10\nwheel 1\n\
              resize {width} 84\nkey 5\nkey r\nkey s\ntouch READY\nwait 2500\nkey esc\n"
         ),
     );
@@ -189,12 +206,12 @@ fn scripted_session_saves_what_render_makes_and_shows_what_it_saves() {
 fn the_panel_shows_the_histogram_and_its_edits_render_as_saved() {
     let session = run_session(
         &["neghip", "--size", "160x560"],
-        "screenshot DIR/before.png\ntf-preset viridis\ntf-point 1 50 0.2\ntf-colour 1 1 0.2 0\nkey s\n\
+        "screenshot DIR/annotated.png\nkey b\nscreenshot DIR/before.png\ntf-preset viridis\ntf-point 1 50 0.2\ntf-colour 1 1 0.2 0\nkey s\n\
          screenshot DIR/after.png\ntouch READY\nwait 2500\nkey esc\n",
     );
     let dir = session.dir.path();
     let load = |name: &str| image::open(dir.join(name)).unwrap().to_rgb8();
-    let (before, after) = (load("before.png"), load("after.png"));
+    let (annotated, before, after) = (load("annotated.png"), load("before.png"), load("after.png"));
     let window = (160 + PANEL_WIDTH as u32, 560);
     assert_eq!(before.dimensions(), window, "the screenshot is the whole window");
 
@@ -206,6 +223,19 @@ fn the_panel_shows_the_histogram_and_its_edits_render_as_saved() {
     assert!(bars > 2000, "{bars} pixels of histogram bars in the panel");
     let panel_lit = before.enumerate_pixels().filter(|(x, _, p)| (*x as f32) < PANEL_WIDTH && p[0] > 150).count();
     assert!(panel_lit > 500, "{panel_lit} bright pixels (text, controls) in the panel");
+
+    // Orientation axes (x red) are drawn over the frame until `B` hides them.
+    let red = |img: &image::RgbImage| {
+        img.enumerate_pixels()
+            .filter(|(x, _, p)| *x >= PANEL_WIDTH as u32 && p[0] > 180 && p[1] < 90 && p[2] < 90)
+            .count()
+    };
+    assert!(
+        red(&annotated) > 20 && red(&before) == 0,
+        "x axis pixels: {} shown, {} hidden",
+        red(&annotated),
+        red(&before)
+    );
 
     // The screenshot is what the screen shows (xwd, taken after it).
     let (w, h, screen) = &session.screen;

@@ -174,6 +174,16 @@ impl BonTree {
         n.first_child as usize..n.first_child as usize + n.child_count()
     }
 
+    /// The child of node `i` (level ≥ 2) whose box holds index-space point `p` (on a split plane:
+    /// the upper child). Children are stored in octant order, only those the split axes allow.
+    pub fn child_containing(&self, i: usize, p: [f32; 3]) -> usize {
+        let n = &self.nodes[i];
+        let (half, mask) = (1u32 << (n.level() - 1), n.split_mask());
+        let octant = (0..3).fold(0, |o, a| o | (((mask >> a) & 1 == 1 && p[a] >= (n.lo[a] + half) as f32) as u32) << a);
+        let rank = (0..octant).filter(|o| o & !mask == 0).count();
+        n.first_child as usize + rank
+    }
+
     /// Min, max, mean and σ of the samples.
     pub fn stats(&self) -> Stats {
         self.stats

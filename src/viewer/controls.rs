@@ -3,14 +3,14 @@
 //! without a display.
 //!
 //! Script lines (blank lines and `#` comments ignored):
-//! `key K` (K as on the keyboard: `1`–`6`, `[`, `]`, `,`, `.`, `e`, `i`, `l`, `p`, `u`, `s`, `r`,
+//! `key K` (K as on the keyboard: `1`–`6`, `[`, `]`, `,`, `.`, `e`, `i`, `l`, `p`, `u`, `b`, `s`, `r`,
 //! `h`, `esc`), `drag DX DY` (pixels, as a mouse drag), `wheel N` (notches), `resize W H` (asks the
 //! window system for that inner size and waits for it), `wait MS`, `touch PATH` (writes the
 //! window's X11 id, or 0, to PATH once everything before it is on screen), `quit`; and what the
 //! panel does: `set max-error E`, `set tolerance T`, `set time-step N`, `set integrator NAME`,
 //! `tf-point I VALUE OPACITY` (moves control point I, kept between its neighbours), `tf-add VALUE
 //! OPACITY`, `tf-colour I R G B`, `tf-delete I`, `tf-preset NAME`, `importance-point I VALUE
-//! WEIGHT`, and `screenshot PATH` (the whole window, interface included, as PNG, once everything
+//! WEIGHT`, `clip X0 Y0 Z0 X1 Y1 Z1` (sample indices) or `clip off`, and `screenshot PATH` (the whole window, interface included, as PNG, once everything
 //! before it is on screen).
 
 use crate::optics::Integrator;
@@ -41,6 +41,8 @@ pub enum Action {
     Zoom(f32),
     /// Show or hide the side panel.
     TogglePanel,
+    /// Show or hide the bounding box and orientation axes.
+    ToggleAnnotations,
     SetMaxError(f32),
     SetTolerance(f32),
     SetTimeStep(usize),
@@ -52,6 +54,8 @@ pub enum Action {
     SetImportance(Vec<[f32; 2]>),
     /// Move importance point `i` to `(value, weight)`.
     MoveImportance(usize, f32, f32),
+    /// Clip to this box `[x0, y0, z0, x1, y1, z1]` (sample indices), or not at all.
+    SetClip(Option<[f32; 6]>),
 }
 
 /// One edit of the transfer function's control points (see [`super::transfer_editor`]).
@@ -72,6 +76,8 @@ pub enum Step {
     Touch(PathBuf),
     Resize(u32, u32),
     Screenshot(PathBuf),
+    /// Probe frame pixel `(x, y)` and print what is there.
+    Probe(u32, u32),
 }
 
 /// The paper rule's tolerance ladder `[`/`]` move along (fractions of σ).
@@ -102,6 +108,7 @@ pub fn key(k: &str) -> Option<Action> {
         "l" => Action::ToggleShading,
         "p" => Action::TogglePerspective,
         "u" => Action::TogglePanel,
+        "b" => Action::ToggleAnnotations,
         "s" => Action::Save,
         "r" => Action::Reference,
         "h" => Action::Help,
@@ -118,7 +125,7 @@ pub fn help() -> String {
          [ / ]: lower / raise the target RMS ({:?}) or, under the paper's rule, the tolerance ({:?})\n\
          E: optical error model / the paper's rule   , / .: previous / next time step\n\
          I: importance on/off   L: shading on/off\n\
-         P: perspective/orthographic   U: side panel on/off\n\
+         P: perspective/orthographic   U: side panel on/off   B: bounding box and axes on/off\n\
          S: save the framebuffer (PNG + EXR) and its scene (TOML)\n\
          R: render the zero-error CPU reference for this view and show RMS/max against it\n\
          H: this help   Esc: quit",
@@ -168,6 +175,10 @@ pub fn parse_script(text: &str) -> Result<Vec<Step>, String> {
             }
             "quit" if words.len() == 1 => Step::Do(Action::Quit),
             "screenshot" if words.len() == 2 => Step::Screenshot(PathBuf::from(words[1])),
+            "probe" if words.len() == 3 => {
+                let px = |i: usize| words[i].parse::<u32>().map_err(|_| bad());
+                Step::Probe(px(1)?, px(2)?)
+            }
             "set" if words.len() == 3 => Step::Do(setting(words[1], words[2]).ok_or_else(bad)?),
             "tf-point" if words.len() == 4 => {
                 let index = words[1].parse().map_err(|_| bad())?;
@@ -188,6 +199,15 @@ pub fn parse_script(text: &str) -> Result<Vec<Step>, String> {
             }
             "tf-preset" if words.len() == 2 && super::transfer_editor::PRESETS.contains(&words[1]) => {
                 Step::Do(Action::EditTransfer(TransferEdit::Preset(words[1].to_string())))
+            }
+            "clip" if words.len() == 2 && words[1] == "off" => Step::Do(Action::SetClip(None)),
+            "clip" if words.len() == 7 => {
+                let c: Option<Vec<f32>> = (1..7).map(num).collect();
+                let c: [f32; 6] = c.ok_or_else(bad)?.try_into().map_err(|_| bad())?;
+                if (0..3).any(|a| c[a] >= c[a + 3]) {
+                    return Err(bad());
+                }
+                Step::Do(Action::SetClip(Some(c)))
             }
             "importance-point" if words.len() == 4 => {
                 let index = words[1].parse().map_err(|_| bad())?;
@@ -253,7 +273,8 @@ mod tests {
     fn the_panel_s_script_lines_parse_and_bad_ones_are_named() {
         let s = parse_script(
             "set max-error 0.01\nset integrator accurate\nset time-step 3\ntf-point 2 120 0.4\ntf-add 50 0.1\n\
-             tf-colour 1 1 0.5 0\ntf-delete 3\ntf-preset viridis\nimportance-point 0 10 2\nscreenshot /tmp/w.png\nkey u\n",
+             tf-colour 1 1 0.5 0\ntf-delete 3\ntf-preset viridis\nimportance-point 0 10 2\nscreenshot /tmp/w.png\nkey u\n\
+             clip 0 0 10 64 64 40\nclip off\nprobe 3 4\n",
         )
         .unwrap();
         let edit = |e| Step::Do(Action::EditTransfer(e));
@@ -271,6 +292,9 @@ mod tests {
                 Step::Do(Action::MoveImportance(0, 10.0, 2.0)),
                 Step::Screenshot(PathBuf::from("/tmp/w.png")),
                 Step::Do(Action::TogglePanel),
+                Step::Do(Action::SetClip(Some([0.0, 0.0, 10.0, 64.0, 64.0, 40.0]))),
+                Step::Do(Action::SetClip(None)),
+                Step::Probe(3, 4),
             ]
         );
         for bad in [

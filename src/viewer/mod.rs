@@ -10,6 +10,7 @@
 //! is shown. The window has its own Vulkan instance and device for presenting; the render thread
 //! has the renderers' own.
 
+pub mod annotations;
 pub mod controls;
 pub mod overlay;
 pub mod panel;
@@ -38,7 +39,7 @@ use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop, EventLoopProxy};
 use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
-use worker::{Change, DataInfo, Done, Job, Worker};
+use worker::{Change, DataInfo, Done, Job, Reply, Worker};
 
 /// What `bonvol view` was asked for.
 pub struct ViewerOptions {
@@ -113,7 +114,10 @@ struct Interface {
     ctx: egui::Context,
     state: egui_winit::State,
     panel: PanelState,
+    /// The side panel is shown.
     shown: bool,
+    /// The bounding box and axes are drawn over the frame.
+    annotations: bool,
 }
 
 impl Interface {
@@ -121,7 +125,7 @@ impl Interface {
         let ctx = egui::Context::default();
         let id = ctx.viewport_id();
         let state = egui_winit::State::new(ctx.clone(), id, window, Some(window.scale_factor() as f32), None, None);
-        Interface { ctx, state, panel: PanelState::default(), shown: true }
+        Interface { ctx, state, panel: PanelState::default(), shown: true, annotations: true }
     }
 }
 
@@ -138,6 +142,12 @@ struct App {
     window_size: (u32, u32),
     /// Where the next present's capture of the whole window goes (`screenshot`).
     screenshot: Option<PathBuf>,
+    /// The last probe answered (its pixel and what is there); a probe asked and not answered
+    /// yet, the pixel to ask next, and whether a script waits to print the answer.
+    probe: Option<([u32; 2], Option<crate::probe::Probe>)>,
+    probing: bool,
+    probe_next: Option<[u32; 2]>,
+    script_probe: bool,
     worker: Option<Worker>,
     busy: bool,
     pending: Option<(Change, bool)>,
@@ -169,6 +179,10 @@ impl App {
             window: None,
             window_size: (0, 0),
             screenshot: None,
+            probe: None,
+            probing: false,
+            probe_next: None,
+            script_probe: false,
             worker: None,
             busy: false,
             pending: None,
@@ -287,6 +301,22 @@ impl App {
                 self.relayout();
                 self.redraw();
             }
+            Action::ToggleAnnotations => {
+                if let Some(ui) = &mut self.interface {
+                    ui.annotations ^= true;
+                }
+                self.redraw();
+            }
+            Action::SetClip(clip) => {
+                let cells = self.info().map(|i| i.cells.map(|c| c as f32));
+                let keeps_some = |c: &[f32; 6]| cells.is_none_or(|n| (0..3).all(|a| c[a] < n[a] && c[a + 3] > 0.0));
+                if clip.as_ref().is_some_and(|c| !keeps_some(c)) {
+                    println!("clip box {clip:?} leaves nothing of the volume ({cells:?} cells)");
+                    return;
+                }
+                self.scene.selection.clip = clip;
+                self.request(Change::Selection, false);
+            }
             Action::SetMaxError(e) => {
                 self.scene.selection.use_optical_target(e);
                 self.request(Change::Selection, false);
@@ -331,6 +361,30 @@ impl App {
             Action::Help => println!("{}", controls::help()),
             Action::Quit => event_loop.exit(),
         }
+    }
+
+    /// Asks the render thread what lies under frame pixel `px` (one probe in flight at a time:
+    /// the newest pixel waits for the answer).
+    fn ask_probe(&mut self, px: [u32; 2]) {
+        if self.probing {
+            self.probe_next = Some(px);
+        } else if let Some(w) = &self.worker {
+            w.probe(px);
+            self.probing = true;
+        }
+    }
+
+    fn probed(&mut self, (px, hit): ([u32; 2], Option<crate::probe::Probe>)) {
+        self.probing = false;
+        if self.script_probe {
+            self.script_probe = false;
+            println!("probe {} {}: {}", px[0], px[1], panel::probe_text(hit.as_ref()));
+        }
+        self.probe = Some((px, hit));
+        if let Some(next) = self.probe_next.take() {
+            self.ask_probe(next);
+        }
+        self.redraw();
     }
 
     /// What the interface shows of the data, from the last frame.
@@ -485,7 +539,7 @@ impl App {
             }
         };
         let offset = [self.panel_pixels(), 0];
-        let shown = self.interface.as_ref().is_some_and(|ui| ui.shown);
+        let shown = self.interface.as_ref().is_some_and(|ui| ui.shown || ui.annotations);
         let (Some(p), Some(_)) = (&mut self.presenter, &self.window) else { return };
         let frame = match &self.last {
             Some(Done { image: Ok(fb), .. }) => Some(fb),
@@ -527,7 +581,7 @@ impl App {
         let (Some(ui), Some(w), Some(p)) = (&mut self.interface, &self.window, &mut self.presenter) else {
             return Ok(Vec::new());
         };
-        if !ui.shown {
+        if !ui.shown && !ui.annotations {
             return Ok(Vec::new());
         }
         let last = self.last.as_ref();
@@ -545,10 +599,25 @@ impl App {
             error: self.last_error.as_deref(),
             busy: self.busy,
             time_steps: last.map_or(1, |d| d.time_steps),
+            probe: self.probe.as_ref().map(|(_, hit)| hit.as_ref()),
         };
         let raw = ui.state.take_egui_input(w);
         let mut actions = Vec::new();
-        let output = ui.ctx.run_ui(raw, |root| actions = panel::show(root, &view, &mut ui.panel));
+        let (shown, annotate) = (ui.shown, ui.annotations);
+        let boxes = last.and_then(|d| Some((d.camera?, d.info.as_deref()?)));
+        let clip = self.scene.selection.clip;
+        let output = ui.ctx.run_ui(raw, |root| {
+            actions = if shown { panel::show(root, &view, &mut ui.panel, annotate) } else { Vec::new() };
+            if let (true, Some((camera, info))) = (annotate, boxes) {
+                let ppp = root.ctx().pixels_per_point();
+                let left = if shown { panel::WIDTH } else { 0.0 };
+                let size = egui::vec2(camera.width as f32, camera.height as f32) / ppp;
+                let rect = egui::Rect::from_min_size(egui::pos2(left, 0.0), size);
+                let at = annotations::Placement { rect, scale: 1.0 / ppp };
+                let layer = egui::LayerId::new(egui::Order::Foreground, egui::Id::new("annotations"));
+                annotations::draw(&root.ctx().layer_painter(layer), &at, &camera, &info.world, info.cells, clip);
+            }
+        });
         let again = output.viewport_output.get(&egui::ViewportId::ROOT).is_some_and(|v| v.repaint_delay.is_zero());
         ui.state.handle_platform_output(w, output.platform_output.clone());
         p.overlay.prepare(&ui.ctx, output)?;
@@ -560,7 +629,7 @@ impl App {
 
     /// Runs script steps while nothing is rendering (and no asked-for resize is outstanding).
     fn run_script(&mut self, event_loop: &ActiveEventLoop) {
-        while !self.busy && self.pending.is_none() && self.screenshot.is_none() {
+        while !self.busy && self.pending.is_none() && self.screenshot.is_none() && !self.script_probe {
             if let Some(size) = self.resizing {
                 if self.window_size != size {
                     return; // the Resized event comes later
@@ -589,6 +658,11 @@ impl App {
                 Step::Screenshot(path) => {
                     self.screenshot = Some(path);
                     self.redraw();
+                }
+                Step::Probe(x, y) => {
+                    self.script_probe = true;
+                    self.probe_next = None;
+                    self.ask_probe([x, y]);
                 }
                 Step::Touch(path) => {
                     let id = self.window.as_ref().map(window_id).unwrap_or(0);
@@ -684,10 +758,20 @@ impl ApplicationHandler for App {
     fn user_event(&mut self, event_loop: &ActiveEventLoop, _: ()) {
         let Some(w) = &self.worker else { return };
         let mut newest = None;
-        while let Ok(d) = w.done.try_recv() {
-            newest = Some(d);
+        let mut probed = None;
+        while let Ok(reply) = w.done.try_recv() {
+            match reply {
+                Reply::Frame(d) => newest = Some(d),
+                Reply::Probe(px, hit) => probed = Some((px, hit)),
+            }
         }
-        let Some(done) = newest else { return };
+        if let Some(probed) = probed {
+            self.probed(probed);
+        }
+        let Some(done) = newest else {
+            self.run_script(event_loop);
+            return;
+        };
         self.busy = false;
         if done.against_reference.is_some() {
             self.last_metrics = done.against_reference;
@@ -698,7 +782,7 @@ impl ApplicationHandler for App {
             self.last_error = Some(format!("{}: {e}", Method::NAMES[done.method]));
         } else {
             self.last_error = None;
-            self.last = Some(done);
+            self.last = Some(*done);
             self.present(event_loop);
         }
         let title = self.set_title();
@@ -747,6 +831,8 @@ impl ApplicationHandler for App {
                 if let Some((x, y)) = self.drag {
                     self.drag = Some(self.cursor);
                     self.apply(Action::Orbit((position.x - x) as f32, (position.y - y) as f32), event_loop);
+                } else if position.x >= self.panel_pixels() as f64 && position.y >= 0.0 {
+                    self.ask_probe([position.x as u32 - self.panel_pixels(), position.y as u32]);
                 }
             }
             WindowEvent::MouseWheel { delta, .. } => {

@@ -10,8 +10,10 @@ use super::worker::DataInfo;
 use crate::camera::Projection;
 use crate::compare::Metrics;
 use crate::optics::Integrator;
+use crate::probe::Probe;
 use crate::render::Method;
 use crate::scene::{ErrorModel, Scene};
+use crate::selection::Decision;
 use egui::{Color32, RichText};
 
 /// The panel's width in points.
@@ -27,6 +29,8 @@ pub struct PanelView<'a> {
     pub error: Option<&'a str>,
     pub busy: bool,
     pub time_steps: usize,
+    /// What lies under the cursor (`Some(None)`: nothing drawn there).
+    pub probe: Option<Option<&'a Probe>>,
 }
 
 /// The last frame's numbers.
@@ -46,7 +50,7 @@ pub struct PanelState {
 }
 
 /// Draws the panel; returns what the user asked for.
-pub fn show(root: &mut egui::Ui, view: &PanelView, state: &mut PanelState) -> Vec<Action> {
+pub fn show(root: &mut egui::Ui, view: &PanelView, state: &mut PanelState, annotations: bool) -> Vec<Action> {
     let mut actions = Vec::new();
     egui::Panel::left("bonvol-panel").exact_size(WIDTH).resizable(false).show(root, |ui| {
         egui::ScrollArea::vertical().show(ui, |ui| {
@@ -57,12 +61,18 @@ pub fn show(root: &mut egui::Ui, view: &PanelView, state: &mut PanelState) -> Ve
             ui.separator();
             if let Some(info) = view.info {
                 transfer(ui, info, state, &mut actions);
+                ui.separator();
+                clip_box(ui, view.scene.selection.clip, info.cells, &mut actions);
                 if let Some(points) = &info.importance {
                     ui.separator();
                     importance(ui, view, info, points, state, &mut actions);
                 }
             }
             ui.separator();
+            let mut boxes = annotations;
+            if ui.checkbox(&mut boxes, "bounding box and axes (B)").changed() {
+                actions.push(Action::ToggleAnnotations);
+            }
             ui.horizontal(|ui| {
                 if ui.button("Save (S)").clicked() {
                     actions.push(Action::Save);
@@ -169,9 +179,25 @@ fn numbers(ui: &mut egui::Ui, view: &PanelView, actions: &mut Vec<Action>) {
             actions.push(Action::Reference);
         }
     });
+    if let Some(hit) = view.probe {
+        ui.label(format!("probe: {}", probe_text(hit)));
+    }
     if view.busy {
         ui.label("rendering…");
     }
+}
+
+/// A probe in words: the data value and position, the region and its model.
+pub fn probe_text(hit: Option<&Probe>) -> String {
+    let Some(h) = hit else { return "nothing drawn under the cursor".into() };
+    let [x, y, z] = h.position;
+    let model = match h.decision {
+        Decision::Constant => format!("constant {:.4}", h.model_value),
+        Decision::Trilinear => format!("trilinear {:.4}", h.model_value),
+        _ => "cell (exact)".into(),
+    };
+    let region = h.node.map_or("a cell".to_string(), |n| format!("node {n}"));
+    format!("value {:.4} at ({x:.1}, {y:.1}, {z:.1}); {region}, level {}, {model}", h.value, h.level)
 }
 
 fn rgb32(c: [f32; 3]) -> Color32 {
@@ -188,6 +214,7 @@ fn transfer(ui: &mut egui::Ui, info: &DataInfo, state: &mut PanelState, actions:
     if transfer_editor::edit(ui, &mut points, &colours, selected, &info.histogram) {
         actions.push(Action::SetTransfer(points));
     }
+    transfer_editor::colour_bar(ui, &info.transfer, info.histogram.range);
     if let Some(i) = selected.filter(|&i| i < info.transfer.len()) {
         let p = info.transfer[i];
         ui.horizontal(|ui| {
@@ -210,6 +237,29 @@ fn transfer(ui: &mut egui::Ui, info: &DataInfo, state: &mut PanelState, actions:
             }
         }
     });
+}
+
+/// The clip box: on or off, and its faces along each axis (sample-index units).
+fn clip_box(ui: &mut egui::Ui, clip: Option<[f32; 6]>, cells: [u32; 3], actions: &mut Vec<Action>) {
+    let whole = [0.0, 0.0, 0.0, cells[0] as f32, cells[1] as f32, cells[2] as f32];
+    let mut on = clip.is_some();
+    if ui.checkbox(&mut on, "clip box").changed() {
+        actions.push(Action::SetClip(on.then_some(whole)));
+    }
+    let Some(mut c) = clip else { return };
+    let mut changed = false;
+    for (a, name) in ["x", "y", "z"].iter().enumerate() {
+        let n = cells[a] as f32;
+        ui.horizontal(|ui| {
+            ui.label(*name);
+            let (lo, hi) = (c[a], c[a + 3]);
+            changed |= ui.add(egui::Slider::new(&mut c[a], 0.0..=(hi - 1.0).max(0.0)).step_by(1.0)).changed();
+            changed |= ui.add(egui::Slider::new(&mut c[a + 3], (lo + 1.0).min(n)..=n).step_by(1.0)).changed();
+        });
+    }
+    if changed {
+        actions.push(Action::SetClip(Some(c)));
+    }
 }
 
 fn importance(

@@ -228,6 +228,33 @@ pub fn edit(
     changed
 }
 
+/// A colour bar: the transfer function's colour across the data range, with the range's ends and
+/// middle labelled in data units.
+pub fn colour_bar(ui: &mut egui::Ui, points: &[[f32; 5]], (lo, hi): (f32, f32)) {
+    let Ok(tf) = crate::transfer::TransferFunction::new(points) else { return };
+    let (response, painter) = ui.allocate_painter(Vec2::new(ui.available_width(), 14.0), Sense::hover());
+    let r = response.rect;
+    const STEPS: usize = 128;
+    let mut mesh = egui::Mesh::default();
+    for k in 0..STEPS {
+        let v = lo + (hi - lo) * (k as f32 + 0.5) / STEPS as f32;
+        let [cr, cg, cb, _] = tf.eval(v);
+        let byte = |c: f32| (c.clamp(0.0, 1.0) * 255.0).round() as u8;
+        let x0 = r.left() + r.width() * k as f32 / STEPS as f32;
+        let x1 = r.left() + r.width() * (k + 1) as f32 / STEPS as f32;
+        let quad = Rect::from_min_max(Pos2::new(x0, r.top()), Pos2::new(x1, r.bottom()));
+        mesh.add_colored_rect(quad, Color32::from_rgb(byte(cr), byte(cg), byte(cb)));
+    }
+    painter.add(mesh);
+    ui.horizontal(|ui| {
+        let label = |v: f32| format!("{v:.4}");
+        ui.label(label(lo));
+        ui.add_space((ui.available_width() / 2.0 - 40.0).max(0.0));
+        ui.label(label(0.5 * (lo + hi)));
+        ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| ui.label(label(hi)));
+    });
+}
+
 /// The histogram as bars, log-scaled (`ln(1 + count)`) so thin features show beside the background.
 /// One mesh of quads: bars about a pixel wide would be all anti-aliased edge as separate shapes.
 fn draw_histogram(painter: &egui::Painter, plot: &Plot, hist: &Histogram) {

@@ -1,13 +1,17 @@
 //! The viewer's render thread: it owns the [`Renderers`] (so the GPU context) and the prepared scene,
 //! renders each job with exactly the code `bonvol render` runs, and hands frames back, so a slow
 //! frame (a CPU method on a big volume) never freezes the window. Jobs queued while a frame renders
-//! are merged: only the newest view is drawn.
+//! are merged: only the newest view is drawn. It also answers probes of the last frame's pixels
+//! ([`crate::probe`]), which need the prepared scene it owns.
 
 use super::transfer_editor::Histogram;
+use crate::camera::Camera;
 use crate::compare::{compare, Metrics};
 use crate::framebuffer::Framebuffer;
 use crate::gpu::driver::Messages;
 use crate::gpu::ContextOptions;
+use crate::prepared::WorldFrame;
+use crate::probe::{probe, Probe};
 use crate::render::{Method, Renderers};
 use crate::scene::{Prepared, Scene};
 use crate::transfer::TransferFunction;
@@ -40,6 +44,9 @@ pub struct DataInfo {
     pub importance: Option<Vec<[f32; 2]>>,
     /// What the scene's zoom is multiplied by (the derived function's framing).
     pub framing: f32,
+    /// Index space to world space, and the volume's cells (for boxes and the clip sliders).
+    pub world: WorldFrame,
+    pub cells: [u32; 3],
 }
 
 impl DataInfo {
@@ -53,6 +60,8 @@ impl DataInfo {
             derived: TransferFunction::default_for(&p.volume, p.time_step).points(),
             importance,
             framing: p.framing,
+            world: p.world,
+            cells: p.tree.cells(),
         }
     }
 }
@@ -84,36 +93,77 @@ pub struct Done {
     pub against_reference: Option<Metrics>,
     /// What the interface shows of the data (shared until it changes).
     pub info: Option<Arc<DataInfo>>,
+    /// The camera the frame was made with.
+    pub camera: Option<Camera>,
+}
+
+/// What the render thread is asked for.
+#[allow(clippy::large_enum_variant)] // one a frame, and the job is moved, not copied around
+enum Request {
+    Render(Job),
+    /// What lies under this pixel of the frame last rendered.
+    Probe([u32; 2]),
+}
+
+/// What the render thread hands back.
+pub enum Reply {
+    Frame(Box<Done>),
+    /// The probe of the pixel asked for, and the pixel.
+    Probe([u32; 2], Option<Probe>),
 }
 
 pub struct Worker {
-    jobs: Option<Sender<Job>>,
-    pub done: Receiver<Done>,
+    jobs: Option<Sender<Request>>,
+    pub done: Receiver<Reply>,
     thread: Option<JoinHandle<Option<Arc<Messages>>>>,
 }
 
 impl Worker {
     /// Starts the thread; `wake` is called after each frame (to wake the event loop).
     pub fn spawn(gpu: ContextOptions, wake: impl Fn() + Send + 'static) -> Worker {
-        let (jobs, rx) = channel::<Job>();
+        let (jobs, rx) = channel::<Request>();
         let (tx, done) = channel();
         let thread = std::thread::spawn(move || {
             let mut renderers = Renderers::new(gpu, None);
             let mut prepared: Option<Prepared> = None;
             let mut info: Option<Arc<DataInfo>> = None;
-            while let Ok(mut job) = rx.recv() {
+            let answer =
+                |p: &Option<Prepared>, px: [u32; 2]| Reply::Probe(px, p.as_ref().and_then(|p| probe(p, px[0], px[1])));
+            while let Ok(request) = rx.recv() {
+                let mut job = match request {
+                    Request::Render(job) => job,
+                    Request::Probe(px) => {
+                        if tx.send(answer(&prepared, px)).is_err() {
+                            break;
+                        }
+                        wake();
+                        continue;
+                    }
+                };
+                // Only the newest view is drawn; a probe asked meanwhile is answered after it.
+                let mut asked = None;
                 while let Ok(newer) = rx.try_recv() {
-                    let change = job.change.max(newer.change);
-                    let reference = job.reference || newer.reference;
-                    job = Job { change, reference, ..newer };
+                    match newer {
+                        Request::Render(newer) => {
+                            let change = job.change.max(newer.change);
+                            let reference = job.reference || newer.reference;
+                            job = Job { change, reference, ..newer };
+                        }
+                        Request::Probe(px) => asked = Some(px),
+                    }
                 }
                 let mut result = render(&mut renderers, &mut prepared, &job);
                 if let Some(p) = prepared.as_ref().filter(|_| job.change >= Change::Optics || info.is_none()) {
                     info = Some(Arc::new(DataInfo::of(p)));
                 }
                 result.info = info.clone();
-                if tx.send(result).is_err() {
+                if tx.send(Reply::Frame(Box::new(result))).is_err() {
                     break;
+                }
+                if let Some(px) = asked {
+                    if tx.send(answer(&prepared, px)).is_err() {
+                        break;
+                    }
                 }
                 wake();
             }
@@ -126,7 +176,14 @@ impl Worker {
 
     pub fn submit(&self, job: Job) {
         if let Some(j) = &self.jobs {
-            let _ = j.send(job);
+            let _ = j.send(Request::Render(job));
+        }
+    }
+
+    /// Asks what lies under pixel `px` of the last frame (answered as [`Reply::Probe`]).
+    pub fn probe(&self, px: [u32; 2]) {
+        if let Some(j) = &self.jobs {
+            let _ = j.send(Request::Probe(px));
         }
     }
 
@@ -150,6 +207,7 @@ fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job)
         time_steps: 1,
         against_reference: None,
         info: None,
+        camera: None,
     };
     let fail = |mut d: Done, e: String| {
         d.image = Err(e);
@@ -176,6 +234,7 @@ fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job)
     }
     let p = prepared.as_ref().expect("prepared above");
     done.time_steps = p.volume.time_steps();
+    done.camera = Some(p.camera);
     let method = Method::parse(Method::NAMES[job.method]).expect("a known method");
     match renderers.render(p, &method) {
         Ok(frame) => {
