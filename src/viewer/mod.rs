@@ -65,6 +65,12 @@ pub enum ViewerError {
     Validation(Vec<String>),
 }
 
+/// A frame time that keeps an orbit interactive.
+const INTERACTIVE_SECONDS: f64 = 1.0 / 30.0;
+
+/// How long the mouse must stand still, mid-drag, before the full-size frame is drawn.
+const STILL: Duration = Duration::from_millis(250);
+
 /// Opens the window and runs until Esc, the window closing, or the script's `quit`.
 pub fn run(opts: ViewerOptions) -> Result<(), ViewerError> {
     let event_loop = EventLoop::<()>::with_user_event().build().map_err(|e| ViewerError::Window(e.to_string()))?;
@@ -148,6 +154,10 @@ struct App {
     probing: bool,
     probe_next: Option<[u32; 2]>,
     script_probe: bool,
+    /// The factor frames are reduced by while a drag orbits (1: full size), and when the mouse
+    /// last moved the view.
+    reduced: u32,
+    last_orbit: Instant,
     worker: Option<Worker>,
     busy: bool,
     pending: Option<(Change, bool)>,
@@ -183,6 +193,8 @@ impl App {
             probing: false,
             probe_next: None,
             script_probe: false,
+            reduced: 1,
+            last_orbit: Instant::now(),
             worker: None,
             busy: false,
             pending: None,
@@ -225,7 +237,11 @@ impl App {
 
     fn send_pending(&mut self) {
         if let (Some((change, reference)), Some(w)) = (self.pending.take(), &self.worker) {
-            w.submit(Job { scene: self.scene.clone(), change, method: self.method, reference });
+            let mut scene = self.scene.clone();
+            // While the mouse orbits, a frame this many times smaller each way (same view).
+            scene.image.width = scene.image.width.div_ceil(self.reduced);
+            scene.image.height = scene.image.height.div_ceil(self.reduced);
+            w.submit(Job { scene, change, method: self.method, reference });
             self.busy = true;
             self.set_title();
         }
@@ -363,6 +379,24 @@ impl App {
         }
     }
 
+    /// How much to reduce frames while orbiting: enough that the last full frame's time, shrunk
+    /// by the factor squared, fits a 30 Hz frame (at most 4; 1 when frames are already quick).
+    fn interactive_reduction(&self) -> u32 {
+        if self.reduced > 1 {
+            return self.reduced;
+        }
+        let full = self.last.as_ref().map_or(0.0, |d| d.seconds + d.setup_seconds.min(d.seconds));
+        ((full / INTERACTIVE_SECONDS).sqrt().ceil() as u32).clamp(1, 4)
+    }
+
+    /// The mouse let go or stood still: draw the view at full size again.
+    fn refine(&mut self) {
+        if self.reduced > 1 {
+            self.reduced = 1;
+            self.request(Change::Camera, false);
+        }
+    }
+
     /// Asks the render thread what lies under frame pixel `px` (one probe in flight at a time:
     /// the newest pixel waits for the answer).
     fn ask_probe(&mut self, px: [u32; 2]) {
@@ -458,6 +492,10 @@ impl App {
             println!("nothing to save yet");
             return;
         };
+        if fb.width < self.scene.image.width {
+            println!("the full-size frame is still rendering: save again once it is shown");
+            return;
+        }
         let stem = self.opts.save_dir.join(format!("bonvol-view-{:03}", self.saved));
         let toml = format!("# bonvol view: method {}\n{}", Method::NAMES[*method], scene.to_toml());
         let result = fb
@@ -545,6 +583,11 @@ impl App {
             Some(Done { image: Ok(fb), .. }) => Some(fb),
             _ => None,
         };
+        // A reduced frame fills the frame's place, each pixel a block.
+        let enlarged = frame
+            .filter(|fb| fb.width < self.scene.image.width)
+            .map(|fb| enlarge(fb, self.scene.image.width, self.scene.image.height));
+        let frame = enlarged.as_ref().or(frame);
         let mut captured = None;
         for _ in 0..3 {
             let overlay = shown.then_some(&mut p.overlay as &mut dyn Overlay);
@@ -606,14 +649,16 @@ impl App {
         let (shown, annotate) = (ui.shown, ui.annotations);
         let boxes = last.and_then(|d| Some((d.camera?, d.info.as_deref()?)));
         let clip = self.scene.selection.clip;
+        let image = (self.scene.image.width, self.scene.image.height);
         let output = ui.ctx.run_ui(raw, |root| {
             actions = if shown { panel::show(root, &view, &mut ui.panel, annotate) } else { Vec::new() };
             if let (true, Some((camera, info))) = (annotate, boxes) {
                 let ppp = root.ctx().pixels_per_point();
                 let left = if shown { panel::WIDTH } else { 0.0 };
-                let size = egui::vec2(camera.width as f32, camera.height as f32) / ppp;
+                // The frame's place on screen; a reduced frame is drawn enlarged to fill it.
+                let size = egui::vec2(image.0 as f32, image.1 as f32) / ppp;
                 let rect = egui::Rect::from_min_size(egui::pos2(left, 0.0), size);
-                let at = annotations::Placement { rect, scale: 1.0 / ppp };
+                let at = annotations::Placement { rect, scale: image.0 as f32 / camera.width as f32 / ppp };
                 let layer = egui::LayerId::new(egui::Order::Foreground, egui::Id::new("annotations"));
                 annotations::draw(&root.ctx().layer_painter(layer), &at, &camera, &info.world, info.cells, clip);
             }
@@ -700,6 +745,19 @@ impl App {
             self.request(Change::Camera, false);
         }
     }
+}
+
+/// `fb` scaled up to `width × height` by repeating pixels (nearest neighbour).
+fn enlarge(fb: &crate::framebuffer::Framebuffer, width: u32, height: u32) -> crate::framebuffer::Framebuffer {
+    let mut out = crate::framebuffer::Framebuffer::new(width, height);
+    for y in 0..height {
+        let sy = (y as u64 * fb.height as u64 / height as u64) as u32;
+        for x in 0..width {
+            let sx = (x as u64 * fb.width as u64 / width as u64) as u32;
+            out.pixels[(y * width + x) as usize] = fb.pixels[(sy * fb.width + sx) as usize];
+        }
+    }
+    out
 }
 
 /// Writes a window capture as PNG.
@@ -825,11 +883,16 @@ impl ApplicationHandler for App {
             }
             WindowEvent::MouseInput { state, button: MouseButton::Left, .. } => {
                 self.drag = (state == ElementState::Pressed).then_some(self.cursor);
+                if self.drag.is_none() {
+                    self.refine();
+                }
             }
             WindowEvent::CursorMoved { position, .. } => {
                 self.cursor = (position.x, position.y);
                 if let Some((x, y)) = self.drag {
                     self.drag = Some(self.cursor);
+                    self.reduced = self.interactive_reduction();
+                    self.last_orbit = Instant::now();
                     self.apply(Action::Orbit((position.x - x) as f32, (position.y - y) as f32), event_loop);
                 } else if position.x >= self.panel_pixels() as f64 && position.y >= 0.0 {
                     self.ask_probe([position.x as u32 - self.panel_pixels(), position.y as u32]);
@@ -847,6 +910,14 @@ impl ApplicationHandler for App {
     }
 
     fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
+        if self.reduced > 1 {
+            let still = self.last_orbit + STILL;
+            if Instant::now() >= still {
+                self.refine();
+            } else {
+                event_loop.set_control_flow(ControlFlow::WaitUntil(still));
+            }
+        }
         self.run_script(event_loop);
     }
 
@@ -857,5 +928,22 @@ impl ApplicationHandler for App {
             drop(p);
             self.presenter_messages = messages.texts();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_reduced_frame_is_enlarged_block_by_block() {
+        let mut fb = crate::framebuffer::Framebuffer::new(3, 2);
+        for (k, p) in fb.pixels.iter_mut().enumerate() {
+            *p = [k as f32, 0.0, 0.0, 1.0];
+        }
+        let big = enlarge(&fb, 9, 5);
+        let at = |x: u32, y: u32| big.pixels[(y * 9 + x) as usize][0];
+        assert_eq!((at(0, 0), at(2, 0), at(3, 0), at(8, 0)), (0.0, 0.0, 1.0, 2.0));
+        assert_eq!((at(0, 2), at(0, 3), at(8, 4)), (0.0, 3.0, 5.0), "rows: 5 from 2");
     }
 }

@@ -154,6 +154,74 @@ pub fn preset(name: &str, (lo, hi): (f32, f32), derived: &[[f32; 5]]) -> Option<
     })
 }
 
+/// A key the focused editor takes: select the previous or next point, move the selected one
+/// (a hundredth of the range or of the `y` scale per press; `big`: a tenth), add a point halfway
+/// to the next one, or delete the selected one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EditorKey {
+    Previous,
+    Next,
+    Left { big: bool },
+    Right { big: bool },
+    Up { big: bool },
+    Down { big: bool },
+    Add,
+    Delete,
+}
+
+/// Applies `key` to the points over data range `range`; returns whether they changed.
+pub fn key_edit(
+    points: &mut dyn ControlPoints,
+    selected: &mut Option<usize>,
+    key: EditorKey,
+    (lo, hi): (f32, f32),
+) -> bool {
+    let n = points.count();
+    let step = |big: bool| if big { 0.1 } else { 0.01 };
+    let Some(i) = selected.filter(|&i| i < n) else {
+        // Nothing selected: the first key that needs a point selects the first.
+        *selected = Some(0);
+        return false;
+    };
+    let (v, y) = points.at(i);
+    let (dv, dy) = ((hi - lo).max(f32::MIN_POSITIVE), points.y_max());
+    match key {
+        EditorKey::Previous => *selected = Some(i.saturating_sub(1)),
+        EditorKey::Next => *selected = Some((i + 1).min(n - 1)),
+        EditorKey::Left { big } => points.move_to(i, v - step(big) * dv, y),
+        EditorKey::Right { big } => points.move_to(i, v + step(big) * dv, y),
+        EditorKey::Up { big } => points.move_to(i, v, y + step(big) * dy),
+        EditorKey::Down { big } => points.move_to(i, v, y - step(big) * dy),
+        EditorKey::Add => {
+            let (nv, ny) = if i + 1 < n { points.at(i + 1) } else { (v + 0.1 * dv, y) };
+            *selected = Some(points.add(0.5 * (v + nv), 0.5 * (y + ny)));
+        }
+        EditorKey::Delete => {
+            if !points.delete(i) {
+                return false;
+            }
+            *selected = Some(i.min(points.count() - 1));
+        }
+    }
+    !matches!(key, EditorKey::Previous | EditorKey::Next)
+}
+
+/// The editor key an egui key press means.
+fn editor_key(key: egui::Key, shift: bool) -> Option<EditorKey> {
+    use egui::Key as K;
+    Some(match key {
+        K::Comma => EditorKey::Previous,
+        K::Period => EditorKey::Next,
+        K::ArrowLeft => EditorKey::Left { big: shift },
+        K::ArrowRight => EditorKey::Right { big: shift },
+        K::ArrowUp => EditorKey::Up { big: shift },
+        K::ArrowDown => EditorKey::Down { big: shift },
+        K::Insert | K::Plus | K::Equals => EditorKey::Add,
+        K::Delete | K::Backspace => EditorKey::Delete,
+        _ => return None,
+    })
+}
+
 /// What the editor's drawing needs to map values and `y` to the plot.
 struct Plot {
     rect: Rect,
@@ -181,7 +249,8 @@ impl Plot {
 }
 
 /// Draws the histogram and the points' polyline, and applies the mouse's edits: drag a point,
-/// click empty space to add one, right-click a point to delete it. `colours` gives each point's
+/// click empty space to add one, right-click a point to delete it; once clicked, the keys of
+/// [`EditorKey`] (`,` `.` arrows, Shift, Insert or `+`, Delete). `colours` gives each point's
 /// fill (the transfer function's colours) or none. Returns whether the points changed.
 pub fn edit(
     ui: &mut egui::Ui,
@@ -199,6 +268,27 @@ pub fn edit(
     painter.add(egui::Shape::line(line.clone(), Stroke::new(1.5, Color32::WHITE)));
     let near = |p: Pos2| (0..line.len()).find(|&i| line[i].distance(p) <= 6.0);
     let mut changed = false;
+    // Clicked, it takes the keyboard (arrows included) until Esc or a click elsewhere.
+    if response.clicked() || response.drag_started() {
+        response.request_focus();
+    }
+    if response.has_focus() {
+        let filter = egui::EventFilter { horizontal_arrows: true, vertical_arrows: true, ..Default::default() };
+        ui.memory_mut(|m| m.set_focus_lock_filter(response.id, filter));
+        let keys: Vec<EditorKey> = ui.input(|i| {
+            i.events
+                .iter()
+                .filter_map(|e| match e {
+                    egui::Event::Key { key, pressed: true, modifiers, .. } => editor_key(*key, modifiers.shift),
+                    _ => None,
+                })
+                .collect()
+        });
+        for k in keys {
+            changed |= key_edit(points, selected, k, hist.range);
+        }
+        painter.rect_stroke(plot.rect, 2.0, Stroke::new(1.0, Color32::YELLOW), egui::StrokeKind::Inside);
+    }
     if let Some(p) = response.interact_pointer_pos() {
         if response.drag_started() || response.clicked() {
             *selected = near(p);
@@ -318,6 +408,26 @@ mod tests {
         assert_eq!(w.add(5.0, 2.0), 1);
         assert_eq!(w.y_max(), 5.0);
         assert!(w.delete(1) && !w.delete(0));
+    }
+
+    #[test]
+    fn keys_select_move_add_and_delete_points() {
+        let mut p = tf();
+        let mut sel = None;
+        assert!(!key_edit(&mut p, &mut sel, EditorKey::Right { big: false }, (0.0, 200.0)));
+        assert_eq!(sel, Some(0), "the first key selects the first point");
+        key_edit(&mut p, &mut sel, EditorKey::Next, (0.0, 200.0));
+        assert!(key_edit(&mut p, &mut sel, EditorKey::Right { big: true }, (0.0, 200.0)));
+        assert!(key_edit(&mut p, &mut sel, EditorKey::Up { big: false }, (0.0, 200.0)));
+        assert!((p[1][0] - 120.0).abs() < 1e-4 && (p[1][4] - 0.21).abs() < 1e-6, "{:?}", p[1]);
+        assert!(key_edit(&mut p, &mut sel, EditorKey::Add, (0.0, 200.0)));
+        assert_eq!((sel, p.len()), (Some(2), 4));
+        assert!((p[2][0] - 160.0).abs() < 1e-4 && (p[2][4] - 0.405).abs() < 1e-6, "halfway to the next: {:?}", p[2]);
+        assert!(key_edit(&mut p, &mut sel, EditorKey::Delete, (0.0, 200.0)));
+        assert_eq!((sel, p.len(), p[2][0]), (Some(2), 3, 200.0));
+        key_edit(&mut p, &mut sel, EditorKey::Delete, (0.0, 200.0));
+        assert!(!key_edit(&mut p, &mut sel, EditorKey::Delete, (0.0, 200.0)), "two points stay");
+        assert_eq!(editor_key(egui::Key::ArrowDown, true), Some(EditorKey::Down { big: true }));
     }
 
     #[test]
