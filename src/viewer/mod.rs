@@ -636,6 +636,7 @@ impl App {
                 seconds: d.seconds,
                 setup_seconds: d.setup_seconds,
                 regions: d.regions,
+                segments: d.segments,
                 predicted_rms: d.predicted_rms,
             }),
             metrics: self.last_metrics.as_ref(),

@@ -39,6 +39,7 @@ pub struct FrameNumbers {
     pub seconds: f64,
     pub setup_seconds: f64,
     pub regions: u64,
+    pub segments: u64,
     pub predicted_rms: f64,
 }
 
@@ -164,7 +165,9 @@ fn numbers(ui: &mut egui::Ui, view: &PanelView, actions: &mut Vec<Action>) {
                 String::new()
             };
             ui.label(format!("frame {:.1} ms{setup}", f.seconds * 1e3));
-            ui.label(format!("{} regions, predicted RMS {:.5}", f.regions, f.predicted_rms));
+            let segments = if f.segments > 0 { format!(", {} segments", f.segments) } else { String::new() };
+            ui.label(format!("{} regions{segments}", f.regions));
+            ui.label(format!("predicted RMS {:.5}", f.predicted_rms));
         }
         None => {
             ui.label("no frame yet");
@@ -279,4 +282,14 @@ fn importance(
     if let Some(i) = state.importance_point.filter(|&i| i < points.len()) {
         ui.label(format!("point {i}: value {:.4}, weight {:.3}", points[i][0], points[i][1]));
     }
+    ui.horizontal(|ui| {
+        ui.label("presets");
+        for name in transfer_editor::IMPORTANCE_PRESETS {
+            if ui.button(name).clicked() {
+                if let Some(p) = transfer_editor::importance_preset(name, info.histogram.range, &info.transfer) {
+                    actions.push(Action::SetImportance(p));
+                }
+            }
+        }
+    });
 }

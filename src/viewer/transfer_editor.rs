@@ -222,6 +222,25 @@ fn editor_key(key: egui::Key, shift: bool) -> Option<EditorKey> {
     })
 }
 
+/// The importance presets.
+pub const IMPORTANCE_PRESETS: [&str; 2] = ["flat", "opacity"];
+
+/// Importance preset `name` over the data range: `flat` weighs every value alike (as no importance
+/// function does); `opacity` follows the transfer function's opacity, plus a tenth of its peak so
+/// no value is ignored — the error counts most where the image shows the data.
+pub fn importance_preset(name: &str, (lo, hi): (f32, f32), transfer: &[[f32; 5]]) -> Option<Vec<[f32; 2]>> {
+    Some(match name {
+        "flat" => vec![[lo, 1.0], [hi.max(lo + f32::MIN_POSITIVE), 1.0]],
+        "opacity" => {
+            let peak = transfer.iter().map(|p| p[4]).fold(0.0f32, f32::max).max(1e-6);
+            let mut points: Vec<[f32; 2]> = transfer.iter().map(|p| [p[0], p[4] / peak + 0.1]).collect();
+            points.dedup_by(|b, a| a[0] == b[0]);
+            points
+        }
+        _ => return None,
+    })
+}
+
 /// What the editor's drawing needs to map values and `y` to the plot.
 struct Plot {
     rect: Rect,
@@ -428,6 +447,18 @@ mod tests {
         key_edit(&mut p, &mut sel, EditorKey::Delete, (0.0, 200.0));
         assert!(!key_edit(&mut p, &mut sel, EditorKey::Delete, (0.0, 200.0)), "two points stay");
         assert_eq!(editor_key(egui::Key::ArrowDown, true), Some(EditorKey::Down { big: true }));
+    }
+
+    #[test]
+    fn importance_presets_are_valid_weights() {
+        let flat = importance_preset("flat", (-1.0, 3.0), &tf()).unwrap();
+        assert_eq!(flat, vec![[-1.0, 1.0], [3.0, 1.0]]);
+        let w = importance_preset("opacity", (0.0, 200.0), &tf()).unwrap();
+        assert_eq!(w, vec![[0.0, 0.1], [100.0, 0.2 / 0.6 + 0.1], [200.0, 1.1]]);
+        for p in [flat, w] {
+            crate::piecewise::PiecewiseLinear::non_negative(p).unwrap();
+        }
+        assert!(importance_preset("steep", (0.0, 1.0), &tf()).is_none());
     }
 
     #[test]

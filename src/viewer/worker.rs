@@ -88,6 +88,8 @@ pub struct Done {
     pub regions: u64,
     /// The selection's predicted image RMS (0 for the methods without one).
     pub predicted_rms: f64,
+    /// Segments the CPU methods integrated (0 for the GPU methods, which do not count).
+    pub segments: u64,
     /// Time steps of the volume shown (1 for a 3-D one).
     pub time_steps: usize,
     pub against_reference: Option<Metrics>,
@@ -204,6 +206,7 @@ fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job)
         setup_seconds: 0.0,
         regions: 0,
         predicted_rms: 0.0,
+        segments: 0,
         time_steps: 1,
         against_reference: None,
         info: None,
@@ -240,6 +243,7 @@ fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job)
         Ok(frame) => {
             done.seconds = frame.seconds;
             done.setup_seconds = frame.setup_seconds;
+            done.segments = frame.counts.segments;
             done.regions = if method.uses_selection() { p.selection.counts().regions } else { 0 };
             done.predicted_rms = if method.uses_selection() { p.selection.predicted_rms().unwrap_or(0.0) } else { 0.0 };
             if job.reference {
