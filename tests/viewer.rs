@@ -14,6 +14,8 @@
 //!
 //! Each test starts its own Xvfb on a free display; `./run` installs xvfb and x11-apps (xwd).
 
+mod common;
+
 use bonvol::compare::compare;
 use bonvol::framebuffer::Framebuffer;
 use bonvol::viewer::panel::WIDTH as PANEL_WIDTH;
@@ -273,4 +275,37 @@ fn the_panel_shows_the_histogram_and_its_edits_render_as_saved() {
         std::fs::read(&rendered).unwrap() == std::fs::read(stem.with_extension("png")).unwrap(),
         "render of the saved scene differs from the saved PNG"
     );
+}
+
+/// The time-step slider of a 4-D volume: the step's frame is what `bonvol render` makes of the
+/// saved scene (the volume in memory is used again, not read again), and differs from step 0's.
+#[test]
+fn a_time_step_set_from_the_panel_renders_as_saved() {
+    let data = common::dataset("fmri_example4d");
+    let session = run_session(
+        &["--data", data.to_str().unwrap(), "--size", "96x96"],
+        "key b\nkey s\nset time-step 1\nkey s\ntouch READY\nwait 2500\nkey esc\n",
+    );
+    let dir = session.dir.path();
+    let mut frames = Vec::new();
+    for k in 0..2 {
+        let stem = dir.join(format!("bonvol-view-00{k}"));
+        let toml = std::fs::read_to_string(stem.with_extension("toml")).unwrap();
+        assert!(toml.contains(&format!("time_step = {k}")), "{toml}");
+        let rendered = dir.join(format!("render-{k}.png"));
+        let r = Command::new(env!("CARGO_BIN_EXE_bonvol"))
+            .args(["render", stem.with_extension("toml").to_str().unwrap(), "--out"])
+            .arg(&rendered)
+            .output()
+            .unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let saved = std::fs::read(stem.with_extension("png")).unwrap();
+        assert!(std::fs::read(&rendered).unwrap() == saved, "step {k}: render of the saved scene differs");
+        frames.push(Framebuffer::load(&stem.with_extension("png")).unwrap().0);
+    }
+    let m = compare(&frames[0], &frames[1]).unwrap();
+    assert!(m.max > 0.01, "the two time steps drew the same frame (max {})", m.max);
+    let (w, h, _) = &session.screen;
+    assert_eq!((*w, *h), (96 + PANEL_WIDTH as u32, 96));
+    assert!(frame_area_difference(&session.screen, &frames[1]) <= 1.0, "the window shows step 1");
 }

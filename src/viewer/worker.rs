@@ -197,6 +197,12 @@ impl Worker {
     }
 }
 
+/// Whether two scenes read the same volume (all its time steps are in memory).
+fn same_source(a: &Scene, b: &Scene) -> bool {
+    let (a, b) = (&a.data, &b.data);
+    a.dataset == b.dataset && a.series == b.series && a.synthetic == b.synthetic && a.downsample_xy == b.downsample_xy
+}
+
 fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job) -> Done {
     let mut done = Done {
         image: Err(String::new()),
@@ -228,6 +234,15 @@ fn render(renderers: &mut Renderers, prepared: &mut Option<Prepared>, job: &Job)
             p.scene.selection = job.scene.selection.clone();
             if let Err(e) = p.set_optics(&job.scene) {
                 return fail(done, e.to_string());
+            }
+        }
+        (Some(p), Change::All) if same_source(&p.scene, &job.scene) => {
+            // Another time step or importance function of the volume in memory: made again
+            // from its samples, nothing read again.
+            let old = prepared.take().expect("checked above");
+            match Prepared::new(job.scene.clone(), old.volume, old.label) {
+                Ok(p) => *prepared = Some(p),
+                Err(e) => return fail(done, e.to_string()),
             }
         }
         _ => match job.scene.prepare() {
