@@ -1,8 +1,10 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
 // The GPU compute ray caster: one invocation per pixel, the same selection as the CPU ray caster,
-// walked front to back with an explicit stack. Mirrors src/cpu/{mod,ray,traverse}.rs; the optical
-// model is include/optics.glsl. Node and fit layouts are src/tree/mod.rs's #[repr(C)] structs.
+// flattened to a region id per cell (src/gpu/raycast.rs `flatten`) and walked front to back cell
+// by cell (a 3-D DDA): no stack, so nothing can overflow. Mirrors src/cpu/{mod,ray}.rs and the
+// segments of src/cpu/traverse.rs; the optical model is include/optics.glsl. Node and fit layouts
+// are src/tree/mod.rs's #[repr(C)] structs.
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -16,15 +18,18 @@ layout(std430, binding = 3) readonly buffer Samples { float samples[]; };
 layout(std430, binding = 4) readonly buffer TfX { float tf_x[]; };
 layout(std430, binding = 5) readonly buffer TfRgba { vec4 tf_rgba[]; };
 layout(std430, binding = 6) readonly buffer Splits { float splits[]; };
-layout(std430, binding = 7) readonly buffer Zero { uint zero_prefix[]; };
-#define PARAMS_BINDING 8
+#define PARAMS_BINDING 7
 #include "params.glsl"
-layout(rgba32f, binding = 9) writeonly uniform image2D out_image;
+layout(rgba32f, binding = 8) writeonly uniform image2D out_image;
+layout(std430, binding = 9) readonly buffer Regions { uint regions[]; };
+layout(std430, binding = 10) readonly buffer Bricks { uint bricks[]; };
 
 #include "optics.glsl"
 
 const uint UNREACHED = 0u, DESCEND = 1u, CONSTANT = 2u, TRILINEAR = 3u, CELL = 4u, EMPTY = 5u, CLIPPED = 6u;
-const uint STACK = 64u;
+// Region ids: nothing drawn, an exact cell, FIRST_REGION + packed node of a coarse region.
+const uint UNDRAWN = 0u, EXACT_CELL = 1u, FIRST_REGION = 2u;
+const uint BRICK = 8u;
 
 // Ray state (src/cpu/ray.rs RayState).
 vec3 R_o, R_d, R_inv, R_view;
@@ -42,14 +47,6 @@ float t_plane(uint axis, uint plane) {
 
 bool ray_done() { return R_acc.a >= P.optics.y; }
 
-bool zero_over(float lo, float hi) {
-    uint last = P.counts.z - 1u;
-    float b0 = (lo - P.zero.x) * P.zero.y, b1 = (hi - P.zero.x) * P.zero.y;
-    uint a = b0 <= 0.0 ? 0u : min(uint(b0), last);
-    uint b = b1 <= 0.0 ? 0u : min(uint(b1), last);
-    return zero_prefix[b + 1u] == zero_prefix[a];
-}
-
 void integrate(float ta, float tb) {
     float cue = P.optics.z;
     float depth = 1.0;
@@ -58,16 +55,6 @@ void integrate(float ta, float tb) {
         depth = 1.0 - cue * clamp(rel, 0.0, 1.0);
     }
     R_acc = over(R_acc, integrate_segment(tb - ta, R_view, depth));
-}
-
-// RayState::integrate_box; with `grads`, PT.g already holds the corner gradients.
-void integrate_box(float c[8], uvec3 lo, uvec3 hi, float ta, float tb, bool grads) {
-    vec3 lov = vec3(lo), ext = vec3(hi - lo);
-    vec3 u0 = (R_o + R_d * ta - lov) / ext;
-    vec3 u1 = (R_o + R_d * tb - lov) / ext;
-    patch_new(c, u0, u1 - u0, vec3(1.0) / (ext * P.scale.xyz));
-    PT.has_grad = grads;
-    integrate(ta, tb);
 }
 
 vec3 central_gradient(uvec3 c) {
@@ -81,106 +68,105 @@ vec3 central_gradient(uvec3 c) {
     return g;
 }
 
-void cell(uvec3 c, float ta, float tb) {
-    if (tb <= ta) return;
-    float k[8];
-    float lo = 1.0 / 0.0, hi = -1.0 / 0.0;
-    for (uint i = 0u; i < 8u; i++) {
-        k[i] = sample_at(c + uvec3(i & 1u, (i >> 1u) & 1u, i >> 2u));
-        lo = min(lo, k[i]);
-        hi = max(hi, k[i]);
-    }
-    if (zero_over(lo, hi)) return;
-    bool grads = mode(MODE_SHADING) && mode(MODE_CENTRAL);
-    if (grads) {
-        for (uint i = 0u; i < 8u; i++) PT.g[i] = central_gradient(c + uvec3(i & 1u, (i >> 1u) & 1u, i >> 2u));
-    }
-    integrate_box(k, c, c + uvec3(1u), ta, tb, grads);
+// The ray parameter where it leaves cell `c` through each axis' far plane (∞ along an axis it
+// does not move on): computed from integer planes, as the CPU computes crossings, and for all three
+// axes at once (indexing a vector by a per-ray axis is slow on a CPU rasteriser).
+vec3 exits(ivec3 c, ivec3 step_) {
+    vec3 planes = vec3(c + max(step_, ivec3(0)));
+    vec3 t = (planes - R_o) * R_inv;
+    return mix(t, vec3(1.0 / 0.0), equal(step_, ivec3(0)));
 }
 
-uint octant_rank(uint mask, uint o) {
-    uint r = 0u;
-    for (uint q = 0u; q < o; q++) if ((q & ~mask) == 0u) r++;
-    return r;
+// Where a walk is: the cell, its exits, and the coarse region open since `open_t`.
+ivec3 W_c, W_step;
+vec3 W_next;
+float W_t;
+uint W_open;
+float W_open_t;
+
+// The next segment to integrate, front to back: an exact cell (`EXACT_CELL`, its cell in `cell_out`)
+// or a coarse region leaving (its id), over [sa, sb]; `UNDRAWN` when the walk reached t1. Ties are
+// taken one axis at a time (x, then y, then z; the cell between gets an empty segment), as the CPU
+// traversal takes them.
+uint next_segment(float t1, out uvec3 cell_out, out float sa, out float sb) {
+    uvec3 cells = P.cells.xyz;
+    uvec3 bdims = (cells + uvec3(BRICK - 1u)) / BRICK;
+    while (W_t < t1) {
+        bool mx = W_next.x <= W_next.y && W_next.x <= W_next.z;
+        bool my = !mx && W_next.y <= W_next.z;
+        float te = min(min(min(W_next.x, W_next.y), W_next.z), t1);
+        uvec3 uc = uvec3(W_c);
+        uvec3 b = uc / BRICK;
+        uint id = UNDRAWN;
+        if (bricks[b.x + bdims.x * (b.y + bdims.y * b.z)] != 0u) id = regions[uc.x + cells.x * (uc.y + cells.y * uc.z)];
+        if (id != W_open && te > W_t) {
+            uint closing = W_open;
+            float from = W_open_t;
+            W_open = id >= FIRST_REGION ? id : UNDRAWN;
+            W_open_t = W_t;
+            // The region ends where this cell begins; the cell is looked at again next call.
+            if (closing >= FIRST_REGION) { sa = from; sb = W_t; return closing; }
+        }
+        bool exact = id == EXACT_CELL && te > W_t;
+        sa = W_t; sb = te; cell_out = uc;
+        W_t = te;
+        W_c += ivec3(mx, my, !mx && !my) * W_step;
+        if (any(lessThan(W_c, ivec3(0))) || any(greaterThanEqual(W_c, ivec3(cells)))) W_t = t1;
+        else W_next = exits(W_c, W_step);
+        if (exact) return EXACT_CELL;
+    }
+    if (W_open >= FIRST_REGION) {
+        sa = W_open_t; sb = t1;
+        uint closing = W_open;
+        W_open = UNDRAWN;
+        return closing;
+    }
+    return UNDRAWN;
 }
 
-// src/cpu/traverse.rs, with the recursion unrolled onto a stack (children pushed farthest first).
-void traverse(float t0, float t1) {
-    uint st_node[STACK];
-    float st_a[STACK], st_b[STACK];
-    uint sp = 0u;
-    st_node[0] = 0u; st_a[0] = t0; st_b[0] = t1; sp = 1u;
-    while (sp > 0u && !ray_done()) {
-        sp--;
-        uint i = st_node[sp];
-        float ta = st_a[sp], tb = st_b[sp];
-        if (tb <= ta) continue;
-        Node n = nodes[i];
-        uint d = decisions[i];
-        if (d == CONSTANT) {
-            patch_constant(fits[i].mean);
-            integrate(ta, tb);
-        } else if (d == TRILINEAR) {
-            integrate_box(fits[i].corners, n.lo, n.hi, ta, tb, false);
-        } else if (d == CELL) {
-            cell(n.lo, ta, tb);
-        } else if (d == DESCEND) {
-            uint level = n.info & 255u;
-            uint mask = (n.info >> 8u) & 7u;
-            uint half_ = 1u << (level - 1u);
-            float cr_t[3];
-            uint cr_a[3];
-            uint nc = 0u;
-            uint octant = 0u;
-            for (uint a = 0u; a < 3u; a++) {
-                if ((mask & (1u << a)) == 0u) continue;
-                uint plane = n.lo[a] + half_;
-                float ts = t_plane(a, plane);
-                bool above;
-                if (R_d[a] > 0.0) above = ta >= ts;
-                else if (R_d[a] < 0.0) above = ta < ts;
-                else above = R_o[a] >= float(plane);
-                if (above) octant |= 1u << a;
-                if (ts > ta && ts < tb) { cr_t[nc] = ts; cr_a[nc] = a; nc++; }
+// Walks the cells the ray crosses in [t0, t1] front to back, integrating one segment per turn of
+// the loop: on a SIMD rasteriser the rays of a batch then integrate together instead of each
+// waiting through the others' integrations.
+void walk(float t0, float t1) {
+    vec3 x = R_o + R_d * t0;
+    W_step = ivec3(sign(R_d));
+    vec3 f = floor(x);
+    // On a face, moving down: the cell below.
+    W_c = clamp(ivec3(f) - ivec3(lessThan(R_d, vec3(0.0))) * ivec3(equal(x, f)), ivec3(0), ivec3(P.cells.xyz) - 1);
+    W_next = exits(W_c, W_step);
+    W_t = t0;
+    W_open = UNDRAWN;
+    W_open_t = t0;
+    for (;;) {
+        uvec3 c;
+        float sa, sb;
+        uint seg = next_segment(t1, c, sa, sb);
+        if (seg == UNDRAWN) return;
+        if (seg == EXACT_CELL) {
+            float k[8];
+            for (uint i = 0u; i < 8u; i++) k[i] = sample_at(c + uvec3(i & 1u, (i >> 1u) & 1u, i >> 2u));
+            bool grads = mode(MODE_SHADING) && mode(MODE_CENTRAL);
+            if (grads) {
+                for (uint i = 0u; i < 8u; i++) PT.g[i] = central_gradient(c + uvec3(i & 1u, (i >> 1u) & 1u, i >> 2u));
             }
-            // Sort the (at most three) crossings.
-            for (uint x = 0u; x < nc; x++)
-                for (uint y = x + 1u; y < nc; y++)
-                    if (cr_t[y] < cr_t[x]) {
-                        float tt = cr_t[x]; cr_t[x] = cr_t[y]; cr_t[y] = tt;
-                        uint aa = cr_a[x]; cr_a[x] = cr_a[y]; cr_a[y] = aa;
-                    }
-            // The segments inside this node, nearest first.
-            uint seg_oct[4];
-            float seg_a[4], seg_b[4];
-            uint ns = 0u;
-            float t = ta;
-            for (uint k = 0u; k <= nc; k++) {
-                float t_next = k < nc ? cr_t[k] : tb;
-                if (t_next > t) { seg_oct[ns] = octant; seg_a[ns] = t; seg_b[ns] = t_next; ns++; }
-                if (k < nc) octant ^= 1u << cr_a[k];
-                t = t_next;
-            }
-            if (level == 1u) {
-                for (uint k = 0u; k < ns; k++) {
-                    uvec3 c = n.lo + uvec3(seg_oct[k] & 1u, (seg_oct[k] >> 1u) & 1u, (seg_oct[k] >> 2u) & 1u);
-                    cell(c, seg_a[k], seg_b[k]);
-                    if (ray_done()) return;
-                }
+            vec3 lov = vec3(c);
+            patch_new(k, R_o + R_d * sa - lov, R_d * (sb - sa), vec3(1.0) / P.scale.xyz);
+            PT.has_grad = grads;
+        } else {
+            uint k = seg - FIRST_REGION;
+            if (decisions[k] == CONSTANT) {
+                patch_constant(fits[k].mean);
             } else {
-                for (uint k = ns; k > 0u; k--) {
-                    uint child = n.first_child + octant_rank(mask, seg_oct[k - 1u]);
-                    // Skipped without a push, as the CPU skips them without a call.
-                    uint dc = decisions[child];
-                    if (dc == EMPTY || dc == CLIPPED || dc == UNREACHED) continue;
-                    if (sp >= STACK) return; // never: the host refuses trees deeper than (STACK − 1) / 3 levels
-                    st_node[sp] = child;
-                    st_a[sp] = seg_a[k - 1u];
-                    st_b[sp] = seg_b[k - 1u];
-                    sp++;
-                }
+                Node n = nodes[k];
+                vec3 lov = vec3(n.lo), ext = vec3(n.hi - n.lo);
+                vec3 u0 = (R_o + R_d * sa - lov) / ext;
+                vec3 u1 = (R_o + R_d * sb - lov) / ext;
+                patch_new(fits[k].corners, u0, u1 - u0, vec3(1.0) / (ext * P.scale.xyz));
+                PT.has_grad = false;
             }
         }
+        integrate(sa, sb);
+        if (ray_done()) return;
     }
 }
 
@@ -219,7 +205,7 @@ void main() {
         t0 = max(t0, min(ta, tb));
         t1 = min(t1, max(ta, tb));
     }
-    if (hit && t1 > t0) traverse(t0, t1);
+    if (hit && t1 > t0) walk(t0, t1);
     vec3 rgb = R_acc.rgb + (1.0 - R_acc.a) * P.background.rgb;
     imageStore(out_image, ivec2(px), vec4(rgb, R_acc.a));
 }

@@ -145,11 +145,6 @@ impl ZeroTable {
         }
     }
 
-    /// `(lo, 1 / bin width, prefix counts)`: what the GPU renderers upload to answer the same queries.
-    pub fn parts(&self) -> (f32, f32, &[u32]) {
-        (self.lo, self.inv_width, &self.prefix)
-    }
-
     /// True only when `f` is zero everywhere on `[lo, hi]`.
     #[inline]
     pub fn is_zero_over(&self, lo: f32, hi: f32) -> bool {

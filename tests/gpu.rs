@@ -208,8 +208,10 @@ fn shader_constants_mirror_the_rust() {
         Decision::Clipped as u32
     );
     assert!(comp.contains(&codes), "raycast.comp decision codes differ from selection::Decision");
-    let stack = format!("const uint STACK = {}u;", bonvol::gpu::raycast::TRAVERSAL_STACK);
-    assert!(comp.contains(&stack), "raycast.comp STACK differs from TRAVERSAL_STACK");
+    use bonvol::gpu::raycast::{BRICK, EXACT_CELL, FIRST_REGION, UNDRAWN};
+    let grid = format!("const uint UNDRAWN = {UNDRAWN}u, EXACT_CELL = {EXACT_CELL}u, FIRST_REGION = {FIRST_REGION}u;");
+    assert!(comp.contains(&grid), "raycast.comp region ids differ from src/gpu/raycast.rs");
+    assert!(comp.contains(&format!("const uint BRICK = {BRICK}u;")), "raycast.comp BRICK differs");
     // The mode bits of the parameter block.
     use bonvol::gpu::modes::*;
     let modes = format!(

@@ -10,12 +10,11 @@ layout(std140, binding = PARAMS_BINDING) uniform Params {
     vec4 optics;  // tolerance, termination, depth cue
     vec4 shade;   // ambient, diffuse, specular, shininess
     vec4 shade2;  // opacity, range lo, range hi, min gradient
-    vec4 zero;    // lo, 1 / bin width
     uvec4 dims;   // samples of the whole volume
     uvec4 cells;
     uvec4 sample_lo;   // first uploaded sample
     uvec4 sample_dims; // uploaded block
-    uvec4 counts; // tf points, splits, zero bins, flags (1 persp, 2 accurate, 4 shading, 8 central differences, 16 test pattern)
+    uvec4 counts; // tf points, splits, unused, flags (1 persp, 2 accurate, 4 shading, 8 central differences, 16 test pattern)
     uvec4 size;
     mat4 view_proj; // world to Vulkan clip space (the raster methods)
 } P;

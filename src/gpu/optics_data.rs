@@ -30,7 +30,6 @@ pub(super) struct Params {
     pub optics: [f32; 4],
     pub shade: [f32; 4],
     pub shade2: [f32; 4],
-    pub zero: [f32; 4],
     pub dims: [u32; 4],
     pub cells: [u32; 4],
     pub sample_lo: [u32; 4],
@@ -60,7 +59,7 @@ fn v4(v: Vec3, w: f32) -> [f32; 4] {
 
 impl Params {
     /// Camera, clip box, optics and shading of the scene; the renderer fills its own fields
-    /// (samples, zero table) after.
+    /// (the uploaded sample block) after.
     pub fn new(p: &Prepared, tf: &TfBuffers) -> Params {
         let c = &p.camera;
         let mut flags = 0;

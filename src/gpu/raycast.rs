@@ -1,10 +1,15 @@
 //! `--method gpu`: the compute ray caster (`shaders/raycast.comp`).
 //!
-//! Uploads, once per selection and transfer function and into device-local buffers, only what the
-//! selection reaches: the nodes it decided on (re-indexed, children stay contiguous because a
-//! refined node's children are all decided), their fits and decisions, and the block of samples the
-//! drawn cells need (plus a one-sample border for central differences). The shader mirrors the CPU
-//! traversal and optical model; the image is an RGBA32F storage image read back into a
+//! Uploads, once per selection and transfer function and into device-local buffers, what the
+//! selection draws: the nodes it decided on (re-indexed), their fits and decisions, the block of
+//! samples the drawn cells need (plus a one-sample border for central differences), and the
+//! selection flattened for a GPU to step through: per cell, the region that draws it (0 where
+//! nothing does, 1 for an exact cell, 2 + node for a coarse region), and per brick of
+//! [`BRICK`]³ cells whether any cell in it is drawn. A ray walks cells front to back (a 3-D DDA,
+//! its plane crossings computed from integer planes as the CPU's are), skips undrawn bricks cell
+//! by cell with one load each, integrates each exact cell, and integrates a coarse region once,
+//! from the cell where it enters it to the cell where it leaves — the CPU traversal's segments,
+//! with no stack: nothing can overflow. The image is an RGBA32F storage image read back into a
 //! [`Framebuffer`].
 
 use super::driver::{
@@ -24,10 +29,16 @@ use std::cell::{Cell, RefCell};
 use std::sync::Arc;
 use std::time::Instant;
 
-/// `STACK` of `shaders/raycast.comp` (pinned by the shader-constants test).
-pub const TRAVERSAL_STACK: u32 = 64;
+/// Cells per brick edge: `BRICK` of `shaders/raycast.comp` (pinned by the shader-constants test).
+pub const BRICK: u32 = 8;
 
-const BINDINGS: [vk::DescriptorType; 10] = [
+/// Region ids of the flattened selection: undrawn, an exact cell; a coarse region is
+/// `FIRST_REGION` + its packed node index.
+pub const UNDRAWN: u32 = 0;
+pub const EXACT_CELL: u32 = 1;
+pub const FIRST_REGION: u32 = 2;
+
+const BINDINGS: [vk::DescriptorType; 11] = [
     vk::DescriptorType::STORAGE_BUFFER, // nodes
     vk::DescriptorType::STORAGE_BUFFER, // fits
     vk::DescriptorType::STORAGE_BUFFER, // decisions
@@ -35,9 +46,10 @@ const BINDINGS: [vk::DescriptorType; 10] = [
     vk::DescriptorType::STORAGE_BUFFER, // tf x
     vk::DescriptorType::STORAGE_BUFFER, // tf rgba
     vk::DescriptorType::STORAGE_BUFFER, // splits
-    vk::DescriptorType::STORAGE_BUFFER, // zero table
     vk::DescriptorType::UNIFORM_BUFFER, // params
     vk::DescriptorType::STORAGE_IMAGE,  // output
+    vk::DescriptorType::STORAGE_BUFFER, // region per cell
+    vk::DescriptorType::STORAGE_BUFFER, // drawn bricks
 ];
 
 /// The compute ray caster: its pipelines, made once per context and combination of modes, and what
@@ -87,11 +99,10 @@ struct SceneBuffers {
     key: SceneKey,
     /// Nodes, fits, decisions, samples.
     bufs: [Buffer; 4],
+    /// Region per cell, drawn flag per brick.
+    grid: [Buffer; 2],
     tf: TfBuffers,
-    zero: Buffer,
-    /// Zero table `lo`, `1 / bin width` and bins; the uploaded sample block.
-    zero_params: [f32; 2],
-    zero_bins: u32,
+    /// The uploaded sample block.
     sample_lo: [u32; 3],
     sample_dims: [u32; 3],
 }
@@ -112,6 +123,9 @@ struct Packed {
     samples: Vec<f32>,
     sample_lo: [u32; 3],
     sample_dims: [u32; 3],
+    /// Region id per cell (x fastest) and drawn flag per brick.
+    regions: Vec<u32>,
+    bricks: Vec<u32>,
 }
 
 impl GpuRaycaster {
@@ -174,15 +188,6 @@ impl GpuRaycaster {
                 "image {w}x{h} exceeds the device's 2-D limit {max2d}; use --method cpu"
             )));
         }
-        // The traversal stack takes at most 3 more entries per level below the root (a node's 4
-        // segments, one of them taken at once) plus the root's: refused here, so the shader's
-        // guard never cuts a ray short.
-        let levels = p.tree.nodes().first().map_or(0, |n| n.level());
-        if 3 * levels + 1 > TRAVERSAL_STACK {
-            return Err(GpuError::Unsupported(format!(
-                "a tree of {levels} levels needs more than the ray caster's {TRAVERSAL_STACK}-entry stack; use --method cpu"
-            )));
-        }
         let mut scene = self.scene.borrow_mut();
         let reuse = scene.as_ref().is_some_and(|s| s.key.matches(p));
         self.reused.set(reuse);
@@ -199,10 +204,8 @@ impl GpuRaycaster {
         let target = target.as_mut().expect("just made");
 
         let mut params = Params::new(p, &scene.tf);
-        params.zero = [scene.zero_params[0], scene.zero_params[1], 0.0, 0.0];
         params.sample_lo = [scene.sample_lo[0], scene.sample_lo[1], scene.sample_lo[2], 0];
         params.sample_dims = [scene.sample_dims[0], scene.sample_dims[1], scene.sample_dims[2], 0];
-        params.counts[2] = scene.zero_bins;
         params.counts[3] |= extra_flags;
         target.params.write(as_bytes(std::slice::from_ref(&params)))?;
 
@@ -216,9 +219,10 @@ impl GpuRaycaster {
         let mut set = self.set.borrow_mut();
         if set.as_ref().is_none_or(|(m, _)| *m != modes) {
             let mut bindings: Vec<Binding> = scene.bufs.iter().map(Binding::Storage).collect();
-            bindings.extend([&scene.tf.x, &scene.tf.rgba, &scene.tf.splits, &scene.zero].map(Binding::Storage));
+            bindings.extend([&scene.tf.x, &scene.tf.rgba, &scene.tf.splits].map(Binding::Storage));
             bindings.push(Binding::Uniform(&target.params));
             bindings.push(Binding::StorageImage(&target.image));
+            bindings.extend(scene.grid.iter().map(Binding::Storage));
             *set = Some((modes, DescriptorSet::new(dev, pipeline.set_layout, &bindings)?));
         }
         let set = &set.as_ref().expect("just made").1;
@@ -253,25 +257,21 @@ impl GpuRaycaster {
 impl SceneBuffers {
     fn new(dev: &Arc<Device>, p: &Prepared, key: SceneKey) -> Result<SceneBuffers, GpuError> {
         let packed = pack(p);
-        let (lo, hi) = p.volume.range();
-        let zero = ZeroTable::new(&p.optics.tf.opacity(), lo, hi, 4096);
-        let (zlo, zinv, prefix) = zero.parts();
         let data = [
             (as_bytes(&packed.nodes), "nodes"),
             (as_bytes(&packed.fits), "fits"),
             (as_bytes(&packed.decisions), "decisions"),
             (as_bytes(&packed.samples), "samples"),
-            (as_bytes(prefix), "zero table"),
+            (as_bytes(&packed.regions), "region per cell"),
+            (as_bytes(&packed.bricks), "drawn bricks"),
         ];
-        let [nodes, fits, decisions, samples, zero]: [Buffer; 5] =
-            Buffer::device_storage(dev, &data)?.try_into().unwrap_or_else(|_| unreachable!("five buffers"));
+        let [nodes, fits, decisions, samples, regions, bricks]: [Buffer; 6] =
+            Buffer::device_storage(dev, &data)?.try_into().unwrap_or_else(|_| unreachable!("six buffers"));
         Ok(SceneBuffers {
             key,
             bufs: [nodes, fits, decisions, samples],
+            grid: [regions, bricks],
             tf: TfBuffers::new(dev, p)?,
-            zero,
-            zero_params: [zlo, zinv],
-            zero_bins: (prefix.len() - 1) as u32,
             sample_lo: packed.sample_lo,
             sample_dims: packed.sample_dims,
         })
@@ -334,9 +334,11 @@ fn pack(p: &Prepared) -> Packed {
         fits.push(tree.fits()[i]);
         decs.push(*d as u32);
     }
+    let (regions, bricks) = flatten(p, &remap);
     let dims = p.volume.dims();
     if lo[0] == u32::MAX {
-        return Packed { nodes, fits, decisions: decs, samples: vec![0.0], sample_lo: [0; 3], sample_dims: [1; 3] };
+        let (samples, sample_lo, sample_dims) = (vec![0.0], [0; 3], [1; 3]);
+        return Packed { nodes, fits, decisions: decs, samples, sample_lo, sample_dims, regions, bricks };
     }
     // Samples lo..=hi of the cells, plus one on each side for central differences.
     let lo = [0, 1, 2].map(|a| lo[a].saturating_sub(1));
@@ -350,5 +352,60 @@ fn pack(p: &Prepared) -> Packed {
             samples.extend_from_slice(&frame[row..row + sd[0] as usize]);
         }
     }
-    Packed { nodes, fits, decisions: decs, samples, sample_lo: lo, sample_dims: sd }
+    Packed { nodes, fits, decisions: decs, samples, sample_lo: lo, sample_dims: sd, regions, bricks }
+}
+
+/// The selection as a region id per cell and a drawn flag per brick (see the module doc). A cell
+/// the CPU would skip as transparent (its 8 samples' range, through the same zero table) is
+/// undrawn, so bricks of such cells are skipped whole.
+fn flatten(p: &Prepared, remap: &[u32]) -> (Vec<u32>, Vec<u32>) {
+    let cells = p.tree.cells();
+    let n = cells.map(|c| c as usize);
+    let mut regions = vec![UNDRAWN; n[0] * n[1] * n[2]];
+    let (lo, hi) = p.volume.range();
+    let zero = ZeroTable::new(&p.optics.tf.opacity(), lo, hi, 4096);
+    let (samples, dims) = (p.samples(), p.volume.dims());
+    let visible = |c: [u32; 3]| {
+        let (mut a, mut b) = (f32::INFINITY, f32::NEG_INFINITY);
+        for k in 0..8usize {
+            let [x, y, z] = [c[0] as usize + (k & 1), c[1] as usize + ((k >> 1) & 1), c[2] as usize + (k >> 2)];
+            let v = samples[x + dims[0] * (y + dims[1] * z)];
+            a = a.min(v);
+            b = b.max(v);
+        }
+        !zero.is_zero_over(a, b)
+    };
+    let mut fill = |lo: [u32; 3], hi: [u32; 3], id: &dyn Fn([u32; 3]) -> u32| {
+        for z in lo[2]..hi[2] {
+            for y in lo[1]..hi[1] {
+                for x in lo[0]..hi[0] {
+                    regions[x as usize + n[0] * (y as usize + n[1] * z as usize)] = id([x, y, z]);
+                }
+            }
+        }
+    };
+    let exact = |c: [u32; 3]| if visible(c) { EXACT_CELL } else { UNDRAWN };
+    let tree = &p.tree;
+    for (i, d) in p.selection.decisions().iter().enumerate() {
+        let node = &tree.nodes()[i];
+        match d {
+            Decision::Constant | Decision::Trilinear => fill(node.lo, node.hi, &|_| FIRST_REGION + remap[i]),
+            Decision::Cell => fill(node.lo, node.hi, &exact),
+            Decision::Descend if node.level() == 1 => fill(node.lo, node.hi, &exact),
+            _ => {}
+        }
+    }
+    let b = cells.map(|c| c.div_ceil(BRICK) as usize);
+    let mut bricks = vec![0u32; b[0] * b[1] * b[2]];
+    for z in 0..n[2] {
+        for y in 0..n[1] {
+            for x in 0..n[0] {
+                if regions[x + n[0] * (y + n[1] * z)] != UNDRAWN {
+                    let k = [x, y, z].map(|v| v / BRICK as usize);
+                    bricks[k[0] + b[0] * (k[1] + b[1] * k[2])] = 1;
+                }
+            }
+        }
+    }
+    (regions, bricks)
 }
