@@ -97,8 +97,8 @@ uint next_segment(float t1, out uvec3 cell_out, out float sa, out float sb) {
         float te = min(min(min(W_next.x, W_next.y), W_next.z), t1);
         uvec3 uc = uvec3(W_c);
         uvec3 b = uc / BRICK;
-        uint id = UNDRAWN;
-        if (bricks[b.x + bdims.x * (b.y + bdims.y * b.z)] != 0u) id = regions[uc.x + cells.x * (uc.y + cells.y * uc.z)];
+        bool drawn = bricks[b.x + bdims.x * (b.y + bdims.y * b.z)] != 0u;
+        uint id = drawn ? regions[uc.x + cells.x * (uc.y + cells.y * uc.z)] : UNDRAWN;
         if (id != W_open && te > W_t) {
             uint closing = W_open;
             float from = W_open_t;
@@ -106,6 +106,25 @@ uint next_segment(float t1, out uvec3 cell_out, out float sa, out float sb) {
             W_open_t = W_t;
             // The region ends where this cell begins; the cell is looked at again next call.
             if (closing >= FIRST_REGION) { sa = from; sb = W_t; return closing; }
+        }
+        if (!drawn) {
+            // Out of the brick in one step: through the nearest of its far planes; on the other
+            // axes the cell is where the ray is, kept inside the brick against rounding.
+            ivec3 first = ivec3(b * BRICK), last = min(first + int(BRICK), ivec3(cells)) - 1;
+            vec3 planes = vec3(mix(first, last + 1, greaterThan(W_step, ivec3(0))));
+            vec3 tb = mix((planes - R_o) * R_inv, vec3(1.0 / 0.0), equal(W_step, ivec3(0)));
+            bool bx = tb.x <= tb.y && tb.x <= tb.z;
+            bool by = !bx && tb.y <= tb.z;
+            bvec3 out_axis = bvec3(bx, by, !bx && !by);
+            float t_out = min(min(tb.x, tb.y), tb.z);
+            if (t_out >= t1) { W_t = t1; break; }
+            vec3 at = floor(R_o + R_d * t_out);
+            ivec3 beyond = mix(first - 1, last + 1, greaterThan(W_step, ivec3(0)));
+            W_c = mix(clamp(ivec3(at), first, last), beyond, out_axis);
+            W_t = max(t_out, W_t);
+            if (any(lessThan(W_c, ivec3(0))) || any(greaterThanEqual(W_c, ivec3(cells)))) W_t = t1;
+            else W_next = exits(W_c, W_step);
+            continue;
         }
         bool exact = id == EXACT_CELL && te > W_t;
         sa = W_t; sb = te; cell_out = uc;

@@ -117,6 +117,17 @@ fn ray_hard_cases_match_cpu() {
                 agree(g, &s, &format!("{data} az {az} el {el} persp {persp} distance {distance:?}"));
             }
         }
+        // Clip boxes cutting cells and coarse regions at fractional planes, and one whose cells
+        // are all outside the drawn bricks but one slab.
+        for clip in [[5.5, 0.0, 10.25, 50.0, 40.0, 63.0], [0.0, 30.0, 0.0, 64.0, 31.5, 64.0]] {
+            let mut s = scene("neghip", 32);
+            s.selection.use_optical_target(0.05);
+            s.selection.clip = Some(clip);
+            s.camera.azimuth = 35.0;
+            s.camera.elevation = 25.0;
+            s.camera.projection = Projection::Persp;
+            agree(g, &s, &format!("neghip clip {clip:?}"));
+        }
     });
 }
 
