@@ -323,6 +323,25 @@ impl App {
                 }
                 self.redraw();
             }
+            Action::SetClip(_)
+            | Action::SetMaxError(_)
+            | Action::SetTolerance(_)
+            | Action::SetTimeStep(_)
+            | Action::SetIntegrator(_)
+            | Action::SetTransfer(_)
+            | Action::EditTransfer(_)
+            | Action::SetImportance(_)
+            | Action::MoveImportance(..) => self.apply_setting(action),
+            Action::Save => self.save(),
+            Action::Reference => self.request(Change::Nothing, true),
+            Action::Help => println!("{}", controls::help()),
+            Action::Quit => event_loop.exit(),
+        }
+    }
+
+    /// The panel's settings (also script lines): what they change, and the frame they ask for.
+    fn apply_setting(&mut self, action: Action) {
+        match action {
             Action::SetClip(clip) => {
                 let cells = self.info().map(|i| i.cells.map(|c| c as f32));
                 let keeps_some = |c: &[f32; 6]| cells.is_none_or(|n| (0..3).all(|a| c[a] < n[a] && c[a + 3] > 0.0));
@@ -372,10 +391,7 @@ impl App {
                 points.move_to(i, value, weight);
                 self.set_importance(points);
             }
-            Action::Save => self.save(),
-            Action::Reference => self.request(Change::Nothing, true),
-            Action::Help => println!("{}", controls::help()),
-            Action::Quit => event_loop.exit(),
+            _ => unreachable!("apply passes only settings"),
         }
     }
 
