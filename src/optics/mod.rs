@@ -361,7 +361,7 @@ const FAST_TOLERANCE: f32 = 2e-3;
 /// How many times the fast integrator may halve a piece.
 const REFINE_DEPTH: u32 = 6;
 
-/// Deepest bisection of one piece (2¹² sub-steps); the GPU's traversal stack is sized by it.
+/// Deepest bisection of one piece (2¹² sub-steps); the GPU's bisection stack is sized by it.
 pub const MAX_DEPTH: u32 = 12;
 
 /// A sub-interval of a piece: its end states and its one-step estimate.
