@@ -167,7 +167,9 @@ impl Swapchain {
         // Colour attachment is guaranteed for surfaces; the copy's destination and source are not.
         let needed = vk::ImageUsageFlags::TRANSFER_DST | vk::ImageUsageFlags::COLOR_ATTACHMENT;
         if !caps.supported_usage_flags.contains(needed) {
-            return Err(GpuError::Unsupported("the window surface cannot be a copy destination and colour attachment".into()));
+            return Err(GpuError::Unsupported(
+                "the window surface cannot be a copy destination and colour attachment".into(),
+            ));
         }
         self.capturable = caps.supported_usage_flags.contains(vk::ImageUsageFlags::TRANSFER_SRC);
         let usage = if self.capturable { needed | vk::ImageUsageFlags::TRANSFER_SRC } else { needed };
