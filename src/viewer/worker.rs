@@ -28,7 +28,8 @@ pub enum Change {
     Selection,
     /// Transfer function, integrator, shading: new optics and selection on the same volume.
     Optics,
-    /// Data (another time step): prepare again.
+    /// Data (another time step) or importance (the tree's weights): prepared again, from the
+    /// volume in memory where the scene reads the same source.
     All,
 }
 
@@ -50,14 +51,20 @@ pub struct DataInfo {
 }
 
 impl DataInfo {
-    fn of(p: &Prepared) -> DataInfo {
+    /// What `p` shows; the histogram and derived function are taken from `same_data` (made for
+    /// the same samples) where given, as each is a pass over the samples.
+    fn of(p: &Prepared, same_data: Option<&DataInfo>) -> DataInfo {
         let stats = p.tree.stats();
         let range = (stats.min, stats.max);
         let importance = p.tree.importance().map(|f| f.points().to_vec());
+        let (histogram, derived) = match same_data {
+            Some(d) => (d.histogram.clone(), d.derived.clone()),
+            None => (Histogram::of(p.samples(), range), TransferFunction::default_for(&p.volume, p.time_step).points()),
+        };
         DataInfo {
-            histogram: Histogram::of(p.samples(), range),
+            histogram,
             transfer: p.optics.tf.points(),
-            derived: TransferFunction::default_for(&p.volume, p.time_step).points(),
+            derived,
             importance,
             framing: p.framing,
             world: p.world,
@@ -156,7 +163,8 @@ impl Worker {
                 }
                 let mut result = render(&mut renderers, &mut prepared, &job);
                 if let Some(p) = prepared.as_ref().filter(|_| job.change >= Change::Optics || info.is_none()) {
-                    info = Some(Arc::new(DataInfo::of(p)));
+                    let same_data = info.as_deref().filter(|_| job.change == Change::Optics);
+                    info = Some(Arc::new(DataInfo::of(p, same_data)));
                 }
                 result.info = info.clone();
                 if tx.send(Reply::Frame(Box::new(result))).is_err() {
