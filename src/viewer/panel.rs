@@ -102,7 +102,9 @@ fn method_and_model(ui: &mut egui::Ui, view: &PanelView, actions: &mut Vec<Actio
     ui.horizontal(|ui| {
         ui.label("error model");
         let optical = sel.error_model == ErrorModel::Optical;
-        if ui.radio(optical, "optical").clicked() && !optical || ui.radio(!optical, "paper").clicked() && optical {
+        // Both drawn every frame; a click on the one not chosen switches.
+        let (to_optical, to_paper) = (ui.radio(optical, "optical").clicked(), ui.radio(!optical, "paper").clicked());
+        if to_optical && !optical || to_paper && optical {
             actions.push(Action::ToggleErrorModel);
         }
     });
