@@ -822,6 +822,16 @@ impl ApplicationHandler for App {
         let inner = window.inner_size();
         self.window_size = (inner.width, inner.height);
         self.window = Some(window);
+        // Now the scale is known: ask for the frame's size beside a panel of that many pixels
+        // (the window system may refuse; Resized says what it gave).
+        let (image, panel) = ((self.scene.image.width, self.scene.image.height), self.panel_pixels());
+        if self.window_size != (image.0 + panel, image.1) {
+            if let Some(w) = &self.window {
+                if let Some(now) = w.request_inner_size(PhysicalSize::new(image.0 + panel, image.1)) {
+                    self.window_size = (now.width, now.height);
+                }
+            }
+        }
         self.relayout();
         let proxy = self.proxy.clone();
         self.worker = Some(Worker::spawn(self.opts.gpu.clone(), move || {
