@@ -264,17 +264,19 @@ fn the_panel_shows_the_histogram_and_its_edits_render_as_saved() {
     // The saved scene names the edited function and renders to the same PNG bytes.
     let toml = std::fs::read_to_string(stem.with_extension("toml")).unwrap();
     assert!(toml.contains("[transfer]") && toml.contains("[50.0, 1.0, 0.2, 0.0, 0.2]"), "{toml}");
-    let rendered = dir.join("render.png");
+    assert!(renders_to_its_png(&stem), "render of the saved scene differs from the saved PNG");
+}
+
+/// Whether `bonvol render STEM.toml` writes exactly the bytes of the viewer's `STEM.png`.
+fn renders_to_its_png(stem: &Path) -> bool {
+    let rendered = stem.with_extension("render.png");
     let r = Command::new(env!("CARGO_BIN_EXE_bonvol"))
         .args(["render", stem.with_extension("toml").to_str().unwrap(), "--out"])
         .arg(&rendered)
         .output()
         .unwrap();
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    assert!(
-        std::fs::read(&rendered).unwrap() == std::fs::read(stem.with_extension("png")).unwrap(),
-        "render of the saved scene differs from the saved PNG"
-    );
+    std::fs::read(&rendered).unwrap() == std::fs::read(stem.with_extension("png")).unwrap()
 }
 
 /// The time-step slider of a 4-D volume: the step's frame is what `bonvol render` makes of the
@@ -292,15 +294,7 @@ fn a_time_step_set_from_the_panel_renders_as_saved() {
         let stem = dir.join(format!("bonvol-view-00{k}"));
         let toml = std::fs::read_to_string(stem.with_extension("toml")).unwrap();
         assert!(toml.contains(&format!("time_step = {k}")), "{toml}");
-        let rendered = dir.join(format!("render-{k}.png"));
-        let r = Command::new(env!("CARGO_BIN_EXE_bonvol"))
-            .args(["render", stem.with_extension("toml").to_str().unwrap(), "--out"])
-            .arg(&rendered)
-            .output()
-            .unwrap();
-        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-        let saved = std::fs::read(stem.with_extension("png")).unwrap();
-        assert!(std::fs::read(&rendered).unwrap() == saved, "step {k}: render of the saved scene differs");
+        assert!(renders_to_its_png(&stem), "step {k}: render of the saved scene differs");
         frames.push(Framebuffer::load(&stem.with_extension("png")).unwrap().0);
     }
     let m = compare(&frames[0], &frames[1]).unwrap();

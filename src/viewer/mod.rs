@@ -8,38 +8,38 @@
 //! and the tests use, at the window's size; the window thread only puts the framebuffer on screen
 //! ([`crate::gpu::driver::Swapchain`]: the PNG's bytes, copied), so what is saved with `S` is what
 //! is shown. The window has its own Vulkan instance and device for presenting; the render thread
-//! has the renderers' own.
+//! has the renderers' own. This file holds the event loop, the actions and the script; what a
+//! present draws is in `display.rs`, what the panel's settings change in `settings.rs`.
 
 pub mod annotations;
 pub mod controls;
+mod display;
 pub mod overlay;
 pub mod panel;
+mod settings;
 pub mod transfer_editor;
 pub mod worker;
 
 use crate::compare::Metrics;
-use crate::gpu::driver::{
-    Capture, Device, DeviceNeeds, Instance, Overlay, PresentRequest, Presented, Surface, Swapchain,
-};
+use crate::gpu::driver::{Device, DeviceNeeds, Instance, Surface, Swapchain};
 use crate::gpu::{ContextOptions, GpuError, VkContext};
 use crate::render::Method;
 use crate::scene::{ErrorModel, Scene};
-use controls::{Action, Step, TransferEdit};
+use controls::{Action, Step};
+use display::Interface;
 use overlay::EguiOverlay;
-use panel::{FrameNumbers, PanelState, PanelView};
 use raw_window_handle::{HasDisplayHandle, HasWindowHandle, RawWindowHandle};
 use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use transfer_editor::ControlPoints;
 use winit::application::ApplicationHandler;
 use winit::dpi::PhysicalSize;
 use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop, EventLoopProxy};
 use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
-use worker::{Change, DataInfo, Done, Job, Reply, Worker};
+use worker::{Change, Done, Job, Reply, Worker};
 
 /// What `bonvol view` was asked for.
 pub struct ViewerOptions {
@@ -112,26 +112,6 @@ impl Presenter {
         let swapchain = Swapchain::new(&device, &surface, size.width, size.height)?;
         let overlay = EguiOverlay::new(&device, swapchain.format)?;
         Ok(Presenter { overlay, swapchain, _surface: surface, _device: device, instance })
-    }
-}
-
-/// The interface's input side: egui's context, its winit glue, and the panel's own state.
-struct Interface {
-    ctx: egui::Context,
-    state: egui_winit::State,
-    panel: PanelState,
-    /// The side panel is shown.
-    shown: bool,
-    /// The bounding box and axes are drawn over the frame.
-    annotations: bool,
-}
-
-impl Interface {
-    fn new(window: &Window) -> Interface {
-        let ctx = egui::Context::default();
-        let id = ctx.viewport_id();
-        let state = egui_winit::State::new(ctx.clone(), id, window, Some(window.scale_factor() as f32), None, None);
-        Interface { ctx, state, panel: PanelState::default(), shown: true, annotations: true }
     }
 }
 
@@ -338,63 +318,6 @@ impl App {
             Action::Quit => event_loop.exit(),
         }
     }
-
-    /// The panel's settings (also script lines): what they change, and the frame they ask for.
-    fn apply_setting(&mut self, action: Action) {
-        match action {
-            Action::SetClip(clip) => {
-                let cells = self.info().map(|i| i.cells.map(|c| c as f32));
-                let keeps_some = |c: &[f32; 6]| cells.is_none_or(|n| (0..3).all(|a| c[a] < n[a] && c[a + 3] > 0.0));
-                if clip.as_ref().is_some_and(|c| !keeps_some(c)) {
-                    println!("clip box {clip:?} leaves nothing of the volume ({cells:?} cells)");
-                    return;
-                }
-                self.scene.selection.clip = clip;
-                self.request(Change::Selection, false);
-            }
-            Action::SetMaxError(e) => {
-                self.scene.selection.use_optical_target(e);
-                self.request(Change::Selection, false);
-            }
-            Action::SetTolerance(t) => {
-                self.scene.selection.use_paper_rule(t);
-                self.request(Change::Selection, false);
-            }
-            Action::SetTimeStep(t) => {
-                let steps = self.last.as_ref().map_or(1, |d| d.time_steps);
-                let t = t.min(steps - 1);
-                if t != self.scene.data.time_step {
-                    self.scene.data.time_step = t;
-                    self.request(Change::All, false);
-                }
-            }
-            Action::SetIntegrator(i) => {
-                self.scene.render.integrator = i;
-                self.request(Change::Optics, false);
-            }
-            Action::SetTransfer(points) => self.set_transfer(points),
-            Action::EditTransfer(edit) => {
-                if let Some(points) = self.edited_transfer(&edit) {
-                    self.set_transfer(points);
-                }
-            }
-            Action::SetImportance(points) => self.set_importance(points),
-            Action::MoveImportance(i, value, weight) => {
-                let Some(mut points) = self.info().and_then(|d| d.importance.clone()) else {
-                    println!("this scene has no importance function");
-                    return;
-                };
-                if i >= points.len() {
-                    println!("no importance point {i}: there are {}", points.len());
-                    return;
-                }
-                points.move_to(i, value, weight);
-                self.set_importance(points);
-            }
-            _ => unreachable!("apply passes only settings"),
-        }
-    }
-
     /// How much to reduce frames while orbiting: enough that the last full frame's time, shrunk
     /// by the factor squared, fits a 30 Hz frame (at most 4; 1 when frames are already quick).
     fn interactive_reduction(&self) -> u32 {
@@ -436,72 +359,6 @@ impl App {
         }
         self.redraw();
     }
-
-    /// What the interface shows of the data, from the last frame.
-    fn info(&self) -> Option<&DataInfo> {
-        self.last.as_ref().and_then(|d| d.info.as_deref())
-    }
-
-    /// The transfer function's points after `edit`, or `None` (said why) when it does not apply.
-    fn edited_transfer(&self, edit: &TransferEdit) -> Option<Vec<[f32; 5]>> {
-        let Some(info) = self.info() else {
-            println!("no frame yet: nothing to edit");
-            return None;
-        };
-        let mut points = info.transfer.clone();
-        let exists = |i: usize| {
-            let ok = i < points.len();
-            if !ok {
-                println!("no transfer-function point {i}: there are {}", points.len());
-            }
-            ok
-        };
-        match edit {
-            TransferEdit::Move { index, value, opacity } if exists(*index) => points.move_to(*index, *value, *opacity),
-            TransferEdit::Add { value, opacity } => {
-                points.add(*value, *opacity);
-            }
-            TransferEdit::Colour { index, rgb } if exists(*index) => points[*index][1..4].copy_from_slice(rgb),
-            TransferEdit::Delete(index) if exists(*index) => {
-                if !points.delete(*index) {
-                    println!("a transfer function keeps at least two points");
-                    return None;
-                }
-            }
-            TransferEdit::Preset(name) => {
-                points = transfer_editor::preset(name, info.histogram.range, &info.derived)?;
-            }
-            _ => return None,
-        }
-        Some(points)
-    }
-
-    /// Draws with these transfer-function points (data units) from now on. The first edit of a
-    /// scene without its own function keeps the view: that scene's zoom was multiplied by the
-    /// derived function's framing, and a scene with a function is not framed.
-    fn set_transfer(&mut self, points: Vec<[f32; 5]>) {
-        if let Err(e) = crate::transfer::TransferFunction::new(&points) {
-            println!("transfer function: {e}");
-            return;
-        }
-        if self.scene.transfer.is_none() {
-            self.scene.camera.zoom *= self.info().map_or(1.0, |i| i.framing);
-        }
-        self.scene.transfer = Some(crate::scene::TransferSpec { points, normalized: false });
-        self.request(Change::Optics, false);
-    }
-
-    /// Uses these importance points (data units): the tree's fits are weighted by them, so the
-    /// scene is prepared again.
-    fn set_importance(&mut self, points: Vec<[f32; 2]>) {
-        if let Err(e) = crate::piecewise::PiecewiseLinear::non_negative(points.clone()) {
-            println!("importance function: {e}");
-            return;
-        }
-        self.scene.importance = Some(crate::scene::ImportanceSpec { points, normalized: false });
-        self.request(Change::All, false);
-    }
-
     /// Writes the frame on screen as PNG and EXR, with the scene that made it.
     fn save(&mut self) {
         let Some(Done { image: Ok(fb), scene, method, .. }) = &self.last else {
@@ -561,134 +418,6 @@ impl App {
         }
         t
     }
-
-    /// The panel's width in pixels (0 while hidden).
-    fn panel_pixels(&self) -> u32 {
-        match (&self.interface, &self.window) {
-            (Some(ui), Some(w)) if ui.shown => (panel::WIDTH * w.scale_factor() as f32).round() as u32,
-            _ => 0,
-        }
-    }
-
-    /// The frame's size in a window of this inner size: what the panel leaves.
-    fn frame_size(&self, (w, h): (u32, u32)) -> (u32, u32) {
-        (w.saturating_sub(self.panel_pixels()).max(1), h.max(1))
-    }
-
-    fn redraw(&self) {
-        if let Some(w) = &self.window {
-            w.request_redraw();
-        }
-    }
-
-    /// Draws the panel (when shown) and the last good frame beside it, and writes the window's
-    /// capture where a `screenshot` asked.
-    fn present(&mut self, event_loop: &ActiveEventLoop) {
-        let actions = match self.draw_interface() {
-            Ok(a) => a,
-            Err(e) => {
-                self.error = Some(e.into());
-                event_loop.exit();
-                return;
-            }
-        };
-        let offset = [self.panel_pixels(), 0];
-        let shown = self.interface.as_ref().is_some_and(|ui| ui.shown || ui.annotations);
-        let (Some(p), Some(_)) = (&mut self.presenter, &self.window) else { return };
-        let frame = match &self.last {
-            Some(Done { image: Ok(fb), .. }) => Some(fb),
-            _ => None,
-        };
-        // A reduced frame fills the frame's place, each pixel a block.
-        let enlarged = frame
-            .filter(|fb| fb.width < self.scene.image.width)
-            .map(|fb| enlarge(fb, self.scene.image.width, self.scene.image.height));
-        let frame = enlarged.as_ref().or(frame);
-        let mut captured = None;
-        for _ in 0..3 {
-            let overlay = shown.then_some(&mut p.overlay as &mut dyn Overlay);
-            let req = PresentRequest { frame, offset, overlay, capture: self.screenshot.is_some() };
-            match p.swapchain.present(req) {
-                Ok((Presented::Rebuilt, _)) => continue,
-                Ok((_, shot)) => {
-                    captured = shot;
-                    break;
-                }
-                Err(e) => {
-                    self.error = Some(e.into());
-                    event_loop.exit();
-                    return;
-                }
-            }
-        }
-        if let Some(path) = self.screenshot.take() {
-            if let Err(e) = save_capture(captured, &path) {
-                self.error = Some(ViewerError::Io(format!("screenshot {}: {e}", path.display())));
-                event_loop.exit();
-                return;
-            }
-            println!("screenshot {}", path.display());
-        }
-        for a in actions {
-            self.apply(a, event_loop);
-        }
-    }
-
-    /// Runs one egui frame of the panel and hands its meshes to the overlay; returns what was
-    /// asked for in it.
-    fn draw_interface(&mut self) -> Result<Vec<Action>, GpuError> {
-        let (Some(ui), Some(w), Some(p)) = (&mut self.interface, &self.window, &mut self.presenter) else {
-            return Ok(Vec::new());
-        };
-        if !ui.shown && !ui.annotations {
-            return Ok(Vec::new());
-        }
-        let last = self.last.as_ref();
-        let view = PanelView {
-            scene: &self.scene,
-            method: self.method,
-            info: last.and_then(|d| d.info.as_deref()),
-            frame: last.map(|d| FrameNumbers {
-                seconds: d.seconds,
-                setup_seconds: d.setup_seconds,
-                regions: d.regions,
-                segments: d.segments,
-                predicted_rms: d.predicted_rms,
-            }),
-            metrics: self.last_metrics.as_ref(),
-            error: self.last_error.as_deref(),
-            busy: self.busy,
-            time_steps: last.map_or(1, |d| d.time_steps),
-            probe: self.probe.as_ref().map(|(_, hit)| hit.as_ref()),
-        };
-        let raw = ui.state.take_egui_input(w);
-        let mut actions = Vec::new();
-        let (shown, annotate) = (ui.shown, ui.annotations);
-        let boxes = last.and_then(|d| Some((d.camera?, d.info.as_deref()?)));
-        let clip = self.scene.selection.clip;
-        let image = (self.scene.image.width, self.scene.image.height);
-        let output = ui.ctx.run_ui(raw, |root| {
-            actions = if shown { panel::show(root, &view, &mut ui.panel, annotate) } else { Vec::new() };
-            if let (true, Some((camera, info))) = (annotate, boxes) {
-                let ppp = root.ctx().pixels_per_point();
-                let left = if shown { panel::WIDTH } else { 0.0 };
-                // The frame's place on screen; a reduced frame is drawn enlarged to fill it.
-                let size = egui::vec2(image.0 as f32, image.1 as f32) / ppp;
-                let rect = egui::Rect::from_min_size(egui::pos2(left, 0.0), size);
-                let at = annotations::Placement { rect, scale: image.0 as f32 / camera.width as f32 / ppp };
-                let layer = egui::LayerId::new(egui::Order::Foreground, egui::Id::new("annotations"));
-                annotations::draw(&root.ctx().layer_painter(layer), &at, &camera, &info.world, info.cells, clip);
-            }
-        });
-        let again = output.viewport_output.get(&egui::ViewportId::ROOT).is_some_and(|v| v.repaint_delay.is_zero());
-        ui.state.handle_platform_output(w, output.platform_output.clone());
-        p.overlay.prepare(&ui.ctx, output)?;
-        if again {
-            w.request_redraw();
-        }
-        Ok(actions)
-    }
-
     /// Runs script steps while nothing is rendering (and no asked-for resize is outstanding).
     fn run_script(&mut self, event_loop: &ActiveEventLoop) {
         while !self.busy && self.pending.is_none() && self.screenshot.is_none() && !self.script_probe {
@@ -736,52 +465,6 @@ impl App {
             }
         }
     }
-}
-
-impl App {
-    /// The window has a new (non-zero) size: rebuild the swapchain and render at the size the
-    /// panel leaves.
-    fn resized(&mut self, size: PhysicalSize<u32>, event_loop: &ActiveEventLoop) {
-        self.window_size = (size.width, size.height);
-        if let Some(p) = &mut self.presenter {
-            if let Err(e) = p.swapchain.rebuild(size.width, size.height) {
-                self.error = Some(e.into());
-                event_loop.exit();
-                return;
-            }
-        }
-        self.relayout();
-    }
-
-    /// Renders at the size the window and the panel leave, if that changed.
-    fn relayout(&mut self) {
-        let (w, h) = self.frame_size(self.window_size);
-        if (w, h) != (self.scene.image.width, self.scene.image.height) {
-            self.scene.image.width = w;
-            self.scene.image.height = h;
-            self.request(Change::Camera, false);
-        }
-    }
-}
-
-/// `fb` scaled up to `width × height` by repeating pixels (nearest neighbour).
-fn enlarge(fb: &crate::framebuffer::Framebuffer, width: u32, height: u32) -> crate::framebuffer::Framebuffer {
-    let mut out = crate::framebuffer::Framebuffer::new(width, height);
-    for y in 0..height {
-        let sy = (y as u64 * fb.height as u64 / height as u64) as u32;
-        for x in 0..width {
-            let sx = (x as u64 * fb.width as u64 / width as u64) as u32;
-            out.pixels[(y * width + x) as usize] = fb.pixels[(sy * fb.width + sx) as usize];
-        }
-    }
-    out
-}
-
-/// Writes a window capture as PNG.
-fn save_capture(shot: Option<Capture>, path: &std::path::Path) -> Result<(), String> {
-    let shot = shot.ok_or("this window system's surface cannot be read back")?;
-    let bytes: Vec<u8> = shot.rgb.iter().flatten().copied().collect();
-    image::save_buffer(path, &bytes, shot.width, shot.height, image::ColorType::Rgb8).map_err(|e| e.to_string())
 }
 
 /// The X11 window id (for `xwd -id`), or 0 on other window systems.
@@ -955,22 +638,5 @@ impl ApplicationHandler for App {
             drop(p);
             self.presenter_messages = messages.texts();
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_reduced_frame_is_enlarged_block_by_block() {
-        let mut fb = crate::framebuffer::Framebuffer::new(3, 2);
-        for (k, p) in fb.pixels.iter_mut().enumerate() {
-            *p = [k as f32, 0.0, 0.0, 1.0];
-        }
-        let big = enlarge(&fb, 9, 5);
-        let at = |x: u32, y: u32| big.pixels[(y * 9 + x) as usize][0];
-        assert_eq!((at(0, 0), at(2, 0), at(3, 0), at(8, 0)), (0.0, 0.0, 1.0, 2.0));
-        assert_eq!((at(0, 2), at(0, 3), at(8, 4)), (0.0, 3.0, 5.0), "rows: 5 from 2");
     }
 }
