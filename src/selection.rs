@@ -477,7 +477,9 @@ fn tally(
     counts
 }
 
-fn cell_skipped(cell: [u32; 3], samples: &[f32], dims: [usize; 3], params: &SelectionParams) -> bool {
+/// Whether a cell draws nothing: outside the clip box, or its 8 samples' range transparent (the
+/// selection's count and the GPU ray caster's flattened selection both ask).
+pub(crate) fn cell_skipped(cell: [u32; 3], samples: &[f32], dims: [usize; 3], params: &SelectionParams) -> bool {
     let hi = cell.map(|c| c + 1);
     if params.clip.as_ref().is_some_and(|c| c.misses(cell, hi)) {
         return true;

@@ -19,9 +19,8 @@ use super::optics_data::modes::PATTERN;
 use super::optics_data::{Params, TfBuffers};
 use super::GpuError;
 use crate::framebuffer::Framebuffer;
-use crate::piecewise::ZeroTable;
 use crate::scene::Prepared;
-use crate::selection::Decision;
+use crate::selection::{cell_skipped, Decision};
 use crate::transfer::TransferFunction;
 use crate::tree::{BonNode, NodeFit};
 use ash::vk;
@@ -356,25 +355,14 @@ fn pack(p: &Prepared) -> Packed {
 }
 
 /// The selection as a region id per cell and a drawn flag per brick (see the module doc). A cell
-/// the CPU would skip as transparent (its 8 samples' range, through the same zero table) is
+/// the selection counts as skipped (transparent over its 8 samples' range, or clipped) is
 /// undrawn, so bricks of such cells are skipped whole.
 fn flatten(p: &Prepared, remap: &[u32]) -> (Vec<u32>, Vec<u32>) {
     let cells = p.tree.cells();
     let n = cells.map(|c| c as usize);
     let mut regions = vec![UNDRAWN; n[0] * n[1] * n[2]];
-    let (lo, hi) = p.volume.range();
-    let zero = ZeroTable::new(&p.optics.tf.opacity(), lo, hi, 4096);
-    let (samples, dims) = (p.samples(), p.volume.dims());
-    let visible = |c: [u32; 3]| {
-        let (mut a, mut b) = (f32::INFINITY, f32::NEG_INFINITY);
-        for k in 0..8usize {
-            let [x, y, z] = [c[0] as usize + (k & 1), c[1] as usize + ((k >> 1) & 1), c[2] as usize + (k >> 2)];
-            let v = samples[x + dims[0] * (y + dims[1] * z)];
-            a = a.min(v);
-            b = b.max(v);
-        }
-        !zero.is_zero_over(a, b)
-    };
+    let (samples, dims, params) = (p.samples(), p.volume.dims(), p.selection.params());
+    let visible = |c: [u32; 3]| !cell_skipped(c, samples, dims, params);
     let mut fill = |lo: [u32; 3], hi: [u32; 3], id: &dyn Fn([u32; 3]) -> u32| {
         for z in lo[2]..hi[2] {
             for y in lo[1]..hi[1] {
