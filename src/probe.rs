@@ -3,6 +3,8 @@
 //! value at that point and the value the region's model gives it. Ray marching at a quarter of a
 //! voxel is plenty for one pixel, and it needs nothing of the renderers.
 
+use crate::cpu::ray::box_span;
+use crate::optics::patch::trilinear;
 use crate::prepared::Prepared;
 use crate::selection::Decision;
 use glam::Vec3;
@@ -30,7 +32,7 @@ pub fn probe(p: &Prepared, i: u32, j: u32) -> Option<Probe> {
     let ray = p.camera.ray(i, j);
     let (o, d) = (p.world.to_index(ray.origin), ray.dir / p.world.scale);
     let (lo, hi) = p.clipped_box();
-    let (t0, t1) = clip(o, d, lo, hi)?;
+    let (t0, t1) = box_span(o, d, Vec3::ONE / d, lo, hi)?;
     let step = 0.25 / d.length();
     let mut t = t0;
     while t <= t1 {
@@ -48,7 +50,7 @@ fn region_at(p: &Prepared, x: Vec3) -> Option<Probe> {
     let (tree, decisions) = (&p.tree, p.selection.decisions());
     let cells = tree.cells();
     let x = x.clamp(Vec3::ZERO, Vec3::from(cells.map(|c| c as f32)) - Vec3::splat(1e-4));
-    let value = trilinear(p, x);
+    let value = data_at(p, x);
     let mut i = 0;
     loop {
         let n = &tree.nodes()[i];
@@ -66,7 +68,7 @@ fn region_at(p: &Prepared, x: Vec3) -> Option<Probe> {
             Decision::Trilinear => {
                 let size = Vec3::from(n.hi.map(|h| h as f32)) - Vec3::from(n.lo.map(|l| l as f32));
                 let u = (x - Vec3::from(n.lo.map(|l| l as f32))) / size;
-                return Some(hit(lerp8(&tree.fits()[i].corners, u), Some(i), Decision::Trilinear));
+                return Some(hit(trilinear(&tree.fits()[i].corners, u), Some(i), Decision::Trilinear));
             }
             Decision::Cell => return Some(hit(value, Some(i), Decision::Cell)),
             Decision::Descend if n.level() == 1 => {
@@ -78,7 +80,7 @@ fn region_at(p: &Prepared, x: Vec3) -> Option<Probe> {
 }
 
 /// The data at index-space point `x` (inside the volume).
-fn trilinear(p: &Prepared, x: Vec3) -> f32 {
+fn data_at(p: &Prepared, x: Vec3) -> f32 {
     let dims = p.volume.dims();
     let c = x.floor();
     let base = [c.x as usize, c.y as usize, c.z as usize].map(|v| v as u32);
@@ -92,31 +94,7 @@ fn trilinear(p: &Prepared, x: Vec3) -> f32 {
         );
         s[xi + dims[0] * (yi + dims[1] * zi)]
     };
-    lerp8(&std::array::from_fn(at), x - c)
-}
-
-/// Trilinear interpolation of 8 corners (x-high = bit 0, y-high = bit 1, z-high = bit 2).
-fn lerp8(c: &[f32; 8], u: Vec3) -> f32 {
-    let l = |a: f32, b: f32, t: f32| a + (b - a) * t;
-    let x: [f32; 4] = std::array::from_fn(|k| l(c[2 * k], c[2 * k + 1], u.x));
-    l(l(x[0], x[1], u.y), l(x[2], x[3], u.y), u.z)
-}
-
-/// `[t0, t1]` of the ray `o + t·d` (t ≥ 0) inside the box `[lo, hi]`.
-fn clip(o: Vec3, d: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32)> {
-    let (mut t0, mut t1) = (0.0f32, f32::INFINITY);
-    for a in 0..3 {
-        if d[a] == 0.0 {
-            if o[a] < lo[a] || o[a] > hi[a] {
-                return None;
-            }
-            continue;
-        }
-        let (ta, tb) = ((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]);
-        t0 = t0.max(ta.min(tb));
-        t1 = t1.min(ta.max(tb));
-    }
-    (t1 > t0).then_some((t0, t1))
+    trilinear(&std::array::from_fn(at), x - c)
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@
 //! computed alone, so the image is bit-identical for any number of threads.
 
 mod grid;
-mod ray;
+pub(crate) mod ray;
 mod traverse;
 
 use crate::framebuffer::Framebuffer;

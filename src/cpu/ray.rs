@@ -69,6 +69,23 @@ impl<'a> Frame<'a> {
     }
 }
 
+/// `[t0, t1]` of the ray `o + t·d` (`inv_d = 1 / d`) inside the box `[lo, hi]`, from `t = 0` on.
+pub(crate) fn box_span(o: Vec3, d: Vec3, inv_d: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32)> {
+    let (mut t0, mut t1) = (0.0f32, f32::INFINITY);
+    for a in 0..3 {
+        if d[a] == 0.0 {
+            if o[a] < lo[a] || o[a] > hi[a] {
+                return None;
+            }
+            continue;
+        }
+        let (ta, tb) = ((lo[a] - o[a]) * inv_d[a], (hi[a] - o[a]) * inv_d[a]);
+        t0 = t0.max(ta.min(tb));
+        t1 = t1.min(ta.max(tb));
+    }
+    (t1 > t0).then_some((t0, t1))
+}
+
 /// A ray's geometry in index space plus its accumulated colour.
 pub(crate) struct RayState {
     pub o: Vec3,
@@ -108,19 +125,7 @@ impl RayState {
 
     /// `[t0, t1]` of the ray inside the box `[lo, hi]` (index space), starting no earlier than 0.
     pub fn clip(&self, lo: Vec3, hi: Vec3) -> Option<(f32, f32)> {
-        let (mut t0, mut t1) = (0.0f32, f32::INFINITY);
-        for a in 0..3 {
-            if self.d[a] == 0.0 {
-                if self.o[a] < lo[a] || self.o[a] > hi[a] {
-                    return None;
-                }
-                continue;
-            }
-            let (ta, tb) = ((lo[a] - self.o[a]) * self.inv_d[a], (hi[a] - self.o[a]) * self.inv_d[a]);
-            t0 = t0.max(ta.min(tb));
-            t1 = t1.min(ta.max(tb));
-        }
-        (t1 > t0).then_some((t0, t1))
+        box_span(self.o, self.d, self.inv_d, lo, hi)
     }
 
     #[inline]
