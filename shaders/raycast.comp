@@ -8,7 +8,7 @@
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-struct Node { uvec3 lo; uint first_child; uvec3 hi; uint info; };
+struct Node { uvec3 lo; uint pad0; uvec3 hi; uint pad1; };
 struct Fit { float corners[8]; float mean; float vmin; float vmax; float e0; float e1; float e2; float e3; float pad; };
 
 layout(std430, binding = 0) readonly buffer Nodes { Node nodes[]; };

@@ -6,7 +6,7 @@ use crate::camera::Camera;
 use crate::piecewise::ZeroTable;
 use crate::scene::WorldFrame;
 use crate::transfer::TransferFunction;
-use crate::volume::Volume;
+use crate::volume::{SampleSlice, Volume};
 use glam::Vec3;
 
 /// The zoom at which the part of the volume that `tf` does not make transparent fills `camera`'s
@@ -15,7 +15,7 @@ use glam::Vec3;
 /// transparent everywhere keeps zoom 1.
 pub fn framing_zoom(
     volume: &Volume,
-    samples: &[f32],
+    samples: SampleSlice,
     tf: &TransferFunction,
     world: &WorldFrame,
     camera: &Camera,
@@ -27,7 +27,7 @@ pub fn framing_zoom(
     // Per axis, how many shown samples each index plane holds; the box keeps the middle 99 % of
     // them, so stray voxels (a CT table's edge, noise around an MR head) do not set the frame.
     let mut planes: [Vec<u64>; 3] = dims.map(|n| vec![0; n]);
-    for (i, &v) in samples.iter().enumerate() {
+    for (i, v) in samples.values().enumerate() {
         if !zero.is_zero_over(v, v) {
             planes[0][i % nx] += 1;
             planes[1][(i / nx) % ny] += 1;

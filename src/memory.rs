@@ -2,9 +2,11 @@
 //! machine has: a header that claims a volume the machine cannot hold is refused with what it would
 //! need, instead of growing until the kernel kills the process.
 //!
-//! The estimate counts what every render holds: the samples as `f32` (all time steps), one time
-//! step's octree (node records and fits, closed-form node count, plus the selection's per-node
-//! state), and the file's bytes while they are decoded. Method buffers (GPU copies, textures) are
+//! The estimate counts the peak of loading and what every render holds: the samples as `f32` while
+//! they are decoded and narrowed ([`crate::volume::Samples`]; all time steps) together with the
+//! file's bytes or the narrowed copy, whichever is larger, and one time step's octree (node records,
+//! the kept fits of levels 2 and up, from the closed-form node count, plus the selection's per-node
+//! state). Method buffers (GPU copies, textures) are
 //! checked against the device's own budget where they are made. Available memory is the kernel's
 //! `MemAvailable`; `BONVOL_MEMORY` (bytes, or with a K/M/G suffix) overrides it.
 
@@ -21,9 +23,15 @@ pub fn needed(dims: [usize; 3], time_steps: usize, file_bytes_per_sample: usize)
     let step: u64 = dims.iter().map(|&n| n as u64).product();
     let total = step * time_steps.max(1) as u64;
     let cells = dims.map(|n| n.saturating_sub(1) as u32);
-    let nodes: u64 = bon_nodes_per_level(cells).iter().sum();
-    let per_node = (std::mem::size_of::<BonNode>() + std::mem::size_of::<NodeFit>()) as u64 + SELECTION_BYTES_PER_NODE;
-    total * (4 + file_bytes_per_sample as u64) + nodes * per_node
+    let per_level = bon_nodes_per_level(cells);
+    let nodes: u64 = per_level.iter().sum();
+    let kept_fits: u64 = per_level.iter().skip(2).sum();
+    let per_node = std::mem::size_of::<BonNode>() as u64 + SELECTION_BYTES_PER_NODE;
+    // The narrowed copy is at most 2 bytes a sample, or none when the values stay f32.
+    let beside_f32 = (file_bytes_per_sample as u64).max(2);
+    // The fit index: 12 bytes per 64 nodes.
+    let index = nodes.div_ceil(64) * 12;
+    total * (4 + beside_f32) + nodes * per_node + kept_fits * std::mem::size_of::<NodeFit>() as u64 + index
 }
 
 /// Refuses a volume whose [`needed`] bytes exceed the memory available.
@@ -97,16 +105,17 @@ mod tests {
             let v = Synthetic::parse(spec).unwrap().generate().unwrap();
             let tree = BonTree::build(&v, 0, None).unwrap();
             let samples = v.dims().iter().product::<usize>() as u64;
-            let estimate = needed(v.dims(), 1, 0) - 4 * samples;
+            let estimate = needed(v.dims(), 1, 0) - 6 * samples;
             let built = tree.bytes() as u64 + tree.nodes().len() as u64 * SELECTION_BYTES_PER_NODE;
             assert!(estimate >= built && estimate <= built + built / 4, "{spec}: {estimate} vs {built}");
         }
     }
 
-    /// A 1024³ byte volume needs about 19 GB (what the hostile-input report measured).
+    /// A 1024³ byte volume needs about 11 GB at the peak: 6.4 GB while its samples are decoded and
+    /// narrowed, 3.7 GB of nodes and selection state, 1.2 GB of kept fits.
     #[test]
     fn a_gigavoxel_needs_its_gigabytes() {
         let need = needed([1024; 3], 1, 1) as f64 / 1e9;
-        assert!((16.0..22.0).contains(&need), "{need} GB");
+        assert!((10.5..12.0).contains(&need), "{need} GB");
     }
 }

@@ -11,7 +11,7 @@ use crate::scene::{validate, CameraSpec, ErrorModel, ImageSpec, Scene, SceneErro
 use crate::selection::{ClipBox, Selection, SelectionParams};
 use crate::transfer::TransferFunction;
 use crate::tree::BonTree;
-use crate::volume::Volume;
+use crate::volume::{SampleSlice, Volume};
 use glam::Vec3;
 use std::sync::Arc;
 use std::time::Instant;
@@ -181,7 +181,7 @@ impl Prepared {
     }
 
     /// The samples of the rendered time step.
-    pub fn samples(&self) -> &[f32] {
+    pub fn samples(&self) -> SampleSlice<'_> {
         self.volume.frame(self.time_step).expect("time step validated in Prepared::new")
     }
 }
@@ -228,7 +228,7 @@ fn make_optics(scene: &Scene, tf: TransferFunction, camera: &Camera) -> Optics {
 /// image error model is always given, so every selection predicts its image RMS.
 fn select(
     tree: &BonTree,
-    samples: &[f32],
+    samples: SampleSlice,
     dims: [usize; 3],
     spec: &SelectionSpec,
     tf: &TransferFunction,

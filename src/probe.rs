@@ -64,11 +64,11 @@ fn region_at(p: &Prepared, x: Vec3) -> Option<Probe> {
         };
         match decisions[i] {
             Decision::Empty | Decision::Clipped | Decision::Unreached => return None,
-            Decision::Constant => return Some(hit(tree.fits()[i].mean, Some(i), Decision::Constant)),
+            Decision::Constant => return Some(hit(tree.fit(i).mean, Some(i), Decision::Constant)),
             Decision::Trilinear => {
-                let size = Vec3::from(n.hi.map(|h| h as f32)) - Vec3::from(n.lo.map(|l| l as f32));
-                let u = (x - Vec3::from(n.lo.map(|l| l as f32))) / size;
-                return Some(hit(trilinear(&tree.fits()[i].corners, u), Some(i), Decision::Trilinear));
+                let size = Vec3::from(n.hi().map(|h| h as f32)) - Vec3::from(n.lo().map(|l| l as f32));
+                let u = (x - Vec3::from(n.lo().map(|l| l as f32))) / size;
+                return Some(hit(trilinear(&tree.fit(i).corners, u), Some(i), Decision::Trilinear));
             }
             Decision::Cell => return Some(hit(value, Some(i), Decision::Cell)),
             Decision::Descend if n.level() == 1 => {
@@ -92,7 +92,7 @@ fn data_at(p: &Prepared, x: Vec3) -> f32 {
             (base[1] as usize + dy).min(dims[1] - 1),
             (base[2] as usize + dz).min(dims[2] - 1),
         );
-        s[xi + dims[0] * (yi + dims[1] * zi)]
+        s.get(xi + dims[0] * (yi + dims[1] * zi))
     };
     trilinear(&std::array::from_fn(at), x - c)
 }
@@ -138,9 +138,9 @@ mod tests {
         assert!(!coarse.is_empty(), "E = 0.3 draws coarse regions under some pixel");
         for h in coarse {
             let i = h.node.unwrap();
-            let (n, f) = (&p.tree.nodes()[i], &p.tree.fits()[i]);
+            let (n, f) = (&p.tree.nodes()[i], &p.tree.fit(i));
             assert!(
-                h.level >= 1 && (0..3).all(|a| h.position[a] >= n.lo[a] as f32 && h.position[a] <= n.hi[a] as f32),
+                h.level >= 1 && (0..3).all(|a| h.position[a] >= n.lo()[a] as f32 && h.position[a] <= n.hi()[a] as f32),
                 "{h:?} outside node {i}"
             );
             match h.decision {

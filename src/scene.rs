@@ -360,7 +360,7 @@ pub fn downsample_xy(v: &Volume) -> Result<Volume, crate::volume::VolumeError> {
         for z in 0..nz {
             for y in 0..my {
                 for x in 0..mx {
-                    let at = |dx, dy| f[v.index(2 * x + dx, 2 * y + dy, z)];
+                    let at = |dx, dy| f.get(v.index(2 * x + dx, 2 * y + dy, z));
                     data.push(0.25 * (at(0, 0) + at(1, 0) + at(0, 1) + at(1, 1)));
                 }
             }

@@ -18,7 +18,8 @@
 
 use crate::error_model::ImageErrorModel;
 use crate::piecewise::PiecewiseLinear;
-use crate::tree::{BonNode, BonTree, NodeFit};
+use crate::tree::{BonNode, BonTree, NodeFit, NodeSubset};
+use crate::volume::SampleSlice;
 use glam::Vec3;
 
 /// Fits whose RMS error is below this fraction of the data's largest magnitude count as exact.
@@ -126,13 +127,17 @@ pub struct Selection {
     id: u64,
     params: SelectionParams,
     decisions: Vec<Decision>,
+    /// The fits of the drawn regions the tree refits when asked (levels 0 and 1), made once here
+    /// instead of once per ray that crosses them.
+    small: NodeSubset,
+    small_fits: Vec<NodeFit>,
     counts: SelectionCounts,
     predicted_rms: Option<f64>,
 }
 
 impl Selection {
     /// Selects regions of `tree` (whose samples are `samples`, the tree's time step of the volume).
-    pub fn new(tree: &BonTree, samples: &[f32], dims: [usize; 3], params: SelectionParams) -> Selection {
+    pub fn new(tree: &BonTree, samples: SampleSlice, dims: [usize; 3], params: SelectionParams) -> Selection {
         let stats = tree.stats();
         let exact = EXACT_EPS * stats.min.abs().max(stats.max.abs());
         // The optical rule has every drawn region's bound already; the paper's gets them here.
@@ -143,15 +148,29 @@ impl Selection {
         let counts = tally(tree, samples, dims, &params, &decisions);
         let predicted_rms = params.image_error.as_ref().map(|m| {
             let bound = |i: usize, model| {
-                bounds.as_ref().map_or_else(|| node_error(tree, i, model, &params, m, exact), |b| b[i])
+                bounds
+                    .as_ref()
+                    .map_or_else(|| node_error(&tree.nodes()[i], &tree.fit(i), model, &params, m, exact), |b| b[i])
             };
             let total: f64 =
                 (0..decisions.len()).filter_map(|i| model_of(decisions[i]).map(|model| bound(i, model))).sum();
             m.rms(total)
         });
+        let nodes = tree.nodes();
+        let small = NodeSubset::new(nodes.len(), |i| model_of(decisions[i]).is_some() && !nodes[i].keeps_fit());
+        let small_fits = (0..nodes.len()).filter(|&i| small.contains(i)).map(|i| tree.fit(i)).collect();
         static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        Selection { id, params, decisions, counts, predicted_rms }
+        Selection { id, params, decisions, small, small_fits, counts, predicted_rms }
+    }
+
+    /// Node `i`'s fit, as [`BonTree::fit`] gives it; a drawn region's without refitting it.
+    #[inline]
+    pub fn fit(&self, tree: &BonTree, i: usize) -> NodeFit {
+        if self.small.contains(i) {
+            return self.small_fits[self.small.rank(i)];
+        }
+        tree.fit(i)
     }
 
     /// This selection's identity: equal only for it and its clones. Every change of data, tree or
@@ -182,7 +201,7 @@ impl Selection {
     }
 
     /// Whether a cell of a refined level-1 node is skipped (clipped or transparent).
-    pub fn skips_cell(&self, cell: [u32; 3], samples: &[f32], dims: [usize; 3]) -> bool {
+    pub fn skips_cell(&self, cell: [u32; 3], samples: SampleSlice, dims: [usize; 3]) -> bool {
         cell_skipped(cell, samples, dims, &self.params)
     }
 
@@ -190,7 +209,7 @@ impl Selection {
     pub fn visit_front_to_back(
         &self,
         tree: &BonTree,
-        samples: &[f32],
+        samples: SampleSlice,
         dims: [usize; 3],
         order: ViewOrder,
         mut visit: impl FnMut(Region),
@@ -212,7 +231,7 @@ impl Selection {
                     }
                 }
                 Decision::Descend => {
-                    let first = n.first_child as usize;
+                    let first = n.first_child() as usize;
                     let rank = order.child_ranks(n);
                     stack.extend(rank.iter().rev().map(|&r| first + r));
                 }
@@ -223,10 +242,15 @@ impl Selection {
 }
 
 /// The decision no error rule is needed for: clipped, transparent, or a lone cell.
-fn fixed_decision(n: &BonNode, f: &NodeFit, params: &SelectionParams) -> Option<Decision> {
-    if params.clip.as_ref().is_some_and(|c| c.misses(n.lo, n.hi)) {
+/// `range` gives the node's value range (only asked when there is a transfer function's opacity to
+/// test: most nodes refit from their samples to say it).
+fn fixed_decision(n: &BonNode, range: impl Fn() -> (f32, f32), params: &SelectionParams) -> Option<Decision> {
+    if params.clip.as_ref().is_some_and(|c| c.misses(n.lo(), n.hi())) {
         Some(Decision::Clipped)
-    } else if params.opacity.as_ref().is_some_and(|o| o.is_zero_over(f.min, f.max)) {
+    } else if params.opacity.as_ref().is_some_and(|o| {
+        let (lo, hi) = range();
+        o.is_zero_over(lo, hi)
+    }) {
         Some(Decision::Empty)
     } else if n.level() == 0 {
         Some(Decision::Cell)
@@ -253,14 +277,17 @@ fn model_of(d: Decision) -> Option<Model> {
 
 /// The paper's rule, top down: the first model within `τ·σ·√f`, constant before trilinear.
 fn paper_decisions(tree: &BonTree, params: &SelectionParams, exact: f32) -> Vec<Decision> {
-    let (nodes, fits) = (tree.nodes(), tree.fits());
+    let nodes = tree.nodes();
     let total_cells = nodes.first().map_or(1, |n| n.cell_count()).max(1) as f64;
     let tau_sigma = params.tolerance.max(0.0) as f64 * tree.stats().std;
     let mut decisions = vec![Decision::Unreached; nodes.len()];
     let mut stack = vec![0usize];
     while let Some(i) = stack.pop() {
-        let (n, f) = (&nodes[i], &fits[i]);
-        decisions[i] = fixed_decision(n, f, params).unwrap_or_else(|| {
+        let n = &nodes[i];
+        let fit = std::cell::OnceCell::new();
+        let fit = || fit.get_or_init(|| tree.fit(i));
+        decisions[i] = fixed_decision(n, || (fit().min, fit().max), params).unwrap_or_else(|| {
+            let f = fit();
             let thr = ((tau_sigma * (n.cell_count() as f64 / total_cells).sqrt()) as f32).max(exact);
             let (ec, el) = fit_errors(f, params.use_importance, exact);
             if ec <= thr {
@@ -280,15 +307,14 @@ fn paper_decisions(tree: &BonTree, params: &SelectionParams, exact: f32) -> Vec<
 
 /// A node's bound on integrated squared image error when drawn with `model` (see
 /// [`crate::error_model`]): its value range covers the data and the model's values.
-fn node_error(tree: &BonTree, i: usize, model: Model, p: &SelectionParams, m: &ImageErrorModel, exact: f32) -> f64 {
-    let (n, f) = (&tree.nodes()[i], &tree.fits()[i]);
+fn node_error(n: &BonNode, f: &NodeFit, model: Model, p: &SelectionParams, m: &ImageErrorModel, exact: f32) -> f64 {
     let (ec, el) = fit_errors(f, p.use_importance, exact);
     match model {
-        Model::Constant => m.region(n.lo, n.hi, ec, f.min, f.max),
+        Model::Constant => m.region(n.lo(), n.hi(), ec, f.min, f.max),
         Model::Trilinear => {
             let lo = f.corners.iter().fold(f.min, |a, &c| a.min(c));
             let hi = f.corners.iter().fold(f.max, |a, &c| a.max(c));
-            m.region(n.lo, n.hi, el, lo, hi)
+            m.region(n.lo(), n.hi(), el, lo, hi)
         }
         Model::Cell => 0.0,
     }
@@ -314,6 +340,7 @@ fn optical_decisions(
         exact,
         decisions: vec![Decision::Unreached; tree.nodes().len()],
         errors: vec![0.0; tree.nodes().len()],
+        trilinear: vec![0.0; tree.nodes().len()],
         queue: RefinementQueue::new(),
         total: 0.0,
         open: 0,
@@ -370,6 +397,9 @@ struct Refinement<'a> {
     exact: f32,
     decisions: Vec<Decision>,
     errors: Vec<f64>,
+    /// A constant region's bound as trilinear, found with its constant one: most nodes refit from
+    /// their samples, and the reach of a node's children reads their samples together.
+    trilinear: Vec<f64>,
     queue: RefinementQueue,
     total: f64,
     /// Regions of the cut with a non-zero bound (the sum is exactly zero when there are none).
@@ -378,15 +408,21 @@ struct Refinement<'a> {
 
 impl Refinement<'_> {
     fn reach(&mut self, i: usize) {
-        let (n, f) = (&self.tree.nodes()[i], &self.tree.fits()[i]);
-        match fixed_decision(n, f, self.params) {
+        let (n, fit) = (&self.tree.nodes()[i], std::cell::OnceCell::new());
+        let fit = || *fit.get_or_init(|| self.tree.fit(i));
+        match fixed_decision(n, || (fit().min, fit().max), self.params) {
             Some(d) => self.decisions[i] = d,
-            None => self.draw(i, Model::Constant),
+            None => {
+                let f = fit();
+                let bound = |model| node_error(n, &f, model, self.params, self.model, self.exact);
+                self.trilinear[i] = bound(Model::Trilinear);
+                self.draw(i, bound(Model::Constant), Model::Constant)
+            }
         }
     }
 
-    fn draw(&mut self, i: usize, model: Model) {
-        let q = node_error(self.tree, i, model, self.params, self.model, self.exact);
+    /// Draws node `i` with `model`, whose bound is `q`.
+    fn draw(&mut self, i: usize, q: f64, model: Model) {
         self.decisions[i] = if model == Model::Constant { Decision::Constant } else { Decision::Trilinear };
         self.errors[i] = q;
         if q > 0.0 {
@@ -400,10 +436,9 @@ impl Refinement<'_> {
         let before = self.errors[i];
         self.total -= before;
         self.open -= 1;
-        if self.decisions[i] == Decision::Constant
-            && node_error(self.tree, i, Model::Trilinear, self.params, self.model, self.exact) < before
-        {
-            self.draw(i, Model::Trilinear);
+        // A constant region goes trilinear when that fit is better.
+        if self.decisions[i] == Decision::Constant && self.trilinear[i] < before {
+            self.draw(i, self.trilinear[i], Model::Trilinear);
         } else {
             self.decisions[i] = Decision::Descend;
             self.errors[i] = 0.0;
@@ -420,7 +455,7 @@ impl Refinement<'_> {
 /// Region counts by model and level of a finished cut.
 fn tally(
     tree: &BonTree,
-    samples: &[f32],
+    samples: SampleSlice,
     dims: [usize; 3],
     params: &SelectionParams,
     decisions: &[Decision],
@@ -479,24 +514,19 @@ fn tally(
 
 /// Whether a cell draws nothing: outside the clip box, or its 8 samples' range transparent (the
 /// selection's count and the GPU ray caster's flattened selection both ask).
-pub(crate) fn cell_skipped(cell: [u32; 3], samples: &[f32], dims: [usize; 3], params: &SelectionParams) -> bool {
+pub(crate) fn cell_skipped(cell: [u32; 3], samples: SampleSlice, dims: [usize; 3], params: &SelectionParams) -> bool {
     let hi = cell.map(|c| c + 1);
     if params.clip.as_ref().is_some_and(|c| c.misses(cell, hi)) {
         return true;
     }
     let Some(op) = &params.opacity else { return false };
-    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    for k in 0..8 {
-        let [x, y, z] = [cell[0] as usize + (k & 1), cell[1] as usize + ((k >> 1) & 1), cell[2] as usize + (k >> 2)];
-        let v = samples[x + dims[0] * (y + dims[1] * z)];
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
+    let corners = samples.cell(dims, cell);
+    let (lo, hi) = corners.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
     op.is_zero_over(lo, hi)
 }
 
 /// Drawn and skipped cells of a refined level-1 node.
-fn count_cells(n: &BonNode, samples: &[f32], dims: [usize; 3], params: &SelectionParams) -> (u64, u64) {
+fn count_cells(n: &BonNode, samples: SampleSlice, dims: [usize; 3], params: &SelectionParams) -> (u64, u64) {
     if params.clip.is_none() && params.opacity.is_none() {
         return (n.cell_count(), 0);
     }
@@ -530,7 +560,7 @@ impl ViewOrder {
         let half = 1u32 << (n.level().max(1) - 1);
         let mut flip = 0;
         for a in 0..3 {
-            if n.split_mask() & (1 << a) != 0 && self.upper_first(a, (n.lo[a] + half) as f32) {
+            if n.split_mask() & (1 << a) != 0 && self.upper_first(a, (n.lo()[a] + half) as f32) {
                 flip |= 1 << a;
             }
         }
@@ -553,7 +583,7 @@ impl ViewOrder {
         (0u32..8)
             .map(|k| k ^ flip)
             .filter(|o| o & !mask == 0)
-            .map(|o| [0, 1, 2].map(|a| n.lo[a] + ((o >> a) & 1)))
+            .map(|o| [0, 1, 2].map(|a| n.lo()[a] + ((o >> a) & 1)))
             .collect()
     }
 }

@@ -17,7 +17,7 @@
 //! so that a ray across the volume's diagonal gathers an optical depth of about 2 on average.
 
 use crate::piecewise::{locate, validate_xs, PiecewiseError, PiecewiseLinear};
-use crate::volume::Volume;
+use crate::volume::{SampleSlice, Volume};
 use thiserror::Error;
 
 /// A piecewise-linear RGBA transfer function.
@@ -136,7 +136,7 @@ impl TransferFunction {
         const BINS: usize = 256;
         let mut hist = [0u64; BINS];
         let bin = |v: f32| (((v - lo) / (hi - lo)) * BINS as f32).clamp(0.0, BINS as f32 - 1.0) as usize;
-        for &v in frame {
+        for v in frame.values() {
             hist[bin(v)] += 1;
         }
         let mode = (0..BINS).max_by_key(|&b| hist[b]).unwrap_or(0);
@@ -155,7 +155,7 @@ impl TransferFunction {
             }
         };
         // Scale so the mean optical depth across the diagonal is about 2.
-        let mean_ramp = frame.iter().map(|&v| ramp(v) as f64).sum::<f64>() / frame.len() as f64;
+        let mean_ramp = frame.values().map(|v| ramp(v) as f64).sum::<f64>() / frame.len() as f64;
         let diag = {
             let sp = volume.spacing();
             let m = sp.iter().cloned().fold(f32::INFINITY, f32::min);
@@ -192,7 +192,7 @@ impl TransferFunction {
     /// the top percent (bone, vessels) nearly opaque, scaled to the object's size; colours follow
     /// inferno (a perceptually uniform map) from its 40 % point (below, it is too dark to read on
     /// black), by rank within the object, so the rarer, denser structure is the brighter colour.
-    fn object_above_background(volume: &Volume, frame: &[f32], hist: &[u64], (lo, hi): (f32, f32)) -> Self {
+    fn object_above_background(volume: &Volume, frame: SampleSlice, hist: &[u64], (lo, hi): (f32, f32)) -> Self {
         let bins = hist.len();
         let width = (hi - lo) / bins as f32;
         let split = otsu_split(hist);

@@ -31,11 +31,16 @@ fn info_json_on_cthead_matches_the_library() {
     assert!((j["std"].as_f64().unwrap() - s.std).abs() < 1e-9);
     assert_eq!(j["nodes"].as_u64().unwrap(), tree.nodes().len() as u64);
     assert_eq!(j["bytes"].as_u64().unwrap(), tree.bytes() as u64);
-    let total = (4 * v.frame(0).unwrap().len() + tree.bytes()) as f64 / v.frame(0).unwrap().len() as f64;
+    // The 12-bit CT is held as i16: with the tree, within issue #14's 8 bytes a sample.
+    let n = v.frame(0).unwrap().len();
+    assert_eq!(j["sample_bytes"].as_u64(), Some(2));
+    let total = (2 * n + tree.bytes()) as f64 / n as f64;
     assert!((j["total_bytes_per_sample"].as_f64().unwrap() - total).abs() < 1e-9, "{}", j["total_bytes_per_sample"]);
+    assert!(total <= 8.0, "{total} bytes a sample");
     assert!(j["build_seconds"].as_f64().unwrap() > 0.0);
-    // The memory check's estimate covers what is held (f32 samples and tree) plus the 2-byte file.
-    let held = (4 * v.frame(0).unwrap().len() + tree.bytes()) as u64;
+    // The memory check's estimate covers the peak of loading (f32 samples beside the 2-byte file)
+    // and the tree.
+    let held = (6 * n + tree.bytes()) as u64;
     let estimate = j["memory_estimate_bytes"].as_u64().unwrap();
     assert!(estimate >= held && estimate <= held + held / 2, "{estimate} vs {held}");
     let levels: u64 = j["levels"].as_array().unwrap().iter().map(|l| l["nodes"].as_u64().unwrap()).sum();

@@ -229,7 +229,7 @@ fn shader_constants_mirror_the_rust() {
         "const uint MODE_PERSP = {PERSP}u, MODE_ACCURATE = {ACCURATE}u, MODE_SHADING = {SHADING}u, MODE_CENTRAL = {CENTRAL}u, MODE_PATTERN = {PATTERN}u, MODE_PREINT = {PREINT}u;"
     );
     assert!(read("include/params.glsl").contains(&modes), "params.glsl mode bits differ from gpu::modes");
-    assert_eq!(std::mem::size_of::<bonvol::tree::BonNode>(), 32);
+    assert!(comp.contains("struct Node { uvec3 lo; uint pad0; uvec3 hi; uint pad1; };"), "raycast.comp Node differs");
     assert_eq!(std::mem::size_of::<bonvol::tree::NodeFit>(), 64);
 }
 

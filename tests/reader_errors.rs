@@ -271,7 +271,7 @@ fn negative_spacing_flips_the_volume() {
     let flipped = write("flipped.nrrd", "-1 1 2");
     assert_eq!(flipped.spacing(), [1.0, 1.0, 2.0]);
     for (x, y, z) in (0..3).flat_map(|z| (0..3).flat_map(move |y| (0..3).map(move |x| (x, y, z)))) {
-        assert_eq!(flipped.data()[flipped.index(x, y, z)], plain.data()[plain.index(2 - x, y, z)]);
+        assert_eq!(flipped.data().get(flipped.index(x, y, z)), plain.data().get(plain.index(2 - x, y, z)));
     }
 }
 

@@ -90,14 +90,14 @@ fn nifti_sform_reorders_onto_the_patient_axes() {
     for z in 0..nz {
         for y in 0..ny {
             for x in 0..nx {
-                assert_eq!(shown.data()[shown.index(x, y, z)], stored.data()[stored.index(x, ny - 1 - y, z)]);
+                assert_eq!(shown.data().get(shown.index(x, y, z)), stored.data().get(stored.index(x, ny - 1 - y, z)));
             }
         }
     }
     // A file without orientation loads as stored.
     let raw = load(&dataset("head_mr")).unwrap();
     assert!(raw.patient_axes().is_none());
-    assert_eq!(raw.data(), load_as_stored(&dataset("head_mr"), None).unwrap().data());
+    assert_eq!(raw.data().to_vec(), load_as_stored(&dataset("head_mr"), None).unwrap().data().to_vec());
 }
 
 #[test]
@@ -120,7 +120,7 @@ fn slc_rle_and_the_embryo_quirk() {
     for z in 0..64 {
         for y in 0..64 {
             for x in 0..64 {
-                assert_eq!(slc.data()[slc.index(x + 1, y + 1, z + 1)], raw.data()[raw.index(x, y, z)]);
+                assert_eq!(slc.data().get(slc.index(x + 1, y + 1, z + 1)), raw.data().get(raw.index(x, y, z)));
             }
         }
     }
@@ -149,7 +149,7 @@ fn dicom_ct_series_in_hounsfield_units() {
     assert_eq!(v.voxel_type().name(), "f32");
     assert_eq!(sha256_hex(&v.encode_le()), e["rescaled_f32_sha256"].as_str().unwrap());
     // RescaleIntercept −1024, slope 1: the stored int16 values back.
-    let stored: Vec<u8> = v.data().iter().flat_map(|&x| ((x + 1024.0) as i16).to_le_bytes()).collect();
+    let stored: Vec<u8> = v.data().values().flat_map(|x| ((x + 1024.0) as i16).to_le_bytes()).collect();
     assert_eq!(sha256_hex(&stored), e["stored_sha256"].as_str().unwrap());
 }
 
@@ -179,7 +179,7 @@ fn dicom_multi_frame_dose_grid() {
     let (lo, hi) = v.range();
     assert!((lo as f64 - e["stored_min"].as_integer().unwrap() as f64 * scale).abs() < 1e-6, "{lo}");
     assert!((hi as f64 - e["stored_max"].as_integer().unwrap() as f64 * scale).abs() < 1e-6, "{hi}");
-    let stored: Vec<u8> = v.data().iter().flat_map(|&x| ((x as f64 / scale).round() as u32).to_le_bytes()).collect();
+    let stored: Vec<u8> = v.data().values().flat_map(|x| ((x as f64 / scale).round() as u32).to_le_bytes()).collect();
     assert_eq!(sha256_hex(&stored), e["stored_sha256"].as_str().unwrap());
 }
 

@@ -54,7 +54,7 @@ fn exact_data_selects_the_root_at_zero_tolerance() {
     let v = Synthetic::parse("constant:9x9x9").unwrap().generate().unwrap();
     let tree = BonTree::build(&v, 0, None).unwrap();
     assert_eq!(tree.stats().std, 0.0);
-    assert!(tree.fits().iter().all(|f| f
+    assert!((0..tree.nodes().len()).map(|i| tree.fit(i)).all(|f| f
         .corners
         .iter()
         .chain([&f.err_trilinear, &f.werr_constant])
@@ -92,7 +92,7 @@ fn transparent_and_clipped_regions_are_skipped() {
             drawn_cells += 1;
         }
         Region::Node { index, .. } => {
-            let f = tree.fits()[index as usize];
+            let f = tree.fit(index as usize);
             assert!(opacity.max_over(f.min, f.max) > 0.0);
         }
     });
@@ -118,7 +118,7 @@ fn front_to_back_order_is_valid() {
                 Region::Cell { cell } => (cell.map(|c| c as f32), cell.map(|c| c as f32 + 1.0)),
                 Region::Node { index, .. } => {
                     let n = tree.nodes()[index as usize];
-                    (n.lo.map(|c| c as f32), n.hi.map(|c| c as f32))
+                    (n.lo().map(|c| c as f32), n.hi().map(|c| c as f32))
                 }
             })
         });

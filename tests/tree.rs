@@ -19,18 +19,18 @@ fn check_invariants(tree: &BonTree) {
     let nodes = tree.nodes();
     for (i, n) in nodes.iter().enumerate() {
         for a in 0..3 {
-            assert!(n.lo[a] < n.hi[a] && n.hi[a] <= tree.cells()[a], "node {i} {n:?} outside the data");
-            assert_eq!(n.lo[a] % (1 << n.level()), 0, "node {i} not aligned to its level");
+            assert!(n.lo()[a] < n.hi()[a] && n.hi()[a] <= tree.cells()[a], "node {i} {n:?} outside the data");
+            assert_eq!(n.lo()[a] % (1 << n.level()), 0, "node {i} not aligned to its level");
         }
         match n.level() {
             0 => {
                 assert_eq!(n.cell_count(), 1);
-                cover[n.lo[0] as usize + cx * (n.lo[1] as usize + cy * n.lo[2] as usize)] += 1;
+                cover[n.lo()[0] as usize + cx * (n.lo()[1] as usize + cy * n.lo()[2] as usize)] += 1;
             }
             1 => {
-                for z in n.lo[2]..n.hi[2] {
-                    for y in n.lo[1]..n.hi[1] {
-                        for x in n.lo[0]..n.hi[0] {
+                for z in n.lo()[2]..n.hi()[2] {
+                    for y in n.lo()[1]..n.hi()[1] {
+                        for x in n.lo()[0]..n.hi()[0] {
                             cover[x as usize + cx * (y as usize + cy * z as usize)] += 1;
                         }
                     }
@@ -47,7 +47,7 @@ fn check_invariants(tree: &BonTree) {
                 for k in &kids {
                     assert!(k.level() < n.level());
                     for a in 0..3 {
-                        assert!(k.lo[a] >= n.lo[a] && k.hi[a] <= n.hi[a], "child of {i} leaves its box");
+                        assert!(k.lo()[a] >= n.lo()[a] && k.hi()[a] <= n.hi()[a], "child of {i} leaves its box");
                     }
                 }
                 // Disjoint: the cell counts add up and each child is inside, so overlaps would over-count.
@@ -92,13 +92,13 @@ fn fits_are_exact_on_exact_data() {
         let s = tree.stats();
         let scale = s.min.abs().max(s.max.abs());
         let d = v.dims();
-        for (n, f) in tree.nodes().iter().zip(tree.fits()) {
+        for (n, f) in tree.nodes().iter().zip((0..).map(|i| tree.fit(i))) {
             assert!(f.err_trilinear <= 1e-6 * scale, "{spec}: node {n:?} error {}", f.err_trilinear);
             for (c, &corner) in f.corners.iter().enumerate() {
-                let x = if c & 1 != 0 { n.hi[0] } else { n.lo[0] } as usize;
-                let y = if c & 2 != 0 { n.hi[1] } else { n.lo[1] } as usize;
-                let z = if c & 4 != 0 { n.hi[2] } else { n.lo[2] } as usize;
-                let want = v.data()[x + d[0] * (y + d[1] * z)];
+                let x = if c & 1 != 0 { n.hi()[0] } else { n.lo()[0] } as usize;
+                let y = if c & 2 != 0 { n.hi()[1] } else { n.lo()[1] } as usize;
+                let z = if c & 4 != 0 { n.hi()[2] } else { n.lo()[2] } as usize;
+                let want = v.data().get(x + d[0] * (y + d[1] * z));
                 assert!((corner - want).abs() <= 1e-6 * scale, "{spec}: corner {c} {corner} vs {want}");
             }
         }
@@ -110,12 +110,12 @@ fn constant_fit_and_min_max_agree_with_the_samples() {
     let v = synthetic("hipip-like:19x23x17");
     let tree = BonTree::build(&v, 0, None).unwrap();
     let d = v.dims();
-    for (n, f) in tree.nodes().iter().zip(tree.fits()).step_by(7) {
+    for (n, f) in tree.nodes().iter().zip((0..).map(|i| tree.fit(i))).step_by(7) {
         let mut vals = Vec::new();
-        for z in n.lo[2]..=n.hi[2] {
-            for y in n.lo[1]..=n.hi[1] {
-                for x in n.lo[0]..=n.hi[0] {
-                    vals.push(v.data()[x as usize + d[0] * (y as usize + d[1] * z as usize)] as f64);
+        for z in n.lo()[2]..=n.hi()[2] {
+            for y in n.lo()[1]..=n.hi()[1] {
+                for x in n.lo()[0]..=n.hi()[0] {
+                    vals.push(v.data().get(x as usize + d[0] * (y as usize + d[1] * z as usize)) as f64);
                 }
             }
         }
@@ -134,6 +134,6 @@ fn time_steps_build_separately() {
     let t0 = BonTree::build(&v, 0, None).unwrap();
     let t1 = BonTree::build(&v, 1, None).unwrap();
     assert_eq!(t1.time_step(), 1);
-    assert_ne!(t0.fits()[0].mean, t1.fits()[0].mean);
+    assert_ne!(t0.fit(0).mean, t1.fit(0).mean);
     assert!(BonTree::build(&v, 2, None).is_err());
 }

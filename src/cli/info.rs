@@ -72,8 +72,9 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         "nodes": tree.nodes().len(),
         "bytes": tree.bytes(),
         "bytes_per_sample": tree.bytes() as f64 / samples as f64,
-        // What rendering holds per sample of the rendered step: its f32 samples plus the tree.
-        "total_bytes_per_sample": (std::mem::size_of_val(volume.frame(a.source.time_step)?) + tree.bytes()) as f64
+        // What rendering holds per sample of the rendered step: its samples as stored plus the tree.
+        "sample_bytes": volume.frame(a.source.time_step)?.bytes_per_sample(),
+        "total_bytes_per_sample": (volume.frame(a.source.time_step)?.bytes() + tree.bytes()) as f64
             / samples as f64,
         "build_seconds": tree.build_seconds(),
         // What the check before loading estimated (samples, octree, file bytes; bonvol::memory).

@@ -6,12 +6,13 @@ use crate::camera::Ray;
 use crate::optics::{Cubic, GradientSource, Lookup, Patch, Rgba};
 use crate::piecewise::ZeroTable;
 use crate::scene::Prepared;
+use crate::volume::SampleSlice;
 use glam::Vec3;
 
 /// What every ray of a frame shares.
 pub(crate) struct Frame<'a> {
     pub p: &'a Prepared,
-    pub samples: &'a [f32],
+    pub samples: SampleSlice<'a>,
     pub dims: [usize; 3],
     pub cells: [u32; 3],
     pub zero: ZeroTable,
@@ -33,25 +34,13 @@ impl<'a> Frame<'a> {
 
     #[inline]
     pub fn sample(&self, x: u32, y: u32, z: u32) -> f32 {
-        self.samples[x as usize + self.dims[0] * (y as usize + self.dims[1] * z as usize)]
+        self.samples.get(x as usize + self.dims[0] * (y as usize + self.dims[1] * z as usize))
     }
 
     /// The 8 samples of a cell, x-high = bit 0, y-high = bit 1, z-high = bit 2.
     #[inline]
     pub fn cell_corners(&self, c: [u32; 3]) -> [f32; 8] {
-        let base = c[0] as usize + self.dims[0] * (c[1] as usize + self.dims[1] * c[2] as usize);
-        let (sx, sy) = (self.dims[0], self.dims[0] * self.dims[1]);
-        let s = self.samples;
-        [
-            s[base],
-            s[base + 1],
-            s[base + sx],
-            s[base + sx + 1],
-            s[base + sy],
-            s[base + sy + 1],
-            s[base + sy + sx],
-            s[base + sy + sx + 1],
-        ]
+        self.samples.cell(self.dims, c)
     }
 
     /// Central-difference gradient (world units) at a sample; one-sided at the borders.

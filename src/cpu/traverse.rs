@@ -42,15 +42,15 @@ pub(crate) fn node(f: &Frame, r: &mut RayState, i: usize, ta: f32, tb: f32) {
         Decision::Empty | Decision::Clipped | Decision::Unreached => r.leaf(ta, tb),
         Decision::Constant => {
             r.leaf(ta, tb);
-            r.integrate(f, &crate::optics::Patch::constant(tree.fits()[i].mean), ta, tb)
+            r.integrate(f, &crate::optics::Patch::constant(f.p.selection.fit(tree, i).mean), ta, tb)
         }
         Decision::Trilinear => {
             r.leaf(ta, tb);
-            r.integrate_box(f, tree.fits()[i].corners, (n.lo, n.hi), (ta, tb), None)
+            r.integrate_box(f, f.p.selection.fit(tree, i).corners, (n.lo(), n.hi()), (ta, tb), None)
         }
         Decision::Cell => {
             r.counts.regions -= 1;
-            r.cell(f, n.lo, ta, tb)
+            r.cell(f, n.lo(), ta, tb)
         }
         Decision::Descend => descend(f, r, n, ta, tb),
     }
@@ -68,7 +68,7 @@ fn descend(f: &Frame, r: &mut RayState, n: &BonNode, ta: f32, tb: f32) {
         if mask & (1 << a) == 0 {
             continue;
         }
-        let plane = n.lo[a] + half;
+        let plane = n.lo()[a] + half;
         let ts = r.t_plane(a, plane);
         let above = if r.d[a] > 0.0 {
             ta >= ts
@@ -96,10 +96,10 @@ fn descend(f: &Frame, r: &mut RayState, n: &BonNode, ta: f32, tb: f32) {
         let t_next = cross[a].min(tb);
         if t_next > t {
             if n.level() == 1 {
-                let c = [0, 1, 2].map(|k| n.lo[k] + ((octant >> k) & 1));
+                let c = [0, 1, 2].map(|k| n.lo()[k] + ((octant >> k) & 1));
                 r.cell(f, c, t, t_next);
             } else {
-                let child = n.first_child as usize + RANK[mask as usize][octant as usize] as usize;
+                let child = n.first_child() as usize + RANK[mask as usize][octant as usize] as usize;
                 if matches!(decisions[child], Decision::Empty | Decision::Clipped | Decision::Unreached) {
                     // Skipped without the call: the same count and record as `node` would leave.
                     r.counts.regions += 1;

@@ -402,7 +402,7 @@ fn regions(p: &Prepared) -> Vec<DrawnRegion> {
     let cell = |c: [u32; 3]| -> [f32; 8] {
         std::array::from_fn(|k| {
             let [x, y, z] = [0, 1, 2].map(|a| (c[a] + ((k as u32 >> a) & 1)) as usize);
-            samples[x + dims[0] * (y + dims[1] * z)]
+            samples.get(x + dims[0] * (y + dims[1] * z))
         })
     };
     let mut out = Vec::new();
@@ -410,13 +410,13 @@ fn regions(p: &Prepared) -> Vec<DrawnRegion> {
         let (lo, hi, corners) = match r {
             Region::Node { index, model } => {
                 let n = tree.nodes()[index as usize];
-                let fit = &tree.fits()[index as usize];
+                let fit = &p.selection.fit(tree, index as usize);
                 let corners = match model {
                     Model::Constant => [fit.mean; 8],
                     Model::Trilinear => fit.corners,
-                    Model::Cell => cell(n.lo),
+                    Model::Cell => cell(n.lo()),
                 };
-                (n.lo, n.hi, corners)
+                (n.lo(), n.hi(), corners)
             }
             Region::Cell { cell: c } => (c, c.map(|v| v + 1), cell(c)),
         };

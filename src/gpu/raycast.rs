@@ -22,7 +22,7 @@ use crate::framebuffer::Framebuffer;
 use crate::scene::Prepared;
 use crate::selection::{cell_skipped, Decision};
 use crate::transfer::TransferFunction;
-use crate::tree::{BonNode, NodeFit};
+use crate::tree::NodeFit;
 use ash::vk;
 use std::cell::{Cell, RefCell};
 use std::sync::Arc;
@@ -114,9 +114,19 @@ struct Target {
     params: Buffer,
 }
 
+/// A reached node's box as the shader reads it (`struct Node` in raycast.comp, std430).
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct RegionBox {
+    lo: [u32; 3],
+    _pad0: u32,
+    hi: [u32; 3],
+    _pad1: u32,
+}
+
 /// The selection, packed for upload.
 struct Packed {
-    nodes: Vec<BonNode>,
+    nodes: Vec<RegionBox>,
     fits: Vec<NodeFit>,
     decisions: Vec<u32>,
     samples: Vec<f32>,
@@ -318,19 +328,16 @@ fn pack(p: &Prepared) -> Packed {
         if *d == Decision::Unreached {
             continue;
         }
-        let mut node = tree.nodes()[i];
-        if node.level() >= 2 && *d == Decision::Descend {
-            node.first_child = remap[node.first_child as usize];
-        }
+        let node = tree.nodes()[i];
         let reads_cells = (*d == Decision::Descend && node.level() == 1) || *d == Decision::Cell;
         if reads_cells {
             for a in 0..3 {
-                lo[a] = lo[a].min(node.lo[a]);
-                hi[a] = hi[a].max(node.hi[a]);
+                lo[a] = lo[a].min(node.lo()[a]);
+                hi[a] = hi[a].max(node.hi()[a]);
             }
         }
-        nodes.push(node);
-        fits.push(tree.fits()[i]);
+        nodes.push(RegionBox { lo: node.lo(), _pad0: 0, hi: node.hi(), _pad1: 0 });
+        fits.push(p.selection.fit(tree, i));
         decs.push(*d as u32);
     }
     let (regions, bricks) = flatten(p, &remap);
@@ -348,7 +355,7 @@ fn pack(p: &Prepared) -> Packed {
     for z in lo[2]..=hi[2] {
         for y in lo[1]..=hi[1] {
             let row = lo[0] as usize + dims[0] * (y as usize + dims[1] * z as usize);
-            samples.extend_from_slice(&frame[row..row + sd[0] as usize]);
+            samples.extend(frame.sub(row..row + sd[0] as usize).values());
         }
     }
     Packed { nodes, fits, decisions: decs, samples, sample_lo: lo, sample_dims: sd, regions, bricks }
@@ -377,9 +384,9 @@ fn flatten(p: &Prepared, remap: &[u32]) -> (Vec<u32>, Vec<u32>) {
     for (i, d) in p.selection.decisions().iter().enumerate() {
         let node = &tree.nodes()[i];
         match d {
-            Decision::Constant | Decision::Trilinear => fill(node.lo, node.hi, &|_| FIRST_REGION + remap[i]),
-            Decision::Cell => fill(node.lo, node.hi, &exact),
-            Decision::Descend if node.level() == 1 => fill(node.lo, node.hi, &exact),
+            Decision::Constant | Decision::Trilinear => fill(node.lo(), node.hi(), &|_| FIRST_REGION + remap[i]),
+            Decision::Cell => fill(node.lo(), node.hi(), &exact),
+            Decision::Descend if node.level() == 1 => fill(node.lo(), node.hi(), &exact),
             _ => {}
         }
     }

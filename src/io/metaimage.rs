@@ -186,13 +186,13 @@ mod tests {
             f.extend((i - 4).to_be_bytes());
         }
         std::fs::write(&p, &f).unwrap();
-        assert_eq!(load(&p).unwrap().data(), &[-4.0, -3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0]);
+        assert_eq!(load(&p).unwrap().data().to_vec(), &[-4.0, -3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0]);
         let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::fast());
         std::io::Write::write_all(&mut z, &f[f.len() - 16..]).unwrap();
         let mut g = format!("{hdr}CompressedData = True\nElementDataFile = LOCAL\n").into_bytes();
         g.extend(z.finish().unwrap());
         std::fs::write(&p, &g).unwrap();
-        assert_eq!(load(&p).unwrap().data()[7], 3.0);
+        assert_eq!(load(&p).unwrap().data().get(7), 3.0);
         // Garbage in place of the zlib stream.
         let mut h = format!("{hdr}CompressedData = True\nElementDataFile = LOCAL\n").into_bytes();
         h.extend([1u8, 2, 3, 4, 5]);

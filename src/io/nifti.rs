@@ -82,7 +82,7 @@ pub(crate) fn load(path: &Path) -> Result<Volume, LoadError> {
     let vol = match scale {
         None => vol,
         Some((slope, inter)) => {
-            let data = vol.data().iter().map(|&v| (slope as f64 * v as f64 + inter as f64) as f32).collect();
+            let data = vol.data().values().map(|v| (slope as f64 * v as f64 + inter as f64) as f32).collect();
             Volume::new(vol.dims(), vol.time_steps(), vol.spacing(), VoxelType::F32, data)
                 .map_err(|e| Problem::Volume(e).at(path))?
         }

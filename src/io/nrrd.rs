@@ -322,8 +322,11 @@ mod tests {
         f.extend(0u8..8);
         std::fs::write(&p, &f).unwrap();
         let v = crate::io::load(&p).unwrap();
-        assert_eq!(v.data(), &[1.0, 0.0, 3.0, 2.0, 5.0, 4.0, 7.0, 6.0]);
-        assert_eq!(crate::io::load_as_stored(&p, None).unwrap().data(), &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
+        assert_eq!(v.data().to_vec(), &[1.0, 0.0, 3.0, 2.0, 5.0, 4.0, 7.0, 6.0]);
+        assert_eq!(
+            crate::io::load_as_stored(&p, None).unwrap().data().to_vec(),
+            &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]
+        );
     }
 
     #[test]
@@ -343,7 +346,7 @@ mod tests {
         let p = dir.path().join("a.nrrd");
         std::fs::write(&p, "NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nencoding: ascii\n\n1 2 3 4 5 6 7 8\n")
             .unwrap();
-        assert_eq!(load(&p).unwrap().data(), &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
+        assert_eq!(load(&p).unwrap().data().to_vec(), &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
         let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
         std::io::Write::write_all(&mut gz, &[1u8, 2, 3, 4, 5, 6, 7]).unwrap();
         let mut f = b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: gzip\n\n".to_vec();

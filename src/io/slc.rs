@@ -166,7 +166,7 @@ mod tests {
     fn decodes_runs_and_the_one_short_quirk() {
         // Slice 0: repeat 7 ×3, literal [1]; slice 1: repeat 9 ×3 (one short → zero-filled).
         let v = parse(&file(&[&[0x03, 7, 0x81, 1, 0], &[0x03, 9, 0]])).unwrap();
-        assert_eq!(v.data(), &[7.0, 7.0, 7.0, 1.0, 9.0, 9.0, 9.0, 0.0]);
+        assert_eq!(v.data().to_vec(), &[7.0, 7.0, 7.0, 1.0, 9.0, 9.0, 9.0, 0.0]);
     }
 
     #[test]

@@ -251,14 +251,14 @@ mod tests {
 
     #[test]
     fn inline_ascii_and_base64() {
-        assert_eq!(parse(vti("ascii", "0 1 2 3 4 5 6 7", "").as_bytes()).unwrap().data()[5], 5.0);
+        assert_eq!(parse(vti("ascii", "0 1 2 3 4 5 6 7", "").as_bytes()).unwrap().data().get(5), 5.0);
         let e = base64::engine::general_purpose::STANDARD;
         let mut raw = 8u32.to_le_bytes().to_vec();
         raw.extend(0u8..8);
         let joint = e.encode(&raw);
-        assert_eq!(parse(vti("binary", &joint, "").as_bytes()).unwrap().data()[7], 7.0);
+        assert_eq!(parse(vti("binary", &joint, "").as_bytes()).unwrap().data().get(7), 7.0);
         let split = format!("{}{}", e.encode(8u32.to_le_bytes()), e.encode((0u8..8).collect::<Vec<_>>()));
-        assert_eq!(parse(vti("binary", &split, "").as_bytes()).unwrap().data()[2], 2.0);
+        assert_eq!(parse(vti("binary", &split, "").as_bytes()).unwrap().data().get(2), 2.0);
         assert!(parse(vti("binary", "!!!notbase64", "").as_bytes()).is_err());
     }
 
@@ -274,6 +274,6 @@ mod tests {
         }
         f.extend(&c);
         f.extend(b"</AppendedData></VTKFile>");
-        assert_eq!(parse(&f).unwrap().data()[0], 10.0);
+        assert_eq!(parse(&f).unwrap().data().get(0), 10.0);
     }
 }

@@ -125,12 +125,12 @@ mod tests {
     #[test]
     fn ascii_and_binary() {
         let v = parse(format!("{HEAD}0 1 2 3\n4 5 6 7\n").as_bytes()).unwrap();
-        assert_eq!((v.data()[7], v.spacing()), (7.0, [1.0, 2.0, 3.0]));
+        assert_eq!((v.data().get(7), v.spacing()), (7.0, [1.0, 2.0, 3.0]));
         let mut b = HEAD.replace("ASCII", "BINARY").replace("float", "short").into_bytes();
         for i in 0..8i16 {
             b.extend((i * 100).to_be_bytes());
         }
-        assert_eq!(parse(&b).unwrap().data()[3], 300.0);
+        assert_eq!(parse(&b).unwrap().data().get(3), 300.0);
     }
 
     #[test]

@@ -16,7 +16,7 @@
 //! variation, not its mean; the residuals come from the same identities (the tests hold the two
 //! paths to each other).
 
-use super::fit::{add_row, fit_unweighted, Grid, RowSums, Sums};
+use super::fit::{add_row, fit_unweighted, Grid, Sums};
 use super::{BonNode, NodeFit};
 use rayon::prelude::*;
 
@@ -37,11 +37,11 @@ impl Moments {
 
     /// Adds one row of samples at `(Y, Z)` whose first sample has `X = x0`.
     #[inline]
-    fn add_row(&mut self, row: &[f32], x0: f64, y: f64, z: f64) {
-        let r = RowSums::of(row, self.f0, x0);
+    fn add_row(&mut self, g: &Grid, start: usize, n: usize, x0: f64, y: f64, z: f64) {
+        let r = g.row_sums(start, n, self.f0, x0);
         add_row(&mut self.s, r.s0, r.s1, y, z);
         self.sq += r.s2;
-        self.count += row.len() as f64;
+        self.count += n as f64;
     }
 
     /// The same sums with `g` shifted to `f0` (the set being the box `0..n` per axis) and the origin
@@ -100,11 +100,11 @@ fn shifted(s: &[f64; 8], d: [f64; 3]) -> [f64; 8] {
 fn half_open(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> Moments {
     let [x0, y0, z0] = lo.map(|v| v as usize);
     let [nx, ny, nz] = [0, 1, 2].map(|a| (hi[a] - lo[a]) as usize);
-    let mut m = Moments::new(g.samples[g.row_start(x0, y0, z0)]);
+    let mut m = Moments::new(g.at(g.row_start(x0, y0, z0)));
     for k in 0..nz {
         for j in 0..ny {
             let at = g.row_start(x0, y0 + j, z0 + k);
-            m.add_row(&g.samples[at..at + nx], 0.0, j as f64, k as f64);
+            m.add_row(g, at, nx, 0.0, j as f64, k as f64);
         }
     }
     m
@@ -122,12 +122,12 @@ struct Child {
 /// A node's half-open moments from its children's, moved to its origin and shift, and its closed
 /// box's extremes from theirs.
 fn merged<'a>(g: &Grid, n: &BonNode, children: impl Iterator<Item = &'a Child>) -> (Moments, f32, f32) {
-    let f0 = g.samples[g.row_start(n.lo[0] as usize, n.lo[1] as usize, n.lo[2] as usize)];
+    let f0 = g.at(g.row_start(n.lo()[0] as usize, n.lo()[1] as usize, n.lo()[2] as usize));
     let mut half = Moments::new(f0);
     let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
     for c in children {
         let size = [0, 1, 2].map(|a| (c.hi[a] - c.lo[a]) as usize);
-        let d = [0, 1, 2].map(|a| (c.lo[a] - n.lo[a]) as f64);
+        let d = [0, 1, 2].map(|a| (c.lo[a] - n.lo()[a]) as f64);
         half.add(&c.moments.moved(f0, size, d));
         (min, max) = (min.min(c.min), max.max(c.max));
     }
@@ -137,81 +137,78 @@ fn merged<'a>(g: &Grid, n: &BonNode, children: impl Iterator<Item = &'a Child>) 
 /// A node's fit from its half-open moments (shifted by its first sample) and its closed box's
 /// extremes: the upper faces added, centred.
 fn closed_fit(g: &Grid, n: &BonNode, half: &Moments, min: f32, max: f32) -> NodeFit {
-    let [x0, y0, z0] = n.lo.map(|v| v as usize);
-    let [nx, ny, nz] = [0, 1, 2].map(|a| (n.hi[a] - n.lo[a]) as usize);
+    let [x0, y0, z0] = n.lo().map(|v| v as usize);
+    let [nx, ny, nz] = [0, 1, 2].map(|a| (n.hi()[a] - n.lo()[a]) as usize);
     let f0 = half.f0;
     // The closed box's rest: the face x = hi (all y, z), then y = hi (x < hi), then z = hi (x, y < hi).
     let mut closed = *half;
     for k in 0..=nz {
         for j in 0..=ny {
             let at = g.row_start(x0 + nx, y0 + j, z0 + k);
-            closed.add_row(&g.samples[at..at + 1], nx as f64, j as f64, k as f64);
+            closed.add_row(g, at, 1, nx as f64, j as f64, k as f64);
         }
         let at = g.row_start(x0, y0 + ny, z0 + k);
-        closed.add_row(&g.samples[at..at + nx], 0.0, ny as f64, k as f64);
+        closed.add_row(g, at, nx, 0.0, ny as f64, k as f64);
     }
     for j in 0..ny {
         let at = g.row_start(x0, y0 + j, z0 + nz);
-        closed.add_row(&g.samples[at..at + nx], 0.0, j as f64, nz as f64);
+        closed.add_row(g, at, nx, 0.0, j as f64, nz as f64);
     }
     let centre = [nx, ny, nz].map(|n| -(n as f64) / 2.0);
     let centred = closed.moved(f0, [0; 3], centre);
-    Sums { mom: centred.s, sq: centred.sq, min, max }.fit(n.lo, n.hi, f0)
+    Sums { mom: centred.s, sq: centred.sq, min, max }.fit(n.lo(), n.hi(), f0)
 }
 
-/// The unweighted fits of all nodes (breadth first, children contiguous), bottom-up.
+/// What a fitted node hands its parent: its closed box's extremes and, from level 2 up, its fit
+/// and half-open moments (boxed: most nodes are level 1 and pass up only their extremes).
+struct Done {
+    min: f32,
+    max: f32,
+    upper: Option<Box<(NodeFit, Moments)>>,
+}
+
+/// The unweighted fits of the nodes of level 2 and up, in node order (breadth first, children
+/// contiguous), bottom-up. A layer at a time, holding only the layer below's results: the level-1
+/// fits, seven in eight of all, are made for their extremes and dropped.
 pub(crate) fn fit_tree(g: &Grid, nodes: &[BonNode]) -> Vec<NodeFit> {
-    let mut fits = vec![NodeFit::default(); nodes.len()];
-    // The layer below's half-open moments, from its first index (empty where every node there is
-    // fitted directly).
-    let mut below: (usize, Vec<Moments>) = (nodes.len(), Vec::new());
+    // Per layer, deepest first: the kept fits.
+    let mut kept: Vec<Vec<NodeFit>> = Vec::new();
+    // The layer below's results, from its first index.
+    let mut below: (usize, Vec<Done>) = (nodes.len(), Vec::new());
     for layer in layers(nodes).into_iter().rev() {
-        let keep = nodes[layer.clone()].iter().any(|n| n.level() >= 2);
-        // `done`: the fits from the layer below on (index `layer.end` first).
-        let node_fit = |i: usize, done: &[NodeFit]| -> (NodeFit, Moments) {
+        let node_done = |i: usize| -> Done {
             let n = &nodes[i];
             if n.level() <= 1 {
-                return (fit_unweighted(g, n.lo, n.hi), Moments::default());
+                let f = fit_unweighted(g, n.lo(), n.hi());
+                return Done { min: f.min, max: f.max, upper: None };
             }
-            let children = (n.first_child as usize..n.first_child as usize + n.child_count()).map(|c| {
-                let child = &nodes[c];
-                let f = &done[c - layer.end];
-                (c, child, f.min, f.max)
-            });
+            let first = n.first_child() as usize;
+            let children = (first..first + n.child_count()).map(|c| (&nodes[c], &below.1[c - below.0]));
             let (half, min, max) = if n.level() == 2 {
                 // Its level-1 children's boxes are small: read its own half-open box.
                 let (min, max) =
-                    children.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), (_, _, lo, hi)| (a.min(lo), b.max(hi)));
-                (half_open(g, n.lo, n.hi), min, max)
+                    children.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), (_, d)| (a.min(d.min), b.max(d.max)));
+                (half_open(g, n.lo(), n.hi()), min, max)
             } else {
                 let mut merged_children = [const { None }; 8];
-                for (slot, (c, child, min, max)) in merged_children.iter_mut().zip(children) {
-                    let moments =
-                        if child.level() <= 1 { half_open(g, child.lo, child.hi) } else { below.1[c - below.0] };
-                    *slot = Some(Child { lo: child.lo, hi: child.hi, moments, min, max });
+                for (slot, (child, d)) in merged_children.iter_mut().zip(children) {
+                    let moments = match &d.upper {
+                        Some(upper) => upper.1,
+                        None => half_open(g, child.lo(), child.hi()),
+                    };
+                    *slot = Some(Child { lo: child.lo(), hi: child.hi(), moments, min: d.min, max: d.max });
                 }
                 merged(g, n, merged_children.iter().flatten())
             };
-            (closed_fit(g, n, &half, min, max), half)
+            let fit = closed_fit(g, n, &half, min, max);
+            Done { min, max, upper: Some(Box::new((fit, half))) }
         };
-        let (head, tail) = fits.split_at_mut(layer.end);
-        let jobs = head[layer.start..].par_iter_mut().zip(layer.clone()).with_min_len(64);
-        let fit_into = |(slot, i): (&mut NodeFit, usize)| {
-            let (f, m) = node_fit(i, tail);
-            *slot = f;
-            m
-        };
-        let moments = if keep {
-            jobs.map(fit_into).collect()
-        } else {
-            jobs.for_each(|j| {
-                fit_into(j);
-            });
-            Vec::new()
-        };
-        below = (layer.start, moments);
+        let done: Vec<Done> = layer.clone().into_par_iter().with_min_len(64).map(node_done).collect();
+        let finished = std::mem::replace(&mut below, (layer.start, done));
+        kept.push(finished.1.into_iter().filter_map(|d| d.upper.map(|u| u.0)).collect());
     }
-    fits
+    kept.push(below.1.into_iter().filter_map(|d| d.upper.map(|u| u.0)).collect());
+    kept.into_iter().rev().flatten().collect()
 }
 
 /// Breadth-first layers as index ranges: a layer's children make up the next layer.
@@ -222,7 +219,7 @@ fn layers(nodes: &[BonNode]) -> Vec<std::ops::Range<usize>> {
         let end = nodes[last.clone()]
             .iter()
             .filter(|n| n.level() >= 2)
-            .map(|n| n.first_child as usize + n.child_count())
+            .map(|n| n.first_child() as usize + n.child_count())
             .max()
             .unwrap_or(last.end);
         if end <= last.end {
@@ -271,12 +268,13 @@ mod tests {
             let cells = dims.map(|n| n as u32 - 1);
             let nodes = build_topology(cells);
             let ones = vec![1.0f32; samples.len()];
-            let plain = Grid { samples: &samples, weights: None, dims };
+            let plain = Grid { samples: (&samples).into(), weights: None, dims };
             let got = fit_tree(&plain, &nodes);
-            let reference = Grid { samples: &samples, weights: Some(&ones), dims };
-            for (i, n) in nodes.iter().enumerate() {
-                let want = fit_box(&reference, n.lo, n.hi);
-                let g = &got[i];
+            let reference = Grid { samples: (&samples).into(), weights: Some(&ones), dims };
+            let upper: Vec<_> = nodes.iter().enumerate().filter(|(_, n)| n.keeps_fit()).collect();
+            assert_eq!(got.len(), upper.len(), "one fit per node of level 2 and up");
+            for ((i, n), g) in upper.into_iter().zip(&got) {
+                let want = fit_box(&reference, n.lo(), n.hi());
                 // Within the data's range to 1e−5, or an f32 rounding of the value itself.
                 let close = |a: f32, b: f32| (a - b).abs() <= 1e-5 * range + f32::EPSILON * a.abs().max(b.abs());
                 assert!(
@@ -307,14 +305,14 @@ mod tests {
     #[test]
     fn moved_moments_are_the_moved_sums() {
         let samples: Vec<f32> = (0..60).map(|k| ((k * 37) % 11) as f32).collect();
-        let g = Grid { samples: &samples, weights: None, dims: [5, 4, 3] };
+        let g = Grid { samples: (&samples).into(), weights: None, dims: [5, 4, 3] };
         let m = half_open(&g, [1, 1, 0], [4, 3, 2]);
         let moved = m.moved(2.0, [3, 2, 2], [1.0, 1.0, 0.0]);
         let mut direct = Moments::new(2.0);
         for z in 0..2 {
             for y in 1..3 {
                 let at = g.row_start(1, y, z);
-                direct.add_row(&samples[at..at + 3], 1.0, y as f64, z as f64);
+                direct.add_row(&g, at, 3, 1.0, y as f64, z as f64);
             }
         }
         for (a, b) in moved.s.iter().zip(&direct.s) {

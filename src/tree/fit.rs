@@ -14,11 +14,13 @@
 //! importance of its sample's value, in a second pass ([`fit_weighted`]).
 
 use super::NodeFit;
+use crate::volume::{Sample, SampleSlice};
+use crate::with_samples;
 
 /// A read-only view of one time step's samples.
 #[derive(Clone, Copy)]
 pub(crate) struct Grid<'a> {
-    pub samples: &'a [f32],
+    pub samples: SampleSlice<'a>,
     /// Per-sample importance weights (`importance(value)`), when an importance function is in use.
     pub weights: Option<&'a [f32]>,
     pub dims: [usize; 3],
@@ -28,6 +30,18 @@ impl Grid<'_> {
     #[inline]
     pub(super) fn row_start(&self, x: usize, y: usize, z: usize) -> usize {
         x + self.dims[0] * (y + self.dims[1] * z)
+    }
+
+    /// The sample at linear index `i`.
+    #[inline]
+    pub(super) fn at(&self, i: usize) -> f32 {
+        self.samples.get(i)
+    }
+
+    /// [`RowSums`] of the `n` samples from index `start`.
+    #[inline]
+    pub(super) fn row_sums(&self, start: usize, n: usize, f0: f32, u0: f64) -> RowSums {
+        with_samples!(self.samples, s => RowSums::of(&s[start..start + n], f0, u0))
     }
 }
 
@@ -124,7 +138,7 @@ impl RowSums {
     /// In four lanes, so no sum or extreme waits on the one before it (samples are finite: plain
     /// comparisons, not NaN-aware `min`, which is a longer chain).
     #[inline]
-    pub(super) fn of(row: &[f32], f0: f32, u0: f64) -> RowSums {
+    pub(super) fn of<S: Sample>(row: &[S], f0: f32, u0: f64) -> RowSums {
         const LANES: usize = 4;
         // In f64: the difference of two f32 samples is exact there, not always in f32.
         let f0 = f0 as f64;
@@ -134,7 +148,7 @@ impl RowSums {
         let chunks = row.chunks_exact(LANES);
         let tail = chunks.remainder();
         for c in chunks {
-            let c: &[f32; LANES] = c.try_into().expect("chunks_exact");
+            let c: [f32; LANES] = std::array::from_fn(|l| c[l].value());
             for l in 0..LANES {
                 let d = c[l] as f64 - f0;
                 s0[l] += d;
@@ -146,6 +160,7 @@ impl RowSums {
             }
         }
         for (l, &f) in tail.iter().enumerate() {
+            let f = f.value();
             let d = f as f64 - f0;
             s0[l] += d;
             s1[l] += d * u[l];
@@ -169,10 +184,10 @@ pub(super) fn fit_unweighted(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
     if bx.n == [3, 3, 3] {
         return fit_level1(g, lo, hi);
     }
-    let f0 = g.samples[g.row_start(bx.lo[0], bx.lo[1], bx.lo[2])];
+    let f0 = g.at(g.row_start(bx.lo[0], bx.lo[1], bx.lo[2]));
     let mut sums = Sums::new();
     bx.rows(g, |v, w, start| {
-        let r = RowSums::of(&g.samples[start..start + bx.n[0]], f0, -bx.m[0]);
+        let r = g.row_sums(start, bx.n[0], f0, -bx.m[0]);
         sums.add(r, v, w);
     });
     sums.fit(lo, hi, f0)
@@ -184,16 +199,18 @@ pub(super) fn fit_unweighted(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
 fn fit_level1(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
     let base = g.row_start(lo[0] as usize, lo[1] as usize, lo[2] as usize);
     let (sy, sz) = (g.dims[0], g.dims[0] * g.dims[1]);
-    let f0 = g.samples[base];
+    // The 27 samples, x fastest, read in their stored type at once.
+    let v: [f32; 27] = with_samples!(g.samples, s => std::array::from_fn(|k| s[base + k % 3 + (k / 3 % 3) * sy + (k / 9) * sz].value()));
+    let f0 = v[0];
     let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
     let mut sq = 0.0f64;
     // Per row (j, k): Σg and Σg·u.
     let mut s = [[[0.0f64; 2]; 3]; 3];
     for (k, plane) in s.iter_mut().enumerate() {
         for (j, row_sums) in plane.iter_mut().enumerate() {
-            let at = base + j * sy + k * sz;
-            let row: &[f32; 3] = g.samples[at..at + 3].try_into().expect("three samples");
-            for &f in row {
+            let at = 3 * j + 9 * k;
+            let row = [v[at], v[at + 1], v[at + 2]];
+            for f in row {
                 min = if f < min { f } else { min };
                 max = if f > max { f } else { max };
             }
@@ -268,7 +285,7 @@ fn fit_weighted(g: &Grid, weights: &[f32], lo: [u32; 3], hi: [u32; 3]) -> NodeFi
     bx.rows(g, |v, w, start| {
         let (mut s0, mut s1) = (0.0f64, 0.0f64);
         let mut u = -bx.m[0];
-        for &f in &g.samples[start..start + bx.n[0]] {
+        for f in g.samples.sub(start..start + bx.n[0]).values() {
             s0 += f as f64;
             s1 += f as f64 * u;
             u += 1.0;
@@ -285,7 +302,7 @@ fn fit_weighted(g: &Grid, weights: &[f32], lo: [u32; 3], hi: [u32; 3]) -> NodeFi
         let a = c[0] + c[2] * v + c[4] * w + c[6] * v * w;
         let b = c[1] + c[3] * v + c[5] * w + c[7] * v * w;
         let mut u = -bx.m[0];
-        for (&f, &wt) in g.samples[start..start + bx.n[0]].iter().zip(&weights[start..start + bx.n[0]]) {
+        for (f, &wt) in g.samples.sub(start..start + bx.n[0]).values().zip(&weights[start..start + bx.n[0]]) {
             let (f, wt) = (f as f64, wt as f64);
             let (rl, rc) = ((f - (a + b * u)).powi(2), (f - mean).powi(2));
             e_lin += rl;
@@ -373,7 +390,7 @@ mod tests {
                 ((state >> 33) as f64 / (1u64 << 31) as f64 * 100.0 - 50.0) as f32
             })
             .collect();
-        let g = Grid { samples: &samples, weights: None, dims };
+        let g = Grid { samples: (&samples).into(), weights: None, dims };
         for (lo, hi) in [([0, 0, 0], [8, 6, 5]), ([2, 1, 0], [6, 3, 1]), ([3, 3, 3], [4, 5, 4])] {
             let fit = fit_box(&g, lo, hi);
             let n = [0, 1, 2].map(|a| (hi[a] - lo[a]) as usize + 1);
@@ -406,8 +423,8 @@ mod tests {
         let dims = [3, 3, 3];
         let samples: Vec<f32> = (0..27).map(|i| ((i * 7) % 5) as f32).collect();
         let half = vec![0.5f32; 27];
-        let plain = fit_box(&Grid { samples: &samples, weights: None, dims }, [0; 3], [2; 3]);
-        let w = fit_box(&Grid { samples: &samples, weights: Some(&half), dims }, [0; 3], [2; 3]);
+        let plain = fit_box(&Grid { samples: (&samples).into(), weights: None, dims }, [0; 3], [2; 3]);
+        let w = fit_box(&Grid { samples: (&samples).into(), weights: Some(&half), dims }, [0; 3], [2; 3]);
         // A uniform weight of 1/2 scales the RMS by sqrt(1/2).
         assert!((w.werr_trilinear - plain.err_trilinear * 0.5f32.sqrt()).abs() < 1e-6);
         assert!((w.werr_constant - plain.err_constant * 0.5f32.sqrt()).abs() < 1e-6);

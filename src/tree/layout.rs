@@ -11,8 +11,10 @@
 use super::BonNode;
 
 /// The level at which a box (aligned to `2^level`) actually splits: the lowest level whose half-size
-/// some axis still exceeds. 0 means the box is one cell.
-pub(crate) fn split_level(lo: [u32; 3], hi: [u32; 3], mut level: u32) -> u32 {
+/// some axis still exceeds. 0 means the box is one cell. The rule, as the tests hold
+/// [`BonNode::level`] to it.
+#[cfg(test)]
+fn split_level(lo: [u32; 3], hi: [u32; 3], mut level: u32) -> u32 {
     let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
     while level > 0 && ext.iter().all(|&e| e <= 1 << (level - 1)) {
         level -= 1;
@@ -33,11 +35,11 @@ pub(crate) fn child_boxes(node: &BonNode) -> impl Iterator<Item = ([u32; 3], [u3
     let half = 1u32 << (level.max(1) - 1);
     let mask = node.split_mask();
     (0u32..8).filter(move |o| o & !mask == 0).map(move |o| {
-        let mut lo = node.lo;
-        let mut hi = node.hi;
+        let mut lo = node.lo();
+        let mut hi = node.hi();
         for a in 0..3 {
             if mask & (1 << a) != 0 {
-                let mid = node.lo[a] + half;
+                let mid = lo[a] + half;
                 if o & (1 << a) != 0 {
                     lo[a] = mid;
                 } else {
@@ -54,16 +56,15 @@ pub(crate) fn child_boxes(node: &BonNode) -> impl Iterator<Item = ([u32; 3], [u3
 /// higher node is stored as a level-0 node.
 pub(crate) fn build_topology(cells: [u32; 3]) -> Vec<BonNode> {
     let root_lo = [0; 3];
-    let level = split_level(root_lo, cells, root_level(cells));
     let mut nodes = Vec::with_capacity(bon_nodes_per_level(cells).iter().sum::<u64>() as usize + 1);
-    nodes.push(BonNode::new(root_lo, cells, level));
+    nodes.push(BonNode::new(root_lo, cells));
     let mut i = 0;
     while i < nodes.len() {
         let node = nodes[i];
         if node.level() >= 2 {
             nodes[i].first_child = nodes.len() as u32;
             for (lo, hi) in child_boxes(&node) {
-                nodes.push(BonNode::new(lo, hi, split_level(lo, hi, node.level() - 1)));
+                nodes.push(BonNode::new(lo, hi));
             }
         }
         i += 1;
@@ -117,6 +118,23 @@ mod tests {
         assert_eq!(kids[0].hi, [16, 1, 1]);
         assert_eq!(kids[1].level(), 0, "a lone cell");
         assert_eq!(kids[1].lo, [16, 0, 0]);
+    }
+
+    /// A node's level follows from its box ([`BonNode::level`]); it is the level the split rule
+    /// gives it, from the root's down.
+    #[test]
+    fn levels_follow_from_boxes() {
+        for cells in [[17, 1, 1], [255, 255, 112], [63, 20, 5], [2, 2, 2], [1, 1, 1], [33, 64, 7]] {
+            let nodes = build_topology(cells);
+            assert_eq!(nodes[0].level(), split_level([0; 3], cells, root_level(cells)), "{cells:?}");
+            for n in nodes.iter().filter(|n| n.level() >= 2) {
+                let kids = &nodes[n.first_child() as usize..][..n.child_count()];
+                for ((lo, hi), kid) in child_boxes(n).zip(kids) {
+                    assert_eq!((kid.lo(), kid.hi()), (lo, hi));
+                    assert_eq!(kid.level(), split_level(lo, hi, n.level() - 1), "{cells:?} {lo:?}..{hi:?}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -1,59 +1,86 @@
 //! The branch-on-need (BON) octree over one time step of a volume (paper §2; Wilhelms & Van Gelder).
 //!
-//! [`BonTree`] owns two flat arrays indexed alike: [`BonNode`] (box, level, split axes, first child;
-//! breadth first, children contiguous) and [`NodeFit`] (trilinear fit as 8 corner values, mean, min/max,
-//! RMS errors plain and importance-weighted). Both are `#[repr(C)]` so the GPU renderers upload them as
-//! they are. Cells are the leaves and are not stored: the children of a level-1 node are its cells,
-//! modelled exactly by their 8 samples (a lone cell under a higher node is stored as a level-0 node).
-//! The split rule is in [`layout`], the fits in [`fit`]. Without importance, fits are computed
-//! bottom-up from the children's moments ([`bottom_up`]), a breadth-first layer at a time in parallel;
-//! with importance each node reads its own samples (in parallel too).
+//! [`BonTree`] owns the nodes, breadth first with children contiguous: a [`BonNode`] is a box of cells
+//! and its first child (16 bytes; level and split axes follow from the box). Cells are the leaves and
+//! are not stored: the children of a level-1 node are its cells, modelled exactly by their 8 samples (a
+//! lone cell under a higher node is stored as a level-0 node). Each node has a [`NodeFit`] (trilinear
+//! fit as 8 corner values, mean, min/max, RMS errors plain and importance-weighted; `#[repr(C)]`, the
+//! GPU renderers upload it as it is), which [`BonTree::fit`] returns. Only nodes of level 2 and up keep
+//! theirs; the rest — seven in eight of all nodes, a box of at most 2×2×2 cells — refit from their at
+//! most 27 samples when asked, from the samples the tree shares with its volume. Kept, those fits took
+//! 9 of the 13.7 bytes per sample the tree needed; a refit costs about what reading a record from
+//! memory does, and only the selection and the regions it draws ask for one. The split rule is in
+//! [`layout`], the fits in [`fit`]. Without importance, fits are computed bottom-up from the children's
+//! moments ([`bottom_up`]), a breadth-first layer at a time in parallel; with importance each node
+//! reads its own samples (in parallel too).
 
 mod bottom_up;
 pub(crate) mod fit;
 pub mod layout;
+mod subset;
+
+pub(crate) use subset::NodeSubset;
 
 use crate::piecewise::PiecewiseLinear;
-use crate::volume::{Stats, Volume, VolumeError};
+use crate::volume::{Sample, SampleSlice, Samples, Stats, Volume, VolumeError};
+use crate::with_samples;
 use rayon::prelude::*;
 use std::time::Instant;
 
-/// A node's box and place in the tree (32 bytes, `std430`-compatible).
-#[repr(C)]
+/// A node's box and place in the tree (16 bytes). Cell indices fit `u16`: [`crate::volume`] refuses
+/// an axis of more than [`MAX_AXIS`] samples.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BonNode {
-    /// First cell of the box (inclusive).
-    pub lo: [u32; 3],
-    /// Index of the first child node; children are contiguous. 0 when the children are cells.
-    pub first_child: u32,
-    /// One past the last cell of the box.
-    pub hi: [u32; 3],
-    /// Bits 0–7: level (the box is aligned to `2^level` and splits at `2^(level−1)`); bits 8–10: the
-    /// axes it splits (x, y, z).
-    pub info: u32,
+    lo: [u16; 3],
+    hi: [u16; 3],
+    first_child: u32,
 }
 
+/// The most samples along one axis (cell indices are then `u16`).
+pub const MAX_AXIS: usize = 1 << 16;
+
 impl BonNode {
-    pub(crate) fn new(lo: [u32; 3], hi: [u32; 3], level: u32) -> BonNode {
-        let mut mask = 0;
-        if level > 0 {
-            for a in 0..3 {
-                if hi[a] - lo[a] > 1 << (level - 1) {
-                    mask |= 1 << a;
-                }
-            }
-        }
-        BonNode { lo, first_child: 0, hi, info: level | (mask << 8) }
+    /// The node over cells `[lo, hi)` (every axis below [`MAX_AXIS`]).
+    pub(crate) fn new(lo: [u32; 3], hi: [u32; 3]) -> BonNode {
+        BonNode { lo: lo.map(|v| v as u16), hi: hi.map(|v| v as u16), first_child: 0 }
     }
 
-    /// The level: 0 for a single cell, 1 when the children are cells.
+    /// First cell of the box (inclusive).
+    #[inline]
+    pub fn lo(&self) -> [u32; 3] {
+        self.lo.map(u32::from)
+    }
+
+    /// One past the last cell of the box.
+    #[inline]
+    pub fn hi(&self) -> [u32; 3] {
+        self.hi.map(u32::from)
+    }
+
+    /// Index of the first child node; children are contiguous. 0 when the children are cells.
+    #[inline]
+    pub fn first_child(&self) -> u32 {
+        self.first_child
+    }
+
+    /// The level: 0 for a single cell, 1 when the children are cells. The box is aligned to
+    /// `2^level` and splits at `2^(level−1)`; a node keeps the lowest level its box has
+    /// ([`layout`]), which is the smallest `L` with `2^L` ≥ its longest side.
+    #[inline]
     pub fn level(&self) -> u32 {
-        self.info & 0xff
+        let longest = (0..3).map(|a| u32::from(self.hi[a] - self.lo[a])).max().unwrap_or(1).max(1);
+        32 - (longest - 1).leading_zeros()
     }
 
-    /// Bit `a` set when the node splits along axis `a`.
+    /// Bit `a` set when the node splits along axis `a`: its side there is longer than half its
+    /// level's.
+    #[inline]
     pub fn split_mask(&self) -> u32 {
-        (self.info >> 8) & 7
+        let level = self.level();
+        if level == 0 {
+            return 0;
+        }
+        (0..3).fold(0, |m, a| m | (u32::from(u32::from(self.hi[a] - self.lo[a]) > 1 << (level - 1)) << a))
     }
 
     /// Number of children (nodes, or cells for level 1); 0 for a cell.
@@ -68,6 +95,12 @@ impl BonNode {
     /// Cells in the box.
     pub fn cell_count(&self) -> u64 {
         (0..3).map(|a| (self.hi[a] - self.lo[a]) as u64).product()
+    }
+
+    /// Whether the tree keeps this node's fit (level 2 and up) rather than refitting it.
+    #[inline]
+    pub(crate) fn keeps_fit(&self) -> bool {
+        self.level() >= 2
     }
 }
 
@@ -106,7 +139,14 @@ pub struct BonTree {
     cells: [u32; 3],
     time_step: usize,
     nodes: Vec<BonNode>,
+    /// The fits of the nodes of level 2 and up, in node order.
     fits: Vec<NodeFit>,
+    kept: NodeSubset,
+    /// The volume's samples (shared with it) and the range of them that is this time step, which
+    /// the nodes that keep no fit refit from.
+    samples: std::sync::Arc<Samples>,
+    frame: std::ops::Range<usize>,
+    dims: [usize; 3],
     stats: Stats,
     importance: Option<PiecewiseLinear>,
     build_seconds: f64,
@@ -120,29 +160,89 @@ impl BonTree {
         let frame = volume.frame(step)?;
         let cells = volume.cells().map(|c| c as u32);
         let nodes = layout::build_topology(cells);
+        let kept = NodeSubset::new(nodes.len(), |i| nodes[i].keeps_fit());
         let stats = crate::volume::stats_of(frame);
-        let mut tree =
-            BonTree { cells, time_step: step, nodes, fits: Vec::new(), stats, importance: None, build_seconds: 0.0 };
-        tree.fit(volume, importance)?;
+        let n = frame.len();
+        let mut tree = BonTree {
+            cells,
+            time_step: step,
+            nodes,
+            fits: Vec::new(),
+            kept,
+            samples: volume.shared_samples(),
+            frame: step * n..(step + 1) * n,
+            dims: volume.dims(),
+            stats,
+            importance: None,
+            build_seconds: 0.0,
+        };
+        tree.fit_all(volume, importance)?;
         tree.build_seconds = start.elapsed().as_secs_f64();
         Ok(tree)
     }
 
     /// Recomputes the fits and errors for another importance function (`None`: unweighted).
     pub fn set_importance(&mut self, volume: &Volume, importance: Option<&PiecewiseLinear>) -> Result<(), VolumeError> {
-        self.fit(volume, importance)
+        self.fit_all(volume, importance)
     }
 
-    fn fit(&mut self, volume: &Volume, importance: Option<&PiecewiseLinear>) -> Result<(), VolumeError> {
+    fn fit_all(&mut self, volume: &Volume, importance: Option<&PiecewiseLinear>) -> Result<(), VolumeError> {
         let frame = volume.frame(self.time_step)?;
-        let weights: Option<Vec<f32>> = importance.map(|f| frame.par_iter().map(|&v| f.eval(v)).collect());
+        let weights: Option<Vec<f32>> =
+            importance.map(|f| with_samples!(frame, s => s.par_iter().map(|&v| f.eval(v.value())).collect()));
         let grid = fit::Grid { samples: frame, weights: weights.as_deref(), dims: volume.dims() };
         self.fits = match grid.weights {
             None => bottom_up::fit_tree(&grid, &self.nodes),
-            Some(_) => self.nodes.par_iter().with_min_len(64).map(|n| fit::fit_box(&grid, n.lo, n.hi)).collect(),
+            Some(_) => self
+                .nodes
+                .par_iter()
+                .with_min_len(64)
+                .filter(|n| n.keeps_fit())
+                .map(|n| fit::fit_box(&grid, n.lo(), n.hi()))
+                .collect(),
         };
         self.importance = importance.cloned();
         Ok(())
+    }
+
+    /// Node `i`'s fit: kept for levels 2 and up, refitted from the node's samples below.
+    #[inline]
+    pub fn fit(&self, i: usize) -> NodeFit {
+        let n = &self.nodes[i];
+        if n.keeps_fit() {
+            return self.fits[self.kept.rank(i)];
+        }
+        self.refit(n.lo(), n.hi())
+    }
+
+    /// The fit of a box of at most 2×2×2 cells, from its samples: as the build made it, the same
+    /// function of the same numbers.
+    fn refit(&self, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
+        let samples = self.frame();
+        let Some(importance) = &self.importance else {
+            return fit::fit_box(&fit::Grid { samples, weights: None, dims: self.dims }, lo, hi);
+        };
+        // The weights of the box's own samples, in a grid of the box's size.
+        let n = [0, 1, 2].map(|a| (hi[a] - lo[a]) as usize + 1);
+        let (mut values, mut weights) = ([0.0f32; 27], [0.0f32; 27]);
+        let mut k = 0;
+        for z in 0..n[2] {
+            for y in 0..n[1] {
+                for x in 0..n[0] {
+                    let [sx, sy, sz] = [x + lo[0] as usize, y + lo[1] as usize, z + lo[2] as usize];
+                    values[k] = samples.get(sx + self.dims[0] * (sy + self.dims[1] * sz));
+                    weights[k] = importance.eval(values[k]);
+                    k += 1;
+                }
+            }
+        }
+        let local = fit::Grid { samples: (&values[..k]).into(), weights: Some(&weights[..k]), dims: n };
+        fit::fit_box(&local, [0; 3], [0, 1, 2].map(|a| hi[a] - lo[a]))
+    }
+
+    /// The samples of the tree's time step.
+    pub fn frame(&self) -> SampleSlice<'_> {
+        self.samples.as_slice().sub(self.frame.clone())
     }
 
     /// Cells per axis of the volume the tree covers.
@@ -160,11 +260,6 @@ impl BonTree {
         &self.nodes
     }
 
-    /// The fits, indexed like [`nodes`](Self::nodes).
-    pub fn fits(&self) -> &[NodeFit] {
-        &self.fits
-    }
-
     /// The children of a node as node indices (empty for cells and level-1 nodes).
     pub fn children(&self, i: usize) -> std::ops::Range<usize> {
         let n = &self.nodes[i];
@@ -179,7 +274,8 @@ impl BonTree {
     pub fn child_containing(&self, i: usize, p: [f32; 3]) -> usize {
         let n = &self.nodes[i];
         let (half, mask) = (1u32 << (n.level() - 1), n.split_mask());
-        let octant = (0..3).fold(0, |o, a| o | (((mask >> a) & 1 == 1 && p[a] >= (n.lo[a] + half) as f32) as u32) << a);
+        let lo = n.lo();
+        let octant = (0..3).fold(0, |o, a| o | (((mask >> a) & 1 == 1 && p[a] >= (lo[a] + half) as f32) as u32) << a);
         let rank = (0..octant).filter(|o| o & !mask == 0).count();
         n.first_child as usize + rank
     }
@@ -209,9 +305,12 @@ impl BonTree {
         counts.into_iter().enumerate().map(|(l, nodes)| LevelCount { level: l as u32, nodes }).collect()
     }
 
-    /// Bytes held by the node arrays.
+    /// Bytes held by the nodes, the kept fits and their index (not the samples, which the volume
+    /// holds).
     pub fn bytes(&self) -> usize {
-        self.nodes.len() * std::mem::size_of::<BonNode>() + self.fits.len() * std::mem::size_of::<NodeFit>()
+        self.nodes.len() * std::mem::size_of::<BonNode>()
+            + self.fits.len() * std::mem::size_of::<NodeFit>()
+            + self.kept.bytes()
     }
 }
 
@@ -220,8 +319,37 @@ mod tests {
     use super::*;
 
     #[test]
-    fn gpu_layouts_have_fixed_sizes() {
-        assert_eq!(std::mem::size_of::<BonNode>(), 32);
-        assert_eq!(std::mem::size_of::<NodeFit>(), 64);
+    fn every_fit_is_its_boxs_fit() {
+        use crate::volume::synthetic::Synthetic;
+        // Odd sizes: boxes clipped at the borders, lone cells, level-1 boxes of fewer than 27 samples.
+        let v = Synthetic::parse("odd:17x6x11").unwrap().generate().unwrap();
+        let (lo, hi) = v.range();
+        let weighting = PiecewiseLinear::non_negative(vec![[lo, 0.1], [hi, 2.0]]).unwrap();
+        for importance in [None, Some(&weighting)] {
+            let tree = BonTree::build(&v, 0, importance).unwrap();
+            let frame = v.frame(0).unwrap();
+            let weights: Option<Vec<f32>> = importance.map(|f| frame.values().map(|x| f.eval(x)).collect());
+            let grid = fit::Grid { samples: frame, weights: weights.as_deref(), dims: v.dims() };
+            let mut refitted = 0;
+            for (i, n) in tree.nodes().iter().enumerate() {
+                let (got, want) = (tree.fit(i), fit::fit_box(&grid, n.lo(), n.hi()));
+                if n.keeps_fit() {
+                    // Bottom-up moments: the same fit to rounding.
+                    let close = |a: f32, b: f32| (a - b).abs() <= 1e-4 * (hi - lo);
+                    assert!(got.corners.iter().zip(&want.corners).all(|(a, b)| close(*a, *b)), "node {i}");
+                    assert!(close(got.werr_trilinear, want.werr_trilinear) && close(got.mean, want.mean), "node {i}");
+                } else {
+                    assert_eq!(got, want, "node {i} (level {}), importance {}", n.level(), importance.is_some());
+                    refitted += 1;
+                }
+            }
+            assert!(refitted * 2 > tree.nodes().len(), "most nodes refit: {refitted} of {}", tree.nodes().len());
+        }
+    }
+
+    #[test]
+    fn layouts_have_fixed_sizes() {
+        assert_eq!(std::mem::size_of::<BonNode>(), 16);
+        assert_eq!(std::mem::size_of::<NodeFit>(), 64, "std430, as the GPU reads it");
     }
 }

@@ -15,10 +15,10 @@ pub struct Histogram {
 impl Histogram {
     pub const BINS: usize = 256;
 
-    pub fn of(samples: &[f32], (lo, hi): (f32, f32)) -> Histogram {
+    pub fn of(samples: crate::volume::SampleSlice, (lo, hi): (f32, f32)) -> Histogram {
         let mut counts = vec![0u64; Self::BINS];
         let scale = if hi > lo { Self::BINS as f32 / (hi - lo) } else { 0.0 };
-        for &v in samples {
+        for v in samples.values() {
             counts[(((v - lo) * scale) as usize).min(Self::BINS - 1)] += 1;
         }
         Histogram { range: (lo, hi), counts }
@@ -479,11 +479,11 @@ mod tests {
     #[test]
     fn the_histogram_counts_every_sample_in_its_bin() {
         let s: Vec<f32> = (0..1000).map(|i| i as f32 / 999.0 * 10.0).collect();
-        let h = Histogram::of(&s, (0.0, 10.0));
+        let h = Histogram::of((&s).into(), (0.0, 10.0));
         assert_eq!(h.counts.iter().sum::<u64>(), 1000);
         // Bin k holds i with ⌊256·i/999⌋ = k: i = 0–3 in the first; 996–999 in the last, the
         // maximum included.
         assert_eq!((h.counts[0], h.counts[255]), (4, 4));
-        assert_eq!(Histogram::of(&[3.0, 3.0], (3.0, 3.0)).counts[0], 2, "a constant volume");
+        assert_eq!(Histogram::of((&[3.0f32, 3.0][..]).into(), (3.0, 3.0)).counts[0], 2, "a constant volume");
     }
 }

@@ -2,19 +2,24 @@
 //!
 //! A [`Volume`] is a rectilinear grid of `nx × ny × nz` samples (optionally `nt` time steps), x fastest,
 //! with a per-axis spacing. Samples are the corners of `(nx−1)(ny−1)(nz−1)` cells; inside a cell the
-//! field is the trilinear interpolant of its 8 corners. Values are kept as `f32` together with the type
-//! they were stored in, so a reader test can re-serialise them bit for bit. Construction validates
+//! field is the trilinear interpolant of its 8 corners. Readers hand over `f32` values; the volume keeps
+//! them in the narrowest type that holds them exactly ([`samples`]), shared by its clones, together with
+//! the type the file stored, so a reader test can re-serialise them bit for bit. Construction validates
 //! everything the tree and the renderers rely on (at least two samples per axis, finite values, positive
 //! spacing), so no later stage has to.
 
 mod orientation;
+mod samples;
 pub mod synthetic;
+
+pub use samples::{Sample, SampleSlice, Samples};
 
 pub use orientation::{from_ras, PatientAxes};
 mod voxel;
 
 pub use voxel::{Endian, VoxelType};
 
+use crate::with_samples;
 use thiserror::Error;
 
 /// The largest number of samples bonvol will allocate for one volume (8 GiB of `f32`). Readers check
@@ -27,6 +32,9 @@ pub enum VolumeError {
     /// An axis has fewer than two samples, so it has no cell.
     #[error("dims {dims:?}: every axis needs at least 2 samples (one cell); axis {axis} has {n}")]
     TooThin { dims: [usize; 3], axis: usize, n: usize },
+    /// An axis longer than the tree's cell indices reach.
+    #[error("dims {dims:?}: axis {axis} has {n} samples, over the limit of {} per axis", crate::tree::MAX_AXIS)]
+    AxisTooLong { dims: [usize; 3], axis: usize, n: usize },
     /// The sizes multiply to more than bonvol will hold.
     #[error("dims {dims:?} x {time_steps} time steps = {samples} samples, over the limit of {MAX_SAMPLES}")]
     TooLarge { dims: [usize; 3], time_steps: usize, samples: u128 },
@@ -62,6 +70,9 @@ pub fn check_dims(dims: [usize; 3], time_steps: usize) -> Result<usize, VolumeEr
         if n < 2 {
             return Err(VolumeError::TooThin { dims, axis, n });
         }
+        if n > crate::tree::MAX_AXIS {
+            return Err(VolumeError::AxisTooLong { dims, axis, n });
+        }
     }
     let samples = dims.iter().map(|&n| n as u128).product::<u128>() * time_steps.max(1) as u128;
     if samples > MAX_SAMPLES as u128 {
@@ -87,7 +98,7 @@ pub struct Volume {
     time_steps: usize,
     spacing: [f32; 3],
     voxel_type: VoxelType,
-    data: Vec<f32>,
+    data: std::sync::Arc<Samples>,
     range: (f32, f32),
     /// Where the file says the index axes point in the patient, when it says so.
     patient_axes: Option<PatientAxes>,
@@ -126,6 +137,7 @@ impl Volume {
         let range = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
         static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let data = std::sync::Arc::new(Samples::compact(data));
         Ok(Volume { dims, time_steps, spacing, voxel_type, data, range, patient_axes: None, id })
     }
 
@@ -166,17 +178,22 @@ impl Volume {
     }
 
     /// All samples, x fastest, then y, z, t.
-    pub fn data(&self) -> &[f32] {
-        &self.data
+    pub fn data(&self) -> SampleSlice<'_> {
+        self.data.as_slice()
+    }
+
+    /// The samples themselves, shared (a tree refits small boxes from them).
+    pub(crate) fn shared_samples(&self) -> std::sync::Arc<Samples> {
+        self.data.clone()
     }
 
     /// The samples of one time step.
-    pub fn frame(&self, step: usize) -> Result<&[f32], VolumeError> {
+    pub fn frame(&self, step: usize) -> Result<SampleSlice<'_>, VolumeError> {
         if step >= self.time_steps {
             return Err(VolumeError::NoSuchTimeStep { step, time_steps: self.time_steps });
         }
         let n = self.dims.iter().product::<usize>();
-        Ok(&self.data[step * n..(step + 1) * n])
+        Ok(self.data().sub(step * n..(step + 1) * n))
     }
 
     /// Linear index of sample `(x, y, z)` within a frame.
@@ -194,7 +211,7 @@ impl Volume {
     /// The samples written back in their original type, little-endian, x fastest (what the dataset
     /// tomls' `decoded_sha256` hashes).
     pub fn encode_le(&self) -> Vec<u8> {
-        self.voxel_type.encode_le(&self.data)
+        self.voxel_type.encode_le(&self.data().to_f32())
     }
 
     /// A volume over the same grid with other samples (same dims, spacing and type).
@@ -224,8 +241,12 @@ fn flip(data: &mut [f32], dims: [usize; 3], axis: usize) {
     }
 }
 
-/// Min, max, mean and population σ of a slice of samples.
-pub fn stats_of(samples: &[f32]) -> Stats {
+/// Min, max, mean and population σ of a run of samples.
+pub fn stats_of<'a>(samples: impl Into<SampleSlice<'a>>) -> Stats {
+    with_samples!(samples.into(), s => stats_typed(s))
+}
+
+fn stats_typed<S: Sample>(samples: &[S]) -> Stats {
     use rayon::prelude::*;
     // Chunked so the f64 sums stay exact enough and the work splits over threads.
     let (n, sum, min, max) = samples
@@ -238,6 +259,7 @@ pub fn stats_of(samples: &[f32]) -> Stats {
             let tail = chunks.remainder();
             for ch in chunks.chain(std::iter::once(tail)) {
                 for (l, &v) in ch.iter().enumerate() {
+                    let v = v.value();
                     s[l] += v as f64;
                     lo[l] = if v < lo[l] { v } else { lo[l] };
                     hi[l] = if v > hi[l] { v } else { hi[l] };
@@ -258,7 +280,7 @@ pub fn stats_of(samples: &[f32]) -> Stats {
             let mut s = [0.0f64; 8];
             for ch in c.chunks(8) {
                 for (l, &v) in ch.iter().enumerate() {
-                    s[l] += (v as f64 - mean).powi(2);
+                    s[l] += (v.value() as f64 - mean).powi(2);
                 }
             }
             s.iter().sum::<f64>()
@@ -276,8 +298,11 @@ mod tests {
         assert!(matches!(check_dims([1, 4, 4], 1), Err(VolumeError::TooThin { axis: 0, .. })));
         assert!(matches!(check_dims([4, 0, 4], 1), Err(VolumeError::TooThin { axis: 1, .. })));
         let huge = usize::MAX / 2;
-        assert!(matches!(check_dims([huge, huge, huge], 1), Err(VolumeError::TooLarge { .. })));
+        assert!(matches!(check_dims([huge, huge, huge], 1), Err(VolumeError::AxisTooLong { .. })));
+        assert!(matches!(check_dims([1 << 16, 1 << 16, 2], 1), Err(VolumeError::TooLarge { .. })));
         assert_eq!(check_dims([2, 3, 4], 2), Ok(48));
+        assert_eq!(check_dims([1 << 16, 2, 2], 1), Ok(1 << 18));
+        assert!(matches!(check_dims([(1 << 16) + 1, 2, 2], 1), Err(VolumeError::AxisTooLong { axis: 0, .. })));
     }
 
     #[test]
@@ -302,11 +327,11 @@ mod tests {
         for t in 0..2 {
             for (z, y, x) in (0..2).flat_map(|z| (0..3).flat_map(move |y| (0..2).map(move |x| (z, y, x)))) {
                 let want = data[12 * t + x + 2 * ((2 - y) + 3 * z)];
-                assert_eq!(v.frame(t).unwrap()[v.index(x, y, z)], want, "t {t} ({x}, {y}, {z})");
+                assert_eq!(v.frame(t).unwrap().get(v.index(x, y, z)), want, "t {t} ({x}, {y}, {z})");
             }
         }
         let back = Volume::new([2, 3, 2], 2, [-1.0, 1.0, -1.0], VoxelType::F32, data.clone()).unwrap();
-        assert_eq!(back.frame(0).unwrap()[0], data[1 + 2 * 3]); // (x, y, z) = (1, 0, 1)
+        assert_eq!(back.frame(0).unwrap().get(0), data[1 + 2 * 3]); // (x, y, z) = (1, 0, 1)
     }
 
     #[test]
@@ -323,7 +348,7 @@ mod tests {
     fn frames_split_time_steps() {
         let data: Vec<f32> = (0..16).map(|i| i as f32).collect();
         let v = Volume::new([2, 2, 2], 2, [1.0; 3], VoxelType::F32, data).unwrap();
-        assert_eq!(v.frame(1).unwrap()[0], 8.0);
+        assert_eq!(v.frame(1).unwrap().get(0), 8.0);
         assert!(v.frame(2).is_err());
         assert_eq!(v.range(), (0.0, 15.0));
     }

@@ -103,7 +103,7 @@ impl Volume {
             return Ok(self);
         }
         let (steps, voxel_type) = (self.time_steps, self.voxel_type);
-        let (data, dims, spacing) = to_patient_axes(self.data, self.dims, self.spacing, axes);
+        let (data, dims, spacing) = to_patient_axes(self.data().to_vec(), self.dims, self.spacing, axes);
         Ok(Volume::new(dims, steps, spacing, voxel_type, data)?.with_patient_axes(LPS))
     }
 }

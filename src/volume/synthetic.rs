@@ -240,7 +240,7 @@ mod tests {
     fn marschner_lobb_matches_its_definition() {
         // At the centre (0,0,0): r = 0, ρ_r = cos(2π·6·cos 0) = 1, so ρ = (1 − 0 + 0.25·2)/2.5 = 0.6.
         let v = Synthetic::parse("marschner-lobb:41").unwrap().generate().unwrap();
-        let c = v.data()[v.index(20, 20, 20)];
+        let c = v.data().get(v.index(20, 20, 20));
         assert!((c - 0.6).abs() < 1e-6, "{c}");
         let (lo, hi) = v.range();
         assert!(lo >= 0.0 && hi <= 1.0);
@@ -258,6 +258,6 @@ mod tests {
     fn generation_is_deterministic() {
         let a = Synthetic::parse("trilinear:5").unwrap().generate().unwrap();
         let b = Synthetic::parse("trilinear:5").unwrap().generate().unwrap();
-        assert_eq!(a.data(), b.data());
+        assert_eq!(a.data().to_vec(), b.data().to_vec());
     }
 }

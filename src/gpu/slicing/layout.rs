@@ -13,6 +13,7 @@
 
 use crate::camera::{Camera, Projection};
 use crate::prepared::WorldFrame;
+use crate::volume::SampleSlice;
 use glam::Vec3;
 
 /// A brick: cells `[lo, hi)`, its texture's samples `[tex_lo, tex_lo + tex_dims)`.
@@ -81,7 +82,7 @@ impl Layout {
 
     /// Every block, with the range of the samples a fragment inside it may read: its own, and
     /// `margin` more on every side (pre-integration's slab reaches past the fragment).
-    pub fn blocks(&self, samples: &[f32], dims: [usize; 3], margin: u32) -> Vec<Block> {
+    pub fn blocks(&self, samples: SampleSlice, dims: [usize; 3], margin: u32) -> Vec<Block> {
         let mut out = Vec::new();
         for (brick, b) in self.bricks.iter().enumerate() {
             for z in (b.lo[2]..b.hi[2]).step_by(self.side as usize) {
@@ -109,14 +110,14 @@ pub(super) struct Block {
 }
 
 /// Smallest and largest sample of `lo − margin ..= hi + margin` (clamped to the volume).
-fn sample_range(samples: &[f32], dims: [usize; 3], lo: [u32; 3], hi: [u32; 3], margin: u32) -> (f32, f32) {
+fn sample_range(samples: SampleSlice, dims: [usize; 3], lo: [u32; 3], hi: [u32; 3], margin: u32) -> (f32, f32) {
     let lo = lo.map(|l| l.saturating_sub(margin) as usize);
     let hi = [0, 1, 2].map(|a| (hi[a] as usize + margin as usize).min(dims[a] - 1));
     let mut range = (f32::INFINITY, f32::NEG_INFINITY);
     for z in lo[2]..=hi[2] {
         for y in lo[1]..=hi[1] {
             let row = dims[0] * (y + dims[1] * z);
-            for &v in &samples[row + lo[0]..=row + hi[0]] {
+            for v in samples.sub(row + lo[0]..row + hi[0] + 1).values() {
                 range = (range.0.min(v), range.1.max(v));
             }
         }
