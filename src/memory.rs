@@ -5,13 +5,13 @@
 //! The estimate counts the peak of loading and what every render holds: the samples as `f32` while
 //! they are decoded and narrowed ([`crate::volume::Samples`]; all time steps) together with the
 //! file's bytes or the narrowed copy, whichever is larger, and one time step's octree (node records,
-//! the kept fits of levels 2 and up, from the closed-form node count, plus the selection's per-node
-//! state). Method buffers (GPU copies, textures) are
+//! the kept fits of levels 2 and up and the others' errors, from the closed-form node count, plus the
+//! selection's per-node state). Method buffers (GPU copies, textures) are
 //! checked against the device's own budget where they are made. Available memory is the kernel's
 //! `MemAvailable`; `BONVOL_MEMORY` (bytes, or with a K/M/G suffix) overrides it.
 
 use crate::tree::layout::bon_nodes_per_level;
-use crate::tree::{BonNode, NodeFit};
+use crate::tree::{BonNode, NodeErrors, NodeFit};
 use crate::volume::VolumeError;
 
 /// Selection state kept per node (decision, accepted error, queue position), bytes.
@@ -27,11 +27,17 @@ pub fn needed(dims: [usize; 3], time_steps: usize, file_bytes_per_sample: usize)
     let nodes: u64 = per_level.iter().sum();
     let kept_fits: u64 = per_level.iter().skip(2).sum();
     let per_node = std::mem::size_of::<BonNode>() as u64 + SELECTION_BYTES_PER_NODE;
+    // The nodes below level 2 keep their range and errors instead of a fit.
+    let refitted = nodes - kept_fits;
     // The narrowed copy is at most 2 bytes a sample, or none when the values stay f32.
     let beside_f32 = (file_bytes_per_sample as u64).max(2);
     // The fit index: 12 bytes per 64 nodes.
     let index = nodes.div_ceil(64) * 12;
-    total * (4 + beside_f32) + nodes * per_node + kept_fits * std::mem::size_of::<NodeFit>() as u64 + index
+    total * (4 + beside_f32)
+        + nodes * per_node
+        + kept_fits * std::mem::size_of::<NodeFit>() as u64
+        + refitted * std::mem::size_of::<NodeErrors>() as u64
+        + index
 }
 
 /// Refuses a volume whose [`needed`] bytes exceed the memory available.
@@ -111,11 +117,12 @@ mod tests {
         }
     }
 
-    /// A 1024³ byte volume needs about 11 GB at the peak: 6.4 GB while its samples are decoded and
-    /// narrowed, 3.7 GB of nodes and selection state, 1.2 GB of kept fits.
+    /// A 1024³ byte volume needs about 13 GB at the peak: 6.4 GB while its samples are decoded and
+    /// narrowed, 3.7 GB of nodes and selection state, 1.2 GB of kept fits and 2.1 GB of the others'
+    /// errors.
     #[test]
     fn a_gigavoxel_needs_its_gigabytes() {
         let need = needed([1024; 3], 1, 1) as f64 / 1e9;
-        assert!((10.5..12.0).contains(&need), "{need} GB");
+        assert!((12.5..14.0).contains(&need), "{need} GB");
     }
 }

@@ -18,7 +18,7 @@
 
 use crate::error_model::ImageErrorModel;
 use crate::piecewise::PiecewiseLinear;
-use crate::tree::{BonNode, BonTree, NodeFit, NodeSubset};
+use crate::tree::{BonNode, BonTree, NodeErrors, NodeFit, NodeSubset};
 use crate::volume::SampleSlice;
 use glam::Vec3;
 
@@ -148,9 +148,7 @@ impl Selection {
         let counts = tally(tree, samples, dims, &params, &decisions);
         let predicted_rms = params.image_error.as_ref().map(|m| {
             let bound = |i: usize, model| {
-                bounds
-                    .as_ref()
-                    .map_or_else(|| node_error(&tree.nodes()[i], &tree.fit(i), model, &params, m, exact), |b| b[i])
+                bounds.as_ref().map_or_else(|| node_error(tree, i, model, &params, m, exact), |b| b[i])
             };
             let total: f64 =
                 (0..decisions.len()).filter_map(|i| model_of(decisions[i]).map(|model| bound(i, model))).sum();
@@ -242,15 +240,10 @@ impl Selection {
 }
 
 /// The decision no error rule is needed for: clipped, transparent, or a lone cell.
-/// `range` gives the node's value range (only asked when there is a transfer function's opacity to
-/// test: most nodes refit from their samples to say it).
-fn fixed_decision(n: &BonNode, range: impl Fn() -> (f32, f32), params: &SelectionParams) -> Option<Decision> {
+fn fixed_decision(n: &BonNode, e: &NodeErrors, params: &SelectionParams) -> Option<Decision> {
     if params.clip.as_ref().is_some_and(|c| c.misses(n.lo(), n.hi())) {
         Some(Decision::Clipped)
-    } else if params.opacity.as_ref().is_some_and(|o| {
-        let (lo, hi) = range();
-        o.is_zero_over(lo, hi)
-    }) {
+    } else if params.opacity.as_ref().is_some_and(|o| o.is_zero_over(e.min, e.max)) {
         Some(Decision::Empty)
     } else if n.level() == 0 {
         Some(Decision::Cell)
@@ -259,10 +252,10 @@ fn fixed_decision(n: &BonNode, range: impl Fn() -> (f32, f32), params: &Selectio
     }
 }
 
-/// A node's RMS errors `(constant, trilinear)` as the rule sees them; fits exact up to `f32`
-/// rounding count as exact.
-fn fit_errors(f: &NodeFit, use_importance: bool, exact: f32) -> (f32, f32) {
-    let (c, l) = if use_importance { (f.werr_constant, f.werr_trilinear) } else { (f.err_constant, f.err_trilinear) };
+/// A node's RMS errors `(constant, trilinear)` as the rule sees them (from
+/// [`BonTree::errors`]); fits exact up to `f32` rounding count as exact.
+fn fit_errors((e, weighted): &(NodeErrors, [f32; 2]), use_importance: bool, exact: f32) -> (f32, f32) {
+    let (c, l) = if use_importance { (weighted[0], weighted[1]) } else { (e.err_constant, e.err_trilinear) };
     let zero_if_exact = |e: f32| if e <= exact { 0.0 } else { e };
     (zero_if_exact(c), zero_if_exact(l))
 }
@@ -283,13 +276,10 @@ fn paper_decisions(tree: &BonTree, params: &SelectionParams, exact: f32) -> Vec<
     let mut decisions = vec![Decision::Unreached; nodes.len()];
     let mut stack = vec![0usize];
     while let Some(i) = stack.pop() {
-        let n = &nodes[i];
-        let fit = std::cell::OnceCell::new();
-        let fit = || fit.get_or_init(|| tree.fit(i));
-        decisions[i] = fixed_decision(n, || (fit().min, fit().max), params).unwrap_or_else(|| {
-            let f = fit();
+        let (n, e) = (&nodes[i], tree.errors(i));
+        decisions[i] = fixed_decision(n, &e.0, params).unwrap_or_else(|| {
             let thr = ((tau_sigma * (n.cell_count() as f64 / total_cells).sqrt()) as f32).max(exact);
-            let (ec, el) = fit_errors(f, params.use_importance, exact);
+            let (ec, el) = fit_errors(&e, params.use_importance, exact);
             if ec <= thr {
                 Decision::Constant
             } else if el <= thr {
@@ -305,15 +295,18 @@ fn paper_decisions(tree: &BonTree, params: &SelectionParams, exact: f32) -> Vec<
     decisions
 }
 
-/// A node's bound on integrated squared image error when drawn with `model` (see
-/// [`crate::error_model`]): its value range covers the data and the model's values.
-fn node_error(n: &BonNode, f: &NodeFit, model: Model, p: &SelectionParams, m: &ImageErrorModel, exact: f32) -> f64 {
-    let (ec, el) = fit_errors(f, p.use_importance, exact);
+/// Node `i`'s bound on integrated squared image error when drawn with `model` (see
+/// [`crate::error_model`]): its value range covers the data and the model's values (the trilinear
+/// model's corners: the one part of the fit the bound needs that a refitted node does not keep).
+fn node_error(tree: &BonTree, i: usize, model: Model, p: &SelectionParams, m: &ImageErrorModel, exact: f32) -> f64 {
+    let (n, e) = (&tree.nodes()[i], tree.errors(i));
+    let (ec, el) = fit_errors(&e, p.use_importance, exact);
     match model {
-        Model::Constant => m.region(n.lo(), n.hi(), ec, f.min, f.max),
+        Model::Constant => m.region(n.lo(), n.hi(), ec, e.0.min, e.0.max),
         Model::Trilinear => {
-            let lo = f.corners.iter().fold(f.min, |a, &c| a.min(c));
-            let hi = f.corners.iter().fold(f.max, |a, &c| a.max(c));
+            let corners = tree.fit(i).corners;
+            let lo = corners.iter().fold(e.0.min, |a, &c| a.min(c));
+            let hi = corners.iter().fold(e.0.max, |a, &c| a.max(c));
             m.region(n.lo(), n.hi(), el, lo, hi)
         }
         Model::Cell => 0.0,
@@ -397,8 +390,10 @@ struct Refinement<'a> {
     exact: f32,
     decisions: Vec<Decision>,
     errors: Vec<f64>,
-    /// A constant region's bound as trilinear, found with its constant one: most nodes refit from
-    /// their samples, and the reach of a node's children reads their samples together.
+    /// A constant region's bound as trilinear, found when it is reached: the bound needs the
+    /// model's corners, which most nodes refit from their samples, and the children of one node,
+    /// reached together, read their samples together (later, in the queue's order, each would miss
+    /// the cache on its own).
     trilinear: Vec<f64>,
     queue: RefinementQueue,
     total: f64,
@@ -408,15 +403,14 @@ struct Refinement<'a> {
 
 impl Refinement<'_> {
     fn reach(&mut self, i: usize) {
-        let (n, fit) = (&self.tree.nodes()[i], std::cell::OnceCell::new());
-        let fit = || *fit.get_or_init(|| self.tree.fit(i));
-        match fixed_decision(n, || (fit().min, fit().max), self.params) {
+        match fixed_decision(&self.tree.nodes()[i], &self.tree.errors(i).0, self.params) {
             Some(d) => self.decisions[i] = d,
             None => {
-                let f = fit();
-                let bound = |model| node_error(n, &f, model, self.params, self.model, self.exact);
-                self.trilinear[i] = bound(Model::Trilinear);
-                self.draw(i, bound(Model::Constant), Model::Constant)
+                let bound = |model| node_error(self.tree, i, model, self.params, self.model, self.exact);
+                let constant = bound(Model::Constant);
+                // Only a region with an error is refined.
+                self.trilinear[i] = if constant > 0.0 { bound(Model::Trilinear) } else { 0.0 };
+                self.draw(i, constant, Model::Constant)
             }
         }
     }

@@ -17,7 +17,7 @@
 //! paths to each other).
 
 use super::fit::{add_row, fit_unweighted, Grid, Sums};
-use super::{BonNode, NodeFit};
+use super::{BonNode, NodeErrors, NodeFit};
 use rayon::prelude::*;
 
 /// Sums over a set of samples of `g = f − f0` times `X^a·Y^b·Z^c` (bit 0 of the index = X, bit 1 = Y,
@@ -159,56 +159,74 @@ fn closed_fit(g: &Grid, n: &BonNode, half: &Moments, min: f32, max: f32) -> Node
     Sums { mom: centred.s, sq: centred.sq, min, max }.fit(n.lo(), n.hi(), f0)
 }
 
-/// What a fitted node hands its parent: its closed box's extremes and, from level 2 up, its fit
-/// and half-open moments (boxed: most nodes are level 1 and pass up only their extremes).
-struct Done {
-    min: f32,
-    max: f32,
-    upper: Option<Box<(NodeFit, Moments)>>,
-}
-
-/// The unweighted fits of the nodes of level 2 and up, in node order (breadth first, children
-/// contiguous), bottom-up. A layer at a time, holding only the layer below's results: the level-1
-/// fits, seven in eight of all, are made for their extremes and dropped.
-pub(crate) fn fit_tree(g: &Grid, nodes: &[BonNode]) -> Vec<NodeFit> {
-    // Per layer, deepest first: the kept fits.
-    let mut kept: Vec<Vec<NodeFit>> = Vec::new();
-    // The layer below's results, from its first index.
-    let mut below: (usize, Vec<Done>) = (nodes.len(), Vec::new());
-    for layer in layers(nodes).into_iter().rev() {
-        let node_done = |i: usize| -> Done {
-            let n = &nodes[i];
-            if n.level() <= 1 {
-                let f = fit_unweighted(g, n.lo(), n.hi());
-                return Done { min: f.min, max: f.max, upper: None };
-            }
-            let first = n.first_child() as usize;
-            let children = (first..first + n.child_count()).map(|c| (&nodes[c], &below.1[c - below.0]));
-            let (half, min, max) = if n.level() == 2 {
-                // Its level-1 children's boxes are small: read its own half-open box.
-                let (min, max) =
-                    children.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), (_, d)| (a.min(d.min), b.max(d.max)));
-                (half_open(g, n.lo(), n.hi()), min, max)
-            } else {
-                let mut merged_children = [const { None }; 8];
-                for (slot, (child, d)) in merged_children.iter_mut().zip(children) {
-                    let moments = match &d.upper {
-                        Some(upper) => upper.1,
-                        None => half_open(g, child.lo(), child.hi()),
-                    };
-                    *slot = Some(Child { lo: child.lo(), hi: child.hi(), moments, min: d.min, max: d.max });
-                }
-                merged(g, n, merged_children.iter().flatten())
-            };
-            let fit = closed_fit(g, n, &half, min, max);
-            Done { min, max, upper: Some(Box::new((fit, half))) }
-        };
-        let done: Vec<Done> = layer.clone().into_par_iter().with_min_len(64).map(node_done).collect();
-        let finished = std::mem::replace(&mut below, (layer.start, done));
-        kept.push(finished.1.into_iter().filter_map(|d| d.upper.map(|u| u.0)).collect());
+/// The unweighted fits of the nodes of level 2 and up and the ranges and errors of the others, each
+/// in node order (breadth first, children contiguous), bottom-up, written where they stay: a layer
+/// at a time, deepest first, holding only the layer below's slots and moments besides. The level-1
+/// fits, seven in eight of all, keep only their range and errors.
+pub(crate) fn fit_tree(g: &Grid, nodes: &[BonNode]) -> (Vec<NodeFit>, Vec<NodeErrors>) {
+    let layers = layers(nodes);
+    // Each layer's first slot among the kept fits and among the others' errors.
+    let mut starts = Vec::with_capacity(layers.len());
+    let (mut kept, mut others) = (0, 0);
+    for layer in &layers {
+        starts.push((kept, others));
+        let k = nodes[layer.clone()].iter().filter(|n| n.keeps_fit()).count();
+        (kept, others) = (kept + k, others + layer.len() - k);
     }
-    kept.push(below.1.into_iter().filter_map(|d| d.upper.map(|u| u.0)).collect());
-    kept.into_iter().rev().flatten().collect()
+    let mut fits = vec![NodeFit::default(); kept];
+    let mut errors = vec![NodeErrors::default(); others];
+    // The layer below: its first index, each node's slot among its kind there, and its kept nodes'
+    // half-open moments.
+    let mut below: (usize, Vec<u32>, Vec<Moments>) = (nodes.len(), Vec::new(), Vec::new());
+    for (layer, &(k0, e0)) in layers.iter().zip(&starts).rev() {
+        let (mut small, mut upper, mut slot) = (Vec::new(), Vec::new(), Vec::with_capacity(layer.len()));
+        for i in layer.clone() {
+            let list = if nodes[i].keeps_fit() { &mut upper } else { &mut small };
+            slot.push(list.len() as u32);
+            list.push(i);
+        }
+        let (here, deeper) = errors[e0..].split_at_mut(small.len());
+        here.par_iter_mut().zip(&small).with_min_len(256).for_each(|(out, &i)| {
+            *out = NodeErrors::of(&fit_unweighted(g, nodes[i].lo(), nodes[i].hi()));
+        });
+        let (fits_here, fits_deeper) = fits[k0..].split_at_mut(upper.len());
+        // A child's closed-box extremes, and its half-open moments when it keeps a fit.
+        let child = |c: usize| -> (f32, f32, Option<&Moments>) {
+            let s = below.1[c - below.0] as usize;
+            match nodes[c].keeps_fit() {
+                true => (fits_deeper[s].min, fits_deeper[s].max, Some(&below.2[s])),
+                false => (deeper[s].min, deeper[s].max, None),
+            }
+        };
+        let moments: Vec<Moments> = fits_here
+            .par_iter_mut()
+            .zip(&upper)
+            .with_min_len(16)
+            .map(|(out, &i)| {
+                let n = &nodes[i];
+                let first = n.first_child() as usize;
+                let children = (first..first + n.child_count()).map(|c| (c, child(c)));
+                let (half, min, max) = if n.level() == 2 {
+                    // Its level-1 children's boxes are small: read its own half-open box.
+                    let (min, max) = children
+                        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), (_, (lo, hi, _))| (a.min(lo), b.max(hi)));
+                    (half_open(g, n.lo(), n.hi()), min, max)
+                } else {
+                    let mut merged_children = [const { None }; 8];
+                    for (slot, (c, (min, max, kept))) in merged_children.iter_mut().zip(children) {
+                        let (lo, hi) = (nodes[c].lo(), nodes[c].hi());
+                        let moments = kept.copied().unwrap_or_else(|| half_open(g, lo, hi));
+                        *slot = Some(Child { lo, hi, moments, min, max });
+                    }
+                    merged(g, n, merged_children.iter().flatten())
+                };
+                *out = closed_fit(g, n, &half, min, max);
+                half
+            })
+            .collect();
+        below = (layer.start, slot, moments);
+    }
+    (fits, errors)
 }
 
 /// Breadth-first layers as index ranges: a layer's children make up the next layer.
@@ -269,7 +287,7 @@ mod tests {
             let nodes = build_topology(cells);
             let ones = vec![1.0f32; samples.len()];
             let plain = Grid { samples: (&samples).into(), weights: None, dims };
-            let got = fit_tree(&plain, &nodes);
+            let (got, _) = fit_tree(&plain, &nodes);
             let reference = Grid { samples: (&samples).into(), weights: Some(&ones), dims };
             let upper: Vec<_> = nodes.iter().enumerate().filter(|(_, n)| n.keeps_fit()).collect();
             assert_eq!(got.len(), upper.len(), "one fit per node of level 2 and up");

@@ -45,6 +45,10 @@ impl Grid<'_> {
     }
 }
 
+/// The 3×3×3 box of a level-1 node (most of the tree's nodes, refitted whenever asked): its
+/// constants without the divisions (`1/3` rounds as `1.0 / 3` does; `Σu² = 2`).
+const CUBE3: BoxGrid = BoxGrid { lo: [0; 3], n: [3; 3], m: [1.0; 3], inv: [[1.0 / 3.0, 0.5]; 3] };
+
 /// Σu² over `n` centred sample positions.
 fn sum_sq(n: usize) -> f64 {
     let n = n as f64;
@@ -59,17 +63,23 @@ pub(crate) fn fit_box(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
     }
 }
 
-/// A box's sample grid: samples per axis and the centre offsets `(n−1)/2`.
+/// A box's sample grid: samples per axis, the centre offsets `(n−1)/2`, and per axis the inverses
+/// of `Σ1 = n` and `Σu² = n(n²−1)/12` the fit divides its moments by.
 struct BoxGrid {
     lo: [usize; 3],
     n: [usize; 3],
     m: [f64; 3],
+    inv: [[f64; 2]; 3],
 }
 
 impl BoxGrid {
     fn new(lo: [u32; 3], hi: [u32; 3]) -> BoxGrid {
         let n = [0, 1, 2].map(|a| (hi[a] - lo[a]) as usize + 1);
-        BoxGrid { lo: lo.map(|v| v as usize), n, m: n.map(|n| (n as f64 - 1.0) / 2.0) }
+        if n == [3; 3] {
+            return BoxGrid { lo: lo.map(|v| v as usize), ..CUBE3 };
+        }
+        let inv = n.map(|n| [1.0 / n as f64, 1.0 / sum_sq(n)]);
+        BoxGrid { lo: lo.map(|v| v as usize), n, m: n.map(|n| (n as f64 - 1.0) / 2.0), inv }
     }
 
     fn count(&self) -> f64 {
@@ -91,7 +101,7 @@ impl BoxGrid {
     /// The fit's coefficients from the 8 moments (bit 0 = u, bit 1 = v, bit 2 = w): each moment over
     /// the product of its axes' `Σ1 = n` or `Σu² = n(n²−1)/12`.
     fn coefficients(&self, mom: &[f64; 8]) -> [f64; 8] {
-        let inv = [0, 1, 2].map(|a| [1.0 / self.n[a] as f64, 1.0 / sum_sq(self.n[a])]);
+        let inv = &self.inv;
         std::array::from_fn(|b| mom[b] * inv[0][b & 1] * inv[1][(b >> 1) & 1] * inv[2][(b >> 2) & 1])
     }
 
@@ -180,23 +190,23 @@ impl RowSums {
 /// The shift makes these differences of sums of the box's own variation, not of its values: they
 /// lose digits only against the variation, not against the mean, and a constant box is exactly 0.
 pub(super) fn fit_unweighted(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
-    let bx = BoxGrid::new(lo, hi);
-    if bx.n == [3, 3, 3] {
-        return fit_level1(g, lo, hi);
+    if (0..3).all(|a| hi[a] - lo[a] == 2) {
+        return fit_level1(g, lo);
     }
+    let bx = BoxGrid::new(lo, hi);
     let f0 = g.at(g.row_start(bx.lo[0], bx.lo[1], bx.lo[2]));
     let mut sums = Sums::new();
     bx.rows(g, |v, w, start| {
         let r = g.row_sums(start, bx.n[0], f0, -bx.m[0]);
         sums.add(r, v, w);
     });
-    sums.fit(lo, hi, f0)
+    sums.fit_box(&bx, f0)
 }
 
 /// [`fit_unweighted`] for the 3×3×3 samples of a level-1 node (most of the tree's nodes). With
 /// `u, v, w ∈ {−1, 0, 1}` each moment is a sum or a difference of the rows' sums, taken along y and
 /// then z.
-fn fit_level1(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
+fn fit_level1(g: &Grid, lo: [u32; 3]) -> NodeFit {
     let base = g.row_start(lo[0] as usize, lo[1] as usize, lo[2] as usize);
     let (sy, sz) = (g.dims[0], g.dims[0] * g.dims[1]);
     // The 27 samples, x fastest, read in their stored type at once.
@@ -229,7 +239,7 @@ fn fit_level1(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
             mom[bu | bv << 1 | 4] = t[2][bv] - t[0][bv];
         }
     }
-    Sums { mom, sq, min, max }.fit(lo, hi, f0)
+    Sums { mom, sq, min, max }.fit_box(&CUBE3, f0)
 }
 
 /// A box's running sums in the single pass: the 8 moments, `Σg²`, min and max.
@@ -256,7 +266,11 @@ impl Sums {
 
     /// The fits and their residuals, the samples having been shifted by `f0`.
     pub(super) fn fit(&self, lo: [u32; 3], hi: [u32; 3], f0: f32) -> NodeFit {
-        let bx = BoxGrid::new(lo, hi);
+        self.fit_box(&BoxGrid::new(lo, hi), f0)
+    }
+
+    /// [`Sums::fit`] over the box `bx`.
+    fn fit_box(&self, bx: &BoxGrid, f0: f32) -> NodeFit {
         let c = bx.coefficients(&self.mom);
         let count = bx.count();
         let e_lin = self.sq - c.iter().zip(&self.mom).map(|(c, m)| c * m).sum::<f64>();

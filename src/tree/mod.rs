@@ -6,10 +6,12 @@
 //! lone cell under a higher node is stored as a level-0 node). Each node has a [`NodeFit`] (trilinear
 //! fit as 8 corner values, mean, min/max, RMS errors plain and importance-weighted; `#[repr(C)]`, the
 //! GPU renderers upload it as it is), which [`BonTree::fit`] returns. Only nodes of level 2 and up keep
-//! theirs; the rest — seven in eight of all nodes, a box of at most 2×2×2 cells — refit from their at
-//! most 27 samples when asked, from the samples the tree shares with its volume. Kept, those fits took
-//! 9 of the 13.7 bytes per sample the tree needed; a refit costs about what reading a record from
-//! memory does, and only the selection and the regions it draws ask for one. The split rule is in
+//! theirs; the rest — seven in eight of all nodes, a box of at most 2×2×2 cells — keep their range and
+//! errors ([`NodeErrors`], 16 bytes, what the selection decides on) and refit their model from their
+//! at most 27 samples, which the tree shares with its volume, when asked. Kept, those fits took 9 of
+//! the 13.7 bytes per sample the tree needed. A refit costs about 100 ns, about five times reading
+//! the record; only the optical rule's trilinear bound and the regions a selection draws ask for one
+//! (the selection keeps those). The split rule is in
 //! [`layout`], the fits in [`fit`]. Without importance, fits are computed bottom-up from the children's
 //! moments ([`bottom_up`]), a breadth-first layer at a time in parallel; with importance each node
 //! reads its own samples (in parallel too).
@@ -126,6 +128,22 @@ pub struct NodeFit {
     pub _pad: f32,
 }
 
+/// A node's value range and the RMS errors of its two fits (what [`NodeFit`] holds besides the
+/// models).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct NodeErrors {
+    pub min: f32,
+    pub max: f32,
+    pub err_constant: f32,
+    pub err_trilinear: f32,
+}
+
+impl NodeErrors {
+    pub(crate) fn of(f: &NodeFit) -> NodeErrors {
+        NodeErrors { min: f.min, max: f.max, err_constant: f.err_constant, err_trilinear: f.err_trilinear }
+    }
+}
+
 /// Node count at one level, for reports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct LevelCount {
@@ -142,6 +160,11 @@ pub struct BonTree {
     /// The fits of the nodes of level 2 and up, in node order.
     fits: Vec<NodeFit>,
     kept: NodeSubset,
+    /// The range and errors of the other nodes, in node order (their slot is `i − kept.rank(i)`):
+    /// what the selection decides on, so it refits only the nodes whose corners it needs.
+    refitted: Vec<NodeErrors>,
+    /// Their importance-weighted errors `[constant, trilinear]`, with an importance function.
+    refitted_weighted: Option<Vec<[f32; 2]>>,
     /// The volume's samples (shared with it) and the range of them that is this time step, which
     /// the nodes that keep no fit refit from.
     samples: std::sync::Arc<Samples>,
@@ -169,6 +192,8 @@ impl BonTree {
             nodes,
             fits: Vec::new(),
             kept,
+            refitted: Vec::new(),
+            refitted_weighted: None,
             samples: volume.shared_samples(),
             frame: step * n..(step + 1) * n,
             dims: volume.dims(),
@@ -191,53 +216,51 @@ impl BonTree {
         let weights: Option<Vec<f32>> =
             importance.map(|f| with_samples!(frame, s => s.par_iter().map(|&v| f.eval(v.value())).collect()));
         let grid = fit::Grid { samples: frame, weights: weights.as_deref(), dims: volume.dims() };
-        self.fits = match grid.weights {
-            None => bottom_up::fit_tree(&grid, &self.nodes),
-            Some(_) => self
-                .nodes
-                .par_iter()
-                .with_min_len(64)
-                .filter(|n| n.keeps_fit())
-                .map(|n| fit::fit_box(&grid, n.lo(), n.hi()))
-                .collect(),
-        };
+        match grid.weights {
+            None => (self.fits, self.refitted) = bottom_up::fit_tree(&grid, &self.nodes),
+            Some(_) => {
+                let all: Vec<NodeFit> =
+                    self.nodes.par_iter().with_min_len(64).map(|n| fit::fit_box(&grid, n.lo(), n.hi())).collect();
+                let (kept, refitted): (Vec<_>, Vec<_>) = self.nodes.iter().zip(all).partition(|(n, _)| n.keeps_fit());
+                self.fits = kept.into_iter().map(|(_, f)| f).collect();
+                self.refitted = refitted.iter().map(|(_, f)| NodeErrors::of(f)).collect();
+                self.refitted_weighted =
+                    Some(refitted.iter().map(|(_, f)| [f.werr_constant, f.werr_trilinear]).collect());
+            }
+        }
+        if importance.is_none() {
+            self.refitted_weighted = None;
+        }
         self.importance = importance.cloned();
         Ok(())
     }
 
-    /// Node `i`'s fit: kept for levels 2 and up, refitted from the node's samples below.
+    /// Node `i`'s value range and fit errors (plain, and importance-weighted when the tree has an
+    /// importance function; else the plain ones again): everything of its fit but the model.
+    #[inline]
+    pub fn errors(&self, i: usize) -> (NodeErrors, [f32; 2]) {
+        if self.nodes[i].keeps_fit() {
+            let f = &self.fits[self.kept.rank(i)];
+            return (NodeErrors::of(f), [f.werr_constant, f.werr_trilinear]);
+        }
+        let slot = i - self.kept.rank(i);
+        let e = self.refitted[slot];
+        let weighted = self.refitted_weighted.as_ref().map_or([e.err_constant, e.err_trilinear], |w| w[slot]);
+        (e, weighted)
+    }
+
+    /// Node `i`'s fit: kept for levels 2 and up, refitted from the node's samples below (its
+    /// model; its errors are kept).
     #[inline]
     pub fn fit(&self, i: usize) -> NodeFit {
         let n = &self.nodes[i];
         if n.keeps_fit() {
             return self.fits[self.kept.rank(i)];
         }
-        self.refit(n.lo(), n.hi())
-    }
-
-    /// The fit of a box of at most 2×2×2 cells, from its samples: as the build made it, the same
-    /// function of the same numbers.
-    fn refit(&self, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
-        let samples = self.frame();
-        let Some(importance) = &self.importance else {
-            return fit::fit_box(&fit::Grid { samples, weights: None, dims: self.dims }, lo, hi);
-        };
-        // The weights of the box's own samples, in a grid of the box's size.
-        let n = [0, 1, 2].map(|a| (hi[a] - lo[a]) as usize + 1);
-        let (mut values, mut weights) = ([0.0f32; 27], [0.0f32; 27]);
-        let mut k = 0;
-        for z in 0..n[2] {
-            for y in 0..n[1] {
-                for x in 0..n[0] {
-                    let [sx, sy, sz] = [x + lo[0] as usize, y + lo[1] as usize, z + lo[2] as usize];
-                    values[k] = samples.get(sx + self.dims[0] * (sy + self.dims[1] * sz));
-                    weights[k] = importance.eval(values[k]);
-                    k += 1;
-                }
-            }
-        }
-        let local = fit::Grid { samples: (&values[..k]).into(), weights: Some(&weights[..k]), dims: n };
-        fit::fit_box(&local, [0; 3], [0, 1, 2].map(|a| hi[a] - lo[a]))
+        let grid = fit::Grid { samples: self.frame(), weights: None, dims: self.dims };
+        let mut f = fit::fit_box(&grid, n.lo(), n.hi());
+        [f.werr_constant, f.werr_trilinear] = self.errors(i).1;
+        f
     }
 
     /// The samples of the tree's time step.
@@ -311,6 +334,8 @@ impl BonTree {
         self.nodes.len() * std::mem::size_of::<BonNode>()
             + self.fits.len() * std::mem::size_of::<NodeFit>()
             + self.kept.bytes()
+            + self.refitted.len() * std::mem::size_of::<NodeErrors>()
+            + self.refitted_weighted.as_ref().map_or(0, |w| w.len() * 8)
     }
 }
 
@@ -339,7 +364,15 @@ mod tests {
                     assert!(got.corners.iter().zip(&want.corners).all(|(a, b)| close(*a, *b)), "node {i}");
                     assert!(close(got.werr_trilinear, want.werr_trilinear) && close(got.mean, want.mean), "node {i}");
                 } else {
+                    // The model refitted from the samples, the errors (weighted too) as the build found them.
+                    let plain = fit::Grid { weights: None, ..grid };
+                    let want = NodeFit {
+                        werr_constant: want.werr_constant,
+                        werr_trilinear: want.werr_trilinear,
+                        ..fit::fit_box(&plain, n.lo(), n.hi())
+                    };
                     assert_eq!(got, want, "node {i} (level {}), importance {}", n.level(), importance.is_some());
+                    assert_eq!(tree.errors(i), (NodeErrors::of(&want), [want.werr_constant, want.werr_trilinear]));
                     refitted += 1;
                 }
             }
