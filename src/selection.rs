@@ -156,7 +156,15 @@ impl Selection {
         });
         let nodes = tree.nodes();
         let small = NodeSubset::new(nodes.len(), |i| model_of(decisions[i]).is_some() && !nodes[i].keeps_fit());
-        let small_fits = (0..nodes.len()).filter(|&i| small.contains(i)).map(|i| tree.fit(i)).collect();
+        let small_fits = {
+            use rayon::prelude::*;
+            (0..nodes.len())
+                .into_par_iter()
+                .with_min_len(4096)
+                .filter(|&i| small.contains(i))
+                .map(|i| tree.fit(i))
+                .collect()
+        };
         static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         Selection { id, params, decisions, small, small_fits, counts, predicted_rms }
