@@ -60,9 +60,10 @@ pub struct SourceArgs {
     /// The DICOM series to read where the data folder holds several (`info --data` lists them).
     #[arg(long, value_name = "UID", requires = "data")]
     pub series: Option<String>,
-    /// A generated dataset NAME[:DIMS] (hipip-like, marschner-lobb, sphere, linear-ramp, trilinear,
-    /// constant, slab, odd, step); the default when no --data is given is hipip-like.
-    #[arg(long, value_name = "NAME[:DIMS]")]
+    /// A generated dataset NAME[:DIMS][:u8] (hipip-like, marschner-lobb, sphere, linear-ramp, trilinear,
+    /// constant, slab, odd, step; u8: quantised to bytes); the default when no --data is given is
+    /// hipip-like.
+    #[arg(long, value_name = "NAME[:DIMS][:u8]")]
     pub synthetic: Option<String>,
     /// Time step of a 4-D volume.
     #[arg(long, default_value_t = 0)]

@@ -53,8 +53,8 @@ pub struct SceneSource {
     /// [scene key data.series].
     #[arg(long, value_name = "UID")]
     pub series: Option<String>,
-    /// A generated dataset NAME[:DIMS].
-    #[arg(long, value_name = "NAME[:DIMS]")]
+    /// A generated dataset NAME[:DIMS][:u8].
+    #[arg(long, value_name = "NAME[:DIMS][:u8]")]
     pub synthetic: Option<String>,
 }
 

@@ -1,8 +1,10 @@
 //! Datasets generated in code: the embedded defaults (no files needed) and the hard cases tests use.
 //!
-//! Each is a function sampled on a grid of any size, named on the command line as `NAME[:DIMS]`
-//! (`hipip-like`, `marschner-lobb:64x64x64`, `odd:17x5x129`, `sphere:48`). Random ones use a fixed seed,
-//! so a name and size always give the same samples.
+//! Each is a function sampled on a grid of any size, named on the command line as `NAME[:DIMS][:u8]`
+//! (`hipip-like`, `marschner-lobb:64x64x64`, `odd:17x5x129`, `sphere:48`, `hipip-like:1024:u8`). Random
+//! ones use a fixed seed, so a name and size always give the same samples. `u8` scales the values onto
+//! 0..=255 and rounds them, as an 8-bit scanner stores its data (held in a byte a sample): the size
+//! tests of large volumes use it.
 
 use super::{Volume, VolumeError, VoxelType};
 use std::f64::consts::PI;
@@ -32,11 +34,12 @@ pub enum SyntheticKind {
     Step,
 }
 
-/// A synthetic dataset request: kind and sample dims.
+/// A synthetic dataset request: kind, sample dims, and whether to quantise to 8 bits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Synthetic {
     pub kind: SyntheticKind,
     pub dims: [usize; 3],
+    pub bytes: bool,
 }
 
 const KINDS: [(&str, SyntheticKind, [usize; 3]); 9] = [
@@ -68,19 +71,23 @@ pub enum SyntheticError {
 }
 
 impl Synthetic {
-    /// Parses `NAME[:DIMS]`, DIMS being `N` (a cube) or `NXxNYxNZ`.
+    /// Parses `NAME[:DIMS][:u8]`, DIMS being `N` (a cube) or `NXxNYxNZ`.
     pub fn parse(spec: &str) -> Result<Synthetic, SyntheticError> {
-        let (name, dims) = match spec.split_once(':') {
-            Some((n, d)) => (n, Some(d)),
-            None => (spec, None),
-        };
+        let mut parts = spec.split(':');
+        let name = parts.next().unwrap_or_default();
+        let mut rest: Vec<&str> = parts.collect();
+        let bytes = rest.last().is_some_and(|p| p.trim() == "u8");
+        if bytes {
+            rest.pop();
+        }
         let &(_, kind, default) =
             KINDS.iter().find(|k| k.0 == name.trim()).ok_or_else(|| SyntheticError::UnknownName(name.to_string()))?;
-        let dims = match dims {
-            None => default,
-            Some(d) => parse_dims(d).ok_or_else(|| SyntheticError::BadDims(d.to_string()))?,
+        let dims = match rest[..] {
+            [] => default,
+            [d] => parse_dims(d).ok_or_else(|| SyntheticError::BadDims(d.to_string()))?,
+            _ => return Err(SyntheticError::BadDims(rest.join(":"))),
         };
-        Ok(Synthetic { kind, dims })
+        Ok(Synthetic { kind, dims, bytes })
     }
 
     /// The request's name (as `parse` accepts it).
@@ -88,28 +95,33 @@ impl Synthetic {
         KINDS.iter().find(|k| k.1 == self.kind).map(|k| k.0).unwrap_or("synthetic")
     }
 
-    /// Samples the function on the grid.
+    /// Samples the function on the grid (a slice of z at a time, in parallel).
     pub fn generate(&self) -> Result<Volume, SyntheticError> {
+        use rayon::prelude::*;
         let n = super::check_dims(self.dims, 1)?;
         crate::memory::check(self.dims, 1, 0)?;
-        let [nx, ny, nz] = self.dims;
+        let [nx, ny, _] = self.dims;
         let field = Field::new(self.kind, self.dims);
-        let mut data = Vec::with_capacity(n);
-        for z in 0..nz {
-            for y in 0..ny {
-                for x in 0..nx {
-                    data.push(field.at(x, y, z) as f32);
-                }
+        let mut data = vec![0.0f32; n];
+        data.par_chunks_mut(nx * ny).enumerate().for_each(|(z, slice)| {
+            for (k, v) in slice.iter_mut().enumerate() {
+                *v = field.at(k % nx, k / nx, z) as f32;
             }
+        });
+        if !self.bytes {
+            return Ok(Volume::new(self.dims, 1, [1.0; 3], VoxelType::F32, data)?);
         }
-        Ok(Volume::new(self.dims, 1, [1.0; 3], VoxelType::F32, data)?)
+        let (lo, hi) = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        let scale = if hi > lo { 255.0 / (hi - lo) } else { 0.0 };
+        data.par_iter_mut().for_each(|v| *v = ((*v - lo) * scale).round());
+        Ok(Volume::new(self.dims, 1, [1.0; 3], VoxelType::U8, data)?)
     }
 }
 
 impl fmt::Display for Synthetic {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let [x, y, z] = self.dims;
-        write!(f, "{}:{x}x{y}x{z}", self.name())
+        write!(f, "{}:{x}x{y}x{z}{}", self.name(), if self.bytes { ":u8" } else { "" })
     }
 }
 
@@ -234,6 +246,24 @@ mod tests {
         assert!(matches!(Synthetic::parse("sphere:4x"), Err(SyntheticError::BadDims(_))));
         assert!(matches!(Synthetic::parse("sphere:0"), Err(SyntheticError::BadDims(_))));
         assert!(Synthetic::parse("sphere:1x8x8").unwrap().generate().is_err());
+        assert!(matches!(Synthetic::parse("sphere:8:u16"), Err(SyntheticError::BadDims(_))));
+        for spec in ["hipip-like:u8", "hipip-like:12x10x9:u8"] {
+            let s = Synthetic::parse(spec).unwrap();
+            assert!(s.bytes);
+            assert_eq!(Synthetic::parse(&s.to_string()).unwrap(), s, "{spec}");
+        }
+    }
+
+    /// `u8` spreads the function over every byte value and is held in one byte a sample.
+    #[test]
+    fn bytes_quantise_onto_0_to_255() {
+        let exact = Synthetic::parse("hipip-like:24").unwrap().generate().unwrap();
+        let v = Synthetic::parse("hipip-like:24:u8").unwrap().generate().unwrap();
+        assert_eq!((v.range(), v.voxel_type(), v.data().bytes_per_sample()), ((0.0, 255.0), VoxelType::U8, 1));
+        let (lo, hi) = exact.range();
+        for (a, b) in exact.data().values().zip(v.data().values()) {
+            assert_eq!(b, ((a - lo) * (255.0 / (hi - lo))).round());
+        }
     }
 
     #[test]
