@@ -27,13 +27,15 @@ pub fn framing_zoom(
     // Per axis, how many shown samples each index plane holds; the box keeps the middle 99 % of
     // them, so stray voxels (a CT table's edge, noise around an MR head) do not set the frame.
     let mut planes: [Vec<u64>; 3] = dims.map(|n| vec![0; n]);
-    for (i, v) in samples.values().enumerate() {
+    let mut i = 0;
+    samples.for_each(|v| {
         if !zero.is_zero_over(v, v) {
             planes[0][i % nx] += 1;
             planes[1][(i / nx) % ny] += 1;
             planes[2][i / (nx * ny)] += 1;
         }
-    }
+        i += 1;
+    });
     let shown: u64 = planes[0].iter().sum();
     if shown == 0 {
         return 1.0;

@@ -136,9 +136,7 @@ impl TransferFunction {
         const BINS: usize = 256;
         let mut hist = [0u64; BINS];
         let bin = |v: f32| (((v - lo) / (hi - lo)) * BINS as f32).clamp(0.0, BINS as f32 - 1.0) as usize;
-        for v in frame.values() {
-            hist[bin(v)] += 1;
-        }
+        frame.for_each(|v| hist[bin(v)] += 1);
         let mode = (0..BINS).max_by_key(|&b| hist[b]).unwrap_or(0);
         let width = (hi - lo) / BINS as f32;
         if mode < BINS / 4 {

@@ -355,7 +355,7 @@ fn pack(p: &Prepared) -> Packed {
     for z in lo[2]..=hi[2] {
         for y in lo[1]..=hi[1] {
             let row = lo[0] as usize + dims[0] * (y as usize + dims[1] * z as usize);
-            samples.extend(frame.sub(row..row + sd[0] as usize).values());
+            frame.sub(row..row + sd[0] as usize).append_to(&mut samples);
         }
     }
     Packed { nodes, fits, decisions: decs, samples, sample_lo: lo, sample_dims: sd, regions, bricks }

@@ -18,9 +18,7 @@ impl Histogram {
     pub fn of(samples: crate::volume::SampleSlice, (lo, hi): (f32, f32)) -> Histogram {
         let mut counts = vec![0u64; Self::BINS];
         let scale = if hi > lo { Self::BINS as f32 / (hi - lo) } else { 0.0 };
-        for v in samples.values() {
-            counts[(((v - lo) * scale) as usize).min(Self::BINS - 1)] += 1;
-        }
+        samples.for_each(|v| counts[(((v - lo) * scale) as usize).min(Self::BINS - 1)] += 1);
         Histogram { range: (lo, hi), counts }
     }
 }

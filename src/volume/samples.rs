@@ -169,8 +169,20 @@ impl<'a> SampleSlice<'a> {
         }
     }
 
-    /// The samples in order, as `f32` (for one-off passes; a hot loop uses
-    /// [`with_samples!`](crate::with_samples)).
+    /// Calls `f` with each sample in order, as `f32` (one match for the run, not one per sample).
+    #[inline]
+    pub fn for_each(&self, mut f: impl FnMut(f32)) {
+        with_samples!(self, s => s.iter().for_each(|v| f(v.value())))
+    }
+
+    /// Appends the samples, as `f32`, to `out`.
+    pub fn append_to(&self, out: &mut Vec<f32>) {
+        out.reserve(self.len());
+        self.for_each(|v| out.push(v));
+    }
+
+    /// The samples in order, as `f32`, one match per sample (for one-off passes; a loop over many
+    /// uses [`for_each`](Self::for_each) or [`with_samples!`](crate::with_samples)).
     pub fn values(&self) -> impl ExactSizeIterator<Item = f32> + 'a {
         let s = *self;
         (0..s.len()).map(move |i| s.get(i))

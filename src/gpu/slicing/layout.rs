@@ -117,9 +117,7 @@ fn sample_range(samples: SampleSlice, dims: [usize; 3], lo: [u32; 3], hi: [u32; 
     for z in lo[2]..=hi[2] {
         for y in lo[1]..=hi[1] {
             let row = dims[0] * (y + dims[1] * z);
-            for v in samples.sub(row + lo[0]..row + hi[0] + 1).values() {
-                range = (range.0.min(v), range.1.max(v));
-            }
+            samples.sub(row + lo[0]..row + hi[0] + 1).for_each(|v| range = (range.0.min(v), range.1.max(v)));
         }
     }
     range

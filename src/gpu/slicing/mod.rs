@@ -541,7 +541,7 @@ impl Textures {
             for z in b.tex_lo[2]..b.tex_lo[2] + b.tex_dims[2] {
                 for y in b.tex_lo[1]..b.tex_lo[1] + b.tex_dims[1] {
                     let row = b.tex_lo[0] as usize + dims[0] * (y as usize + dims[1] * z as usize);
-                    values.extend(frame.sub(row..row + b.tex_dims[0] as usize).values());
+                    frame.sub(row..row + b.tex_dims[0] as usize).append_to(&mut values);
                 }
             }
             staging.push(Buffer::staging(dev, &texels(&values, opts, &p.optics, lo, span), "brick staging")?);
