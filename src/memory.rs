@@ -2,11 +2,12 @@
 //! machine has: a header that claims a volume the machine cannot hold is refused with what it would
 //! need, instead of growing until the kernel kills the process.
 //!
-//! The estimate counts the peak of loading and what every render holds: the samples as `f32` while
-//! they are decoded and narrowed ([`crate::volume::Samples`]; all time steps) together with the
-//! file's bytes or the narrowed copy, whichever is larger, and one time step's octree (node records,
-//! the kept fits of levels 2 and up and the others' errors, from the closed-form node count, plus the
-//! selection's per-node state). Method buffers (GPU copies, textures) are
+//! The estimate is the larger of two peaks (all time steps): loading — the samples as `f32` while
+//! they are decoded and narrowed ([`crate::volume::Samples`]) beside the file's bytes or the narrowed
+//! copy, whichever is larger — and rendering — the samples held (at most `f32`: whether they narrow
+//! is known only once decoded) with one time step's octree (node records, the kept fits of levels 2
+//! and up and the others' errors, from the closed-form node count) and a selection's per-node state.
+//! Method buffers (GPU copies, textures) are
 //! checked against the device's own budget where they are made. Available memory is the kernel's
 //! `MemAvailable`; `BONVOL_MEMORY` (bytes, or with a K/M/G suffix) overrides it.
 
@@ -14,14 +15,24 @@ use crate::tree::layout::bon_nodes_per_level;
 use crate::tree::{BonNode, NodeErrors, NodeFit};
 use crate::volume::VolumeError;
 
-/// Selection state kept per node (decision, accepted error, queue position), bytes.
-const SELECTION_BYTES_PER_NODE: u64 = 8;
+/// Selection state per node while a selection is made (decision, accepted bound, trilinear bound,
+/// queue position), bytes.
+const SELECTION_BYTES_PER_NODE: u64 = 21;
 
 /// Bytes holding a volume of `dims × time_steps` samples needs, read from a file that stores
 /// `file_bytes_per_sample` bytes per sample (0 when generated).
 pub fn needed(dims: [usize; 3], time_steps: usize, file_bytes_per_sample: usize) -> u64 {
     let step: u64 = dims.iter().map(|&n| n as u64).product();
     let total = step * time_steps.max(1) as u64;
+    // The narrowed copy is at most 2 bytes a sample, or none when the values stay f32.
+    let beside_f32 = (file_bytes_per_sample as u64).max(2);
+    let loading = total * (4 + beside_f32);
+    let rendering = total * 4 + tree_bytes(dims);
+    loading.max(rendering)
+}
+
+/// What one time step's octree and a selection over it hold.
+fn tree_bytes(dims: [usize; 3]) -> u64 {
     let cells = dims.map(|n| n.saturating_sub(1) as u32);
     let per_level = bon_nodes_per_level(cells);
     let nodes: u64 = per_level.iter().sum();
@@ -29,12 +40,9 @@ pub fn needed(dims: [usize; 3], time_steps: usize, file_bytes_per_sample: usize)
     let per_node = std::mem::size_of::<BonNode>() as u64 + SELECTION_BYTES_PER_NODE;
     // The nodes below level 2 keep their range and errors instead of a fit.
     let refitted = nodes - kept_fits;
-    // The narrowed copy is at most 2 bytes a sample, or none when the values stay f32.
-    let beside_f32 = (file_bytes_per_sample as u64).max(2);
     // The fit index: 12 bytes per 64 nodes.
     let index = nodes.div_ceil(64) * 12;
-    total * (4 + beside_f32)
-        + nodes * per_node
+    nodes * per_node
         + kept_fits * std::mem::size_of::<NodeFit>() as u64
         + refitted * std::mem::size_of::<NodeErrors>() as u64
         + index
@@ -110,19 +118,18 @@ mod tests {
         for spec in ["sphere:33", "odd:17x5x129", "hipip-like:20x21x22"] {
             let v = Synthetic::parse(spec).unwrap().generate().unwrap();
             let tree = BonTree::build(&v, 0, None).unwrap();
-            let samples = v.dims().iter().product::<usize>() as u64;
-            let estimate = needed(v.dims(), 1, 0) - 6 * samples;
+            let estimate = tree_bytes(v.dims());
             let built = tree.bytes() as u64 + tree.nodes().len() as u64 * SELECTION_BYTES_PER_NODE;
             assert!(estimate >= built && estimate <= built + built / 4, "{spec}: {estimate} vs {built}");
         }
     }
 
-    /// A 1024³ byte volume needs about 13 GB at the peak: 6.4 GB while its samples are decoded and
-    /// narrowed, 3.7 GB of nodes and selection state, 1.2 GB of kept fits and 2.1 GB of the others'
-    /// errors.
+    /// A 1024³ byte volume needs at most about 13.4 GB while it renders: 4.3 GB of samples were they
+    /// f32, 5.7 GB of nodes and selection state, 1.2 GB of kept fits and 2.1 GB of the others'
+    /// errors (a byte volume narrows to 1.1 GB: 10.3 GB measured, README).
     #[test]
     fn a_gigavoxel_needs_its_gigabytes() {
         let need = needed([1024; 3], 1, 1) as f64 / 1e9;
-        assert!((12.5..14.0).contains(&need), "{need} GB");
+        assert!((13.0..14.0).contains(&need), "{need} GB");
     }
 }
