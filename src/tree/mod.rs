@@ -11,10 +11,11 @@
 //! at most 27 samples, which the tree shares with its volume, when asked. Kept, those fits took 9 of
 //! the 13.7 bytes per sample the tree needed. A refit costs about 100 ns, about five times reading
 //! the record; only the optical rule's trilinear bound and the regions a selection draws ask for one
-//! (the selection keeps those). The split rule is in
-//! [`layout`], the fits in [`fit`]. Without importance, fits are computed bottom-up from the children's
-//! moments ([`bottom_up`]), a breadth-first layer at a time in parallel; with importance each node
-//! reads its own samples (in parallel too).
+//! (the selection keeps those).
+//!
+//! The split rule is in [`layout`], the fits in [`fit`]. Without importance, fits are computed
+//! bottom-up from the children's moments ([`bottom_up`]), a breadth-first layer at a time in
+//! parallel; with importance each node reads its own samples (in parallel too).
 
 mod bottom_up;
 pub(crate) mod fit;
@@ -216,20 +217,21 @@ impl BonTree {
         let weights: Option<Vec<f32>> =
             importance.map(|f| with_samples!(frame, s => s.par_iter().map(|&v| f.eval(v.value())).collect()));
         let grid = fit::Grid { samples: frame, weights: weights.as_deref(), dims: volume.dims() };
-        match grid.weights {
-            None => (self.fits, self.refitted) = bottom_up::fit_tree(&grid, &self.nodes),
-            Some(_) => {
-                let all: Vec<NodeFit> =
-                    self.nodes.par_iter().with_min_len(64).map(|n| fit::fit_box(&grid, n.lo(), n.hi())).collect();
-                let (kept, refitted): (Vec<_>, Vec<_>) = self.nodes.iter().zip(all).partition(|(n, _)| n.keeps_fit());
-                self.fits = kept.into_iter().map(|(_, f)| f).collect();
-                self.refitted = refitted.iter().map(|(_, f)| NodeErrors::of(f)).collect();
-                self.refitted_weighted =
-                    Some(refitted.iter().map(|(_, f)| [f.werr_constant, f.werr_trilinear]).collect());
-            }
-        }
-        if importance.is_none() {
+        if grid.weights.is_none() {
+            (self.fits, self.refitted) = bottom_up::fit_tree(&grid, &self.nodes);
             self.refitted_weighted = None;
+        } else {
+            let fit = |n: &BonNode| fit::fit_box(&grid, n.lo(), n.hi());
+            let nodes = || self.nodes.par_iter().with_min_len(64);
+            self.fits = nodes().filter(|n| n.keeps_fit()).map(fit).collect();
+            let (plain, weighted): (Vec<_>, Vec<_>) = nodes()
+                .filter(|n| !n.keeps_fit())
+                .map(|n| {
+                    let f = fit(n);
+                    (NodeErrors::of(&f), [f.werr_constant, f.werr_trilinear])
+                })
+                .unzip();
+            (self.refitted, self.refitted_weighted) = (plain, Some(weighted));
         }
         self.importance = importance.cloned();
         Ok(())
