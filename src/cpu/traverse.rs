@@ -59,7 +59,9 @@ pub(crate) fn node(f: &Frame, r: &mut RayState, i: usize, ta: f32, tb: f32) {
 /// A refined node: its children (or, at level 1, its cells) in the order the ray meets them.
 #[inline]
 fn descend(f: &Frame, r: &mut RayState, n: &BonNode, ta: f32, tb: f32) {
-    let half = 1u32 << (n.level() - 1);
+    // The level and box follow from the node's record: worked out once, not per child.
+    let (level, lo) = (n.level(), n.lo());
+    let half = 1u32 << (level - 1);
     let mask = n.split_mask();
     // Where the ray crosses each split plane inside (ta, tb) (∞ if it does not), and the octant at ta.
     let mut cross = [f32::INFINITY; 3];
@@ -68,7 +70,7 @@ fn descend(f: &Frame, r: &mut RayState, n: &BonNode, ta: f32, tb: f32) {
         if mask & (1 << a) == 0 {
             continue;
         }
-        let plane = n.lo()[a] + half;
+        let plane = lo[a] + half;
         let ts = r.t_plane(a, plane);
         let above = if r.d[a] > 0.0 {
             ta >= ts
@@ -95,8 +97,8 @@ fn descend(f: &Frame, r: &mut RayState, n: &BonNode, ta: f32, tb: f32) {
         };
         let t_next = cross[a].min(tb);
         if t_next > t {
-            if n.level() == 1 {
-                let c = [0, 1, 2].map(|k| n.lo()[k] + ((octant >> k) & 1));
+            if level == 1 {
+                let c = [0, 1, 2].map(|k| lo[k] + ((octant >> k) & 1));
                 r.cell(f, c, t, t_next);
             } else {
                 let child = n.first_child() as usize + RANK[mask as usize][octant as usize] as usize;

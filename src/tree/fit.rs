@@ -299,13 +299,13 @@ fn fit_weighted(g: &Grid, weights: &[f32], lo: [u32; 3], hi: [u32; 3]) -> NodeFi
     bx.rows(g, |v, w, start| {
         let (mut s0, mut s1) = (0.0f64, 0.0f64);
         let mut u = -bx.m[0];
-        for f in g.samples.sub(start..start + bx.n[0]).values() {
+        g.samples.sub(start..start + bx.n[0]).for_each(|f| {
             s0 += f as f64;
             s1 += f as f64 * u;
             u += 1.0;
             min = min.min(f);
             max = max.max(f);
-        }
+        });
         add_row(&mut mom, s0, s1, v, w);
     });
     let c = bx.coefficients(&mom);
@@ -316,15 +316,16 @@ fn fit_weighted(g: &Grid, weights: &[f32], lo: [u32; 3], hi: [u32; 3]) -> NodeFi
         let a = c[0] + c[2] * v + c[4] * w + c[6] * v * w;
         let b = c[1] + c[3] * v + c[5] * w + c[7] * v * w;
         let mut u = -bx.m[0];
-        for (f, &wt) in g.samples.sub(start..start + bx.n[0]).values().zip(&weights[start..start + bx.n[0]]) {
-            let (f, wt) = (f as f64, wt as f64);
+        let mut wts = weights[start..start + bx.n[0]].iter();
+        g.samples.sub(start..start + bx.n[0]).for_each(|f| {
+            let (f, wt) = (f as f64, wts.next().copied().unwrap_or(0.0) as f64);
             let (rl, rc) = ((f - (a + b * u)).powi(2), (f - mean).powi(2));
             e_lin += rl;
             e_const += rc;
             we_lin += wt * rl;
             we_const += wt * rc;
             u += 1.0;
-        }
+        });
     });
     let count = bx.count();
     let rms = |s: f64| (s / count).sqrt() as f32;
