@@ -16,8 +16,8 @@ use crate::tree::{BonNode, NodeErrors, NodeFit};
 use crate::volume::VolumeError;
 
 /// Selection state per node while a selection is made (decision, accepted bound, trilinear bound,
-/// queue position), bytes.
-const SELECTION_BYTES_PER_NODE: u64 = 21;
+/// queue position, whether drawn cell by cell), bytes.
+const SELECTION_BYTES_PER_NODE: u64 = 22;
 
 /// Bytes holding a volume of `dims × time_steps` samples needs, read from a file that stores
 /// `file_bytes_per_sample` bytes per sample (0 when generated).

@@ -131,6 +131,9 @@ pub struct Selection {
     /// instead of once per ray that crosses them.
     small: NodeSubset,
     small_fits: Vec<NodeFit>,
+    /// Per node: every region drawn inside it is a cell (no constant or trilinear model below), so a
+    /// ray may walk it cell by cell instead of node by node.
+    by_cells: Vec<bool>,
     counts: SelectionCounts,
     predicted_rms: Option<f64>,
 }
@@ -165,9 +168,10 @@ impl Selection {
                 .map(|i| tree.fit(i))
                 .collect()
         };
+        let by_cells = drawn_by_cells(tree, &decisions);
         static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        Selection { id, params, decisions, small, small_fits, counts, predicted_rms }
+        Selection { id, params, decisions, small, small_fits, by_cells, counts, predicted_rms }
     }
 
     /// Node `i`'s fit, as [`BonTree::fit`] gives it; a drawn region's without refitting it.
@@ -199,6 +203,12 @@ impl Selection {
     /// The decision per node, indexed like the tree's nodes (what the GPU renderers upload).
     pub fn decisions(&self) -> &[Decision] {
         &self.decisions
+    }
+
+    /// Whether every region drawn inside node `i` is a cell.
+    #[inline]
+    pub fn drawn_by_cells(&self, i: usize) -> bool {
+        self.by_cells[i]
     }
 
     /// Region counts by model and level.
@@ -525,6 +535,21 @@ pub(crate) fn cell_skipped(cell: [u32; 3], samples: SampleSlice, dims: [usize; 3
     let corners = samples.cell(dims, cell);
     let (lo, hi) = corners.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
     op.is_zero_over(lo, hi)
+}
+
+/// Per node, whether no region drawn inside it has a constant or trilinear model. Children follow
+/// their parents in the tree's order, so one backward pass decides every node from its children.
+fn drawn_by_cells(tree: &BonTree, decisions: &[Decision]) -> Vec<bool> {
+    let nodes = tree.nodes();
+    let mut by_cells = vec![false; nodes.len()];
+    for i in (0..nodes.len()).rev() {
+        by_cells[i] = match decisions[i] {
+            Decision::Constant | Decision::Trilinear => false,
+            Decision::Descend if nodes[i].level() > 1 => tree.children(i).all(|c| by_cells[c]),
+            _ => true,
+        };
+    }
+    by_cells
 }
 
 /// Drawn and skipped cells of a refined level-1 node.

@@ -1,47 +1,100 @@
-//! The regular-grid ray caster (the paper's "Regular Grid Raycasting" column): cell by cell through
-//! the whole grid with no tree (Amanatides & Woo). Each axis's next crossing is recomputed from the
-//! integer index of the next cell plane, never accumulated.
+//! Cell-by-cell walks (Amanatides & Woo): the regular-grid ray caster (the paper's "Regular Grid
+//! Raycasting" column) walks the whole grid this way, and the hierarchical one walks each small
+//! subtree that the selection draws cell by cell, where stepping from cell to cell is cheaper than
+//! descending node by node. Each axis's next crossing is computed from the integer index of the next
+//! cell plane, never accumulated, and ties are stepped one axis at a time (the cell between is empty),
+//! so the segments telescope exactly as the tree walk's do.
 
 use super::ray::{Frame, RayState};
+use crate::volume::Sample;
+use crate::with_samples;
 
 /// Walks every cell the ray crosses between `t0` and `t1`.
 pub(crate) fn walk(f: &Frame, r: &mut RayState, t0: f32, t1: f32) {
-    let nc = f.cells;
-    let p = r.o + r.d * t0;
+    walk_box(f, r, [0; 3], f.cells, t0, t1);
+}
+
+/// Walks the cells of the box `[lo, hi)` (cell indices) that the ray crosses between `ta` and `tb`,
+/// which lie inside the box.
+pub(crate) fn walk_box(f: &Frame, r: &mut RayState, lo: [u32; 3], hi: [u32; 3], ta: f32, tb: f32) {
+    with_samples!(f.samples, s => walk_samples(f, r, s, (lo, hi), (ta, tb)))
+}
+
+/// [`walk_box`] over the samples in their stored type; a cell's index follows its steps.
+fn walk_samples<T: Sample>(f: &Frame, r: &mut RayState, s: &[T], (lo, hi): ([u32; 3], [u32; 3]), (ta, tb): (f32, f32)) {
+    let (sy, sz) = (f.dims[0], f.dims[0] * f.dims[1]);
+    let stride = [1, sy, sz];
     let mut cell = [0u32; 3];
     let mut t_next = [f32::INFINITY; 3];
     for a in 0..3 {
-        let x = p[a].clamp(0.0, nc[a] as f32);
-        let mut c = x.floor() as i64;
-        // On a cell plane going down, the ray is in the cell below.
-        if r.d[a] < 0.0 && x == x.floor() {
-            c -= 1;
-        }
-        cell[a] = c.clamp(0, nc[a] as i64 - 1) as u32;
+        cell[a] = entry_cell(r, a, lo[a], hi[a], ta);
         t_next[a] = next_plane(r, a, cell[a]);
     }
-    let mut t = t0;
-    while t < t1 && !r.done(f) {
-        let tn = t_next[0].min(t_next[1]).min(t_next[2]);
-        let t_exit = tn.min(t1);
-        r.cell(f, cell, t, t_exit);
-        if t_exit >= t1 {
-            break;
-        }
-        // Step every axis whose plane is crossed here (an edge or a vertex crosses several).
-        for a in 0..3 {
-            if t_next[a] <= tn {
-                let step = if r.d[a] > 0.0 { 1i64 } else { -1 };
-                let c = cell[a] as i64 + step;
-                if c < 0 || c >= nc[a] as i64 {
-                    return;
-                }
-                cell[a] = c as u32;
-                t_next[a] = next_plane(r, a, cell[a]);
+    let mut base = cell[0] as usize + sy * cell[1] as usize + sz * cell[2] as usize;
+    let mut t = ta;
+    loop {
+        let a = if t_next[0] <= t_next[1] && t_next[0] <= t_next[2] {
+            0
+        } else if t_next[1] <= t_next[2] {
+            1
+        } else {
+            2
+        };
+        let t_exit = t_next[a].min(tb);
+        if t_exit > t {
+            let c = &s[base..base + sz + sy + 2];
+            let corners = [0, 1, sy, sy + 1, sz, sz + 1, sz + sy, sz + sy + 1].map(|k| c[k].value());
+            r.cell_with(f, cell, corners, t, t_exit);
+            if r.done(f) {
+                return;
             }
         }
-        t = tn;
+        if t_exit >= tb {
+            return;
+        }
+        if r.d[a] > 0.0 {
+            cell[a] += 1;
+            if cell[a] >= hi[a] {
+                return;
+            }
+            base += stride[a];
+        } else {
+            if cell[a] <= lo[a] {
+                return;
+            }
+            cell[a] -= 1;
+            base -= stride[a];
+        }
+        t_next[a] = next_plane(r, a, cell[a]);
+        t = t_exit;
     }
+}
+
+/// The cell of `[lo, hi)` along `axis` that the ray is in at `t`: the one whose planes' crossings
+/// bracket `t` (as the tree walk decides which side of a split plane the ray starts on), so the walk
+/// and the crossings it steps at agree exactly.
+#[inline]
+fn entry_cell(r: &RayState, axis: usize, lo: u32, hi: u32, t: f32) -> u32 {
+    let x = r.o[axis] + r.d[axis] * t;
+    let mut c = (x.floor().max(lo as f32) as u32).clamp(lo, hi - 1);
+    if r.d[axis] > 0.0 {
+        // In cell c when t(c) ≤ t < t(c + 1).
+        while c + 1 < hi && r.t_plane(axis, c + 1) <= t {
+            c += 1;
+        }
+        while c > lo && r.t_plane(axis, c) > t {
+            c -= 1;
+        }
+    } else if r.d[axis] < 0.0 {
+        // Going down, in cell c when t(c + 1) ≤ t < t(c).
+        while c > lo && r.t_plane(axis, c) <= t {
+            c -= 1;
+        }
+        while c + 1 < hi && r.t_plane(axis, c + 1) > t {
+            c += 1;
+        }
+    }
+    c
 }
 
 /// `t` of the next cell plane along `axis` leaving cell index `c`.

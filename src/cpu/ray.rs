@@ -178,12 +178,17 @@ impl RayState {
 
     /// A cell: skipped when its whole range is transparent, else integrated with its 8 samples.
     pub fn cell(&mut self, f: &Frame, c: [u32; 3], ta: f32, tb: f32) {
+        self.cell_with(f, c, f.cell_corners(c), ta, tb)
+    }
+
+    /// [`RayState::cell`] with the cell's samples at hand.
+    #[inline]
+    pub fn cell_with(&mut self, f: &Frame, c: [u32; 3], corners: [f32; 8], ta: f32, tb: f32) {
         self.counts.cells += 1;
         self.leaf(ta, tb);
         if tb <= ta {
             return;
         }
-        let corners = f.cell_corners(c);
         let (lo, hi) = corners.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
         if f.zero.is_zero_over(lo, hi) {
             return;

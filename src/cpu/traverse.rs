@@ -7,6 +7,7 @@
 //! entry `t` with those crossings, so the segments of one node telescope exactly from entry to exit.
 //! Level-1 nodes are walked the same way over their cells.
 
+use super::grid;
 use super::ray::{Frame, RayState};
 use crate::selection::Decision;
 use crate::tree::BonNode;
@@ -30,6 +31,9 @@ const RANK: [[u8; 8]; 8] = {
     t
 };
 
+/// The highest level whose nodes a ray walks cell by cell when the selection draws them so.
+const CELL_WALK_LEVEL: u32 = 3;
+
 /// Walks node `i` of the tree from `ta` to `tb`.
 pub(crate) fn node(f: &Frame, r: &mut RayState, i: usize, ta: f32, tb: f32) {
     if tb <= ta || r.done(f) {
@@ -51,6 +55,10 @@ pub(crate) fn node(f: &Frame, r: &mut RayState, i: usize, ta: f32, tb: f32) {
         Decision::Cell => {
             r.counts.regions -= 1;
             r.cell(f, n.lo(), ta, tb)
+        }
+        // A small subtree drawn cell by cell: stepping from cell to cell costs less than the descent.
+        Decision::Descend if n.level() <= CELL_WALK_LEVEL && f.p.selection.drawn_by_cells(i) => {
+            grid::walk_box(f, r, n.lo(), n.hi(), ta, tb)
         }
         Decision::Descend => descend(f, r, n, ta, tb),
     }
