@@ -51,6 +51,10 @@ impl Cubic {
         // s'(τ) = 3d·τ² + 2c·τ + b
         let (qa, qb, qc) = (3.0 * d, 2.0 * c, b);
         let mut out = [0.0f32; 2];
+        // |s'(τ) − b| ≤ |2c| + |3d| on [0, 1]: no root when b outweighs that (most cells, along a ray).
+        if qc.abs() > qa.abs() + qb.abs() {
+            return (out, 0);
+        }
         let mut n = 0;
         let mut push = |r: f32| {
             if r > 0.0 && r < 1.0 {
