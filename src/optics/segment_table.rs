@@ -240,7 +240,13 @@ impl Segment {
         // φ(τ) = (1 − e^{−τ}(1 + τ))/τ − (1 − e^{−τ})/2 = Σ_{m≥2} (−1)^{m+1}(m−1)τ^m / (2(m+1)!): by
         // that series (truncated below 2e−9) where the closed form cancels away f32's digits; α there
         // by its own (below 3e−10), which also spares the library call on the hot path.
-        let (alpha, phi) = if tau < 0.5 {
+        let (alpha, phi) = if tau < 1.0 / 16.0 {
+            // The same series, shorter where τ is small (most segments): truncated below 2e−10.
+            let t = tau;
+            let alpha = t * (1.0 - t * (1.0 / 2.0 - t * (1.0 / 6.0 - t * (1.0 / 24.0 - t / 120.0))));
+            let phi = t * t * (-1.0 / 12.0 + t * (1.0 / 24.0 + t * (-1.0 / 80.0 + t / 360.0)));
+            (alpha, phi)
+        } else if tau < 0.5 {
             let t = tau;
             let alpha = t
                 * (1.0
