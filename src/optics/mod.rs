@@ -211,12 +211,9 @@ impl Optics {
         let table = self.segment_table();
         let mut acc = Rgba::default();
         let mut front = front.unwrap_or_else(|| table.lookup(field.eval(0.0)));
-        // |s''| on [0, 1] is at most this: a piece h long strays from its chord by ≤ curvature·h²/8.
-        let [_, _, c2, c3] = field.0;
-        let curvature = 2.0 * c2.abs() + 6.0 * c3.abs();
         self.for_each_piece(field, |ta, tb| {
             let back = table.lookup(field.eval(tb));
-            acc = acc.over(self.table_piece(field, (ta, tb), (front, back), curvature, length, 0));
+            acc = acc.over(self.table_piece(field, (ta, tb), (front, back), length, 0));
             front = back;
             true
         });
@@ -233,14 +230,13 @@ impl Optics {
         field: &Cubic,
         (ta, tb): (f32, f32),
         (front, back): (Lookup, Lookup),
-        curvature: f32,
         length: f32,
         depth: u32,
     ) -> Rgba {
         let table = self.segment_table();
         let h = tb - ta;
         let (whole, tau) = table.segment_depth(&front, &back, h * length);
-        if table.lookup_error(&front, &back, tau, 0.125 * curvature * h * h, h * length) <= REFINE {
+        if table.lookup_error(&front, &back, tau, field.bend(ta, tb), h * length) <= REFINE {
             return whole;
         }
         let tm = 0.5 * (ta + tb);
@@ -250,8 +246,8 @@ impl Optics {
         if depth >= REFINE_DEPTH || halves.max_diff(&whole) <= FAST_TOLERANCE * h * length {
             return richardson(halves, whole);
         }
-        let near = self.table_piece(field, (ta, tm), (front, mid), curvature, length, depth + 1);
-        near.over(self.table_piece(field, (tm, tb), (mid, back), curvature, length, depth + 1))
+        let near = self.table_piece(field, (ta, tm), (front, mid), length, depth + 1);
+        near.over(self.table_piece(field, (tm, tb), (mid, back), length, depth + 1))
     }
 
     /// Calls `piece(ta, tb)` for each piece of `[0, 1]` in ray order, while it returns true: cut at

@@ -45,6 +45,16 @@ impl Cubic {
         c[1] + t * (2.0 * c[2] + t * 3.0 * c[3])
     }
 
+    /// How far the cubic strays from its chord over `[ta, tb]`, at most: `max|s''|·h²/8`, where
+    /// `s''` is linear, so its largest magnitude on the piece is at one end.
+    #[inline]
+    pub fn bend(&self, ta: f32, tb: f32) -> f32 {
+        let [_, _, c, d] = self.0;
+        let s2 = |t: f32| (2.0 * c + 6.0 * d * t).abs();
+        let h = tb - ta;
+        0.125 * s2(ta).max(s2(tb)) * h * h
+    }
+
     /// Roots of the derivative strictly inside (0, 1), ascending: where the field turns.
     pub fn extrema(&self) -> ([f32; 2], usize) {
         let [_, b, c, d] = self.0;

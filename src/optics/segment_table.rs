@@ -375,13 +375,11 @@ mod tests {
             let u0 = Vec3::new(rnd.next(), rnd.next(), 0.0);
             let p = Patch::new(c, u0, Vec3::new(rnd.next() - u0.x, rnd.next() - u0.y, 1.0), Vec3::ONE);
             let l = 10f32.powf(rnd.next() * 2.0 - 1.0);
-            let [_, _, c2, c3] = p.cubic.0;
-            let curvature = 2.0 * c2.abs() + 6.0 * c3.abs();
             exact.for_each_piece(&p.cubic, |ta, tb| {
                 let (f, b, h) = (table.lookup(p.value(ta)), table.lookup(p.value(tb)), tb - ta);
                 let (one, tau) = table.segment_depth(&f, &b, h * l);
                 let err = one.max_diff(&exact.piece(&p, ta, tb, l, Vec3::Z));
-                let bound = table.lookup_error(&f, &b, tau, 0.125 * curvature * h * h, h * l);
+                let bound = table.lookup_error(&f, &b, tau, p.cubic.bend(ta, tb), h * l);
                 worst = worst.max(err - bound);
                 pieces += 1;
                 true
