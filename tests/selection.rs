@@ -150,3 +150,32 @@ fn front_to_back_order_is_valid() {
     let (lo, hi) = b[0];
     assert!((0..3).all(|a| lo[a] <= centre[a] && centre[a] <= hi[a]), "first box {lo:?}..{hi:?}");
 }
+
+/// `drawn_by_cells` is what a walk of the subtree finds: no constant or trilinear region below, on
+/// a selection that has both kinds of subtree at the levels the CPU ray caster walks cell by cell.
+#[test]
+fn drawn_by_cells_matches_the_subtree() {
+    let v = bonvol::io::load(&common::dataset("neghip")).unwrap();
+    let tree = BonTree::build(&v, 0, None).unwrap();
+    let s = select(&v, &tree, tol(0.15, false));
+    fn coarse_below(tree: &BonTree, s: &Selection, i: usize) -> bool {
+        match s.decisions()[i] {
+            Decision::Constant | Decision::Trilinear => true,
+            Decision::Descend => tree.children(i).any(|c| coarse_below(tree, s, c)),
+            _ => false,
+        }
+    }
+    let (mut by_cells, mut mixed) = (0, 0);
+    for (i, n) in tree.nodes().iter().enumerate() {
+        let want = !coarse_below(&tree, &s, i);
+        assert_eq!(s.drawn_by_cells(i), want, "node {i} at level {}", n.level());
+        if (2..=3).contains(&n.level()) && s.decisions()[i] == Decision::Descend {
+            if want {
+                by_cells += 1;
+            } else {
+                mixed += 1;
+            }
+        }
+    }
+    assert!(by_cells > 0 && mixed > 0, "{by_cells} refined subtrees drawn by cells, {mixed} with coarse regions");
+}

@@ -5,7 +5,11 @@
 //! crosses inside the node: each crossing's `t` is computed from the integer plane index
 //! (`(plane − o)/d`), never accumulated, and the octant the ray starts in comes from comparing the
 //! entry `t` with those crossings, so the segments of one node telescope exactly from entry to exit.
-//! Level-1 nodes are walked the same way over their cells.
+//! Level-1 nodes are walked the same way over their cells. A node of level ≤ [`CELL_WALK_LEVEL`]
+//! that the selection draws wholly as cells is walked cell to cell instead ([`grid::walk_box`]):
+//! its transparent cells are skipped one by one rather than as nodes, which costs less than
+//! descending through up to three levels per cell (the CT head's VTK view: 2.9 M node visits for 7.3 M,
+//! 0.75× the frame).
 
 use super::grid;
 use super::ray::{Frame, RayState};
