@@ -149,7 +149,11 @@ impl RayState {
     /// Integrates one region's patch over `[ta, tb]` and composites it behind what is there.
     pub fn integrate(&mut self, f: &Frame, patch: &Patch, ta: f32, tb: f32) {
         self.carry = None;
-        let seg = f.p.optics.integrate(patch, tb - ta, self.view);
+        let seg = if f.tabulated && tb > ta {
+            f.p.optics.integrate_tabulated(&patch.cubic, tb - ta, None, 1.0 - self.acc.alpha).0
+        } else {
+            f.p.optics.integrate(patch, tb - ta, self.view)
+        };
         self.composite(f, seg, ta, tb);
     }
 
@@ -157,7 +161,7 @@ impl RayState {
     /// when the ray left it at `ta`.
     fn integrate_cell(&mut self, f: &Frame, field: &Cubic, ta: f32, tb: f32) {
         let front = self.carry.filter(|c| c.0 == ta).map(|c| c.1);
-        let (seg, back) = f.p.optics.integrate_tabulated(field, tb - ta, front);
+        let (seg, back) = f.p.optics.integrate_tabulated(field, tb - ta, front, 1.0 - self.acc.alpha);
         self.carry = Some((tb, back));
         self.composite(f, seg, ta, tb);
     }

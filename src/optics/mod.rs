@@ -18,8 +18,10 @@
 //!   colour to second order for a value linear along the piece, at any length) and halved, with
 //!   Richardson extrapolation, only where a bound on one lookup's error
 //!   ([`SegmentTable::lookup_error`]: the field's bend, and colour's change on optically thick
-//!   pieces) exceeds [`REFINE`]. Its cost per piece does not grow with length, so a coarse region is
-//!   one segment's work. Chosen by the speed–error curve ([`REFINE`] has it): against the
+//!   pieces) exceeds [`REFINE`]. Both that bound and the test of the halves are weighed by the
+//!   transmittance in front of the piece, since that is how much of an error reaches the pixel:
+//!   pieces behind nearly opaque material are not refined. Its cost per piece does not grow with
+//!   length, so a coarse region is one segment's work. Chosen by the speed–error curve ([`REFINE`] has it): against the
 //!   integrator it replaced (one Richardson step per `accurate` piece), 512², one thread, 0.86× the
 //!   time on the neghip preset (a 4-unit opacity ramp; 1.0e−4 RMS from `accurate` against 1.5e−4)
 //!   and about the same time on the VTK comparison views (`../shared/peers`, 6e−5 from exact); the
@@ -142,7 +144,7 @@ impl Optics {
         }
         match self.integrator {
             Integrator::Paper => self.paper(patch, length, view),
-            Integrator::Fast if self.shading.is_none() => self.integrate_tabulated(&patch.cubic, length, None).0,
+            Integrator::Fast if self.shading.is_none() => self.integrate_tabulated(&patch.cubic, length, None, 1.0).0,
             Integrator::Accurate | Integrator::Fast => self.accurate(patch, length, view),
         }
     }
@@ -207,13 +209,22 @@ impl Optics {
     /// [`SegmentTable`], refined by [`table_piece`](Self::table_piece) where that is not enough.
     /// `front` is the lookup at `τ = 0` when the caller has it (the exit of the cell before, whose
     /// field is continuous with this one); the lookup at `τ = 1` is returned for the next.
-    pub fn integrate_tabulated(&self, field: &Cubic, length: f32, front: Option<Lookup>) -> (Rgba, Lookup) {
+    /// `visible` is the transmittance in front of the segment (1 − the ray's opacity there): an
+    /// error shows in the pixel times what lies in front of it, so the tolerances are judged there.
+    pub fn integrate_tabulated(
+        &self,
+        field: &Cubic,
+        length: f32,
+        front: Option<Lookup>,
+        visible: f32,
+    ) -> (Rgba, Lookup) {
         let table = self.segment_table();
         let mut acc = Rgba::default();
         let mut front = front.unwrap_or_else(|| table.lookup(field.eval(0.0)));
         self.for_each_piece(field, |ta, tb| {
             let back = table.lookup(field.eval(tb));
-            acc = acc.over(self.table_piece(field, (ta, tb), (front, back), length, 0));
+            let seen = visible * (1.0 - acc.alpha);
+            acc = acc.over(self.table_piece(field, (ta, tb), (front, back), length, seen, 0));
             front = back;
             true
         });
@@ -224,30 +235,33 @@ impl Optics {
     /// of doing so is within [`REFINE`];
     /// otherwise also as two halves, Richardson-extrapolated when the halves agree with the whole to
     /// [`FAST_TOLERANCE`] per unit length (as `accurate` accepts a step, 20× looser), else each half
-    /// judged the same way, down to [`REFINE_DEPTH`].
+    /// judged the same way, down to [`REFINE_DEPTH`]. Both tests weigh the error by `visible`, the
+    /// transmittance in front of the piece (the far half's includes the near half's).
     fn table_piece(
         &self,
         field: &Cubic,
         (ta, tb): (f32, f32),
         (front, back): (Lookup, Lookup),
         length: f32,
+        visible: f32,
         depth: u32,
     ) -> Rgba {
         let table = self.segment_table();
         let h = tb - ta;
         let (whole, tau) = table.segment_depth(&front, &back, h * length);
-        if table.lookup_error(&front, &back, tau, field.bend(ta, tb), h * length) <= REFINE {
+        if visible * table.lookup_error(&front, &back, tau, field.bend(ta, tb), h * length) <= REFINE {
             return whole;
         }
         let tm = 0.5 * (ta + tb);
         let mid = table.lookup(field.eval(tm));
         let (near, far) = (table.segment(&front, &mid, 0.5 * h * length), table.segment(&mid, &back, 0.5 * h * length));
         let halves = near.over(far);
-        if depth >= REFINE_DEPTH || halves.max_diff(&whole) <= FAST_TOLERANCE * h * length {
+        if depth >= REFINE_DEPTH || visible * halves.max_diff(&whole) <= FAST_TOLERANCE * h * length {
             return richardson(halves, whole);
         }
-        let near = self.table_piece(field, (ta, tm), (front, mid), length, depth + 1);
-        near.over(self.table_piece(field, (tm, tb), (mid, back), length, depth + 1))
+        let near = self.table_piece(field, (ta, tm), (front, mid), length, visible, depth + 1);
+        let far = self.table_piece(field, (tm, tb), (mid, back), length, visible * (1.0 - near.alpha), depth + 1);
+        near.over(far)
     }
 
     /// Calls `piece(ta, tb)` for each piece of `[0, 1]` in ray order, while it returns true: cut at

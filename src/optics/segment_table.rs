@@ -410,4 +410,38 @@ mod tests {
         let rms = (sum / n as f64).sqrt();
         assert!(rms < 1e-4 && worst < 2e-3, "rms {rms:.2e} worst {worst:.2e}");
     }
+
+    /// Behind part-opaque material the fast integrator refines less, and what reaches the pixel (the
+    /// segment times the transmittance in front of it) stays within the bounds it meets in front:
+    /// thick cells of the sharp transfer function, seen through 1, 0.3, 0.03 and 0.003.
+    #[test]
+    fn segments_behind_are_judged_as_they_show() {
+        let (exact, fast) = pair(sharp());
+        let mut rnd = Lcg(5);
+        let cells: Vec<(Patch, f32)> = (0..5000)
+            .map(|_| {
+                let c: [f32; 8] = std::array::from_fn(|_| 40.0 + rnd.next() * 200.0);
+                let u0 = Vec3::new(rnd.next(), rnd.next(), 0.0);
+                let p = Patch::new(c, u0, Vec3::new(rnd.next() - u0.x, rnd.next() - u0.y, 1.0), Vec3::ONE);
+                (p, 0.5 + rnd.next() * 1.2)
+            })
+            .collect();
+        let mut changed = 0;
+        for visible in [1.0f32, 0.3, 0.03, 0.003] {
+            let (mut sum, mut worst) = (0.0f64, 0.0f32);
+            for (p, l) in &cells {
+                let x = exact.integrate(p, *l, Vec3::Z);
+                let (seen, _) = fast.integrate_tabulated(&p.cubic, *l, None, visible);
+                let d = visible * x.max_diff(&seen);
+                sum += (d as f64).powi(2);
+                worst = worst.max(d);
+                changed += usize::from(seen.max_diff(&fast.integrate_tabulated(&p.cubic, *l, None, 1.0).0) > 0.0);
+            }
+            let rms = (sum / cells.len() as f64).sqrt();
+            eprintln!("visible {visible}: seen error rms {rms:.2e} worst {worst:.2e}");
+            assert!(rms < 1e-4 && worst < 2e-3, "visible {visible}: rms {rms:.2e} worst {worst:.2e}");
+        }
+        eprintln!("{changed} of {} results differ from those at full view", 3 * cells.len());
+        assert!(changed > 1000, "the transmittance changed only {changed} results");
+    }
 }
