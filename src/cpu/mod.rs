@@ -1,9 +1,10 @@
 //! The CPU ray casters — the reference every other method is measured against.
 //!
 //! `cpu` walks the selection hierarchically ([`traverse`]), stepping cell to cell through the small
-//! subtrees it draws cell by cell; `cpu-grid` walks every cell of the grid with no tree ([`grid`]). Both cast one ray per pixel centre from the scene's [`crate::camera::Camera`],
-//! integrate cell face to cell face (never at fixed steps) with the scene's optics, and composite
-//! front to back over the background. Work is split into 16×16 tiles over a rayon pool; each pixel is
+//! subtrees it draws cell by cell; `cpu-grid` walks every cell of the grid with no tree ([`grid`]).
+//! Both cast one ray per pixel centre from the scene's [`crate::camera::Camera`], integrate cell face
+//! to cell face (never at fixed steps) with the scene's optics, and composite front to back over the
+//! background. Work is split into 16×16 tiles over a rayon pool; each pixel is
 //! computed alone, so the image is bit-identical for any number of threads.
 
 mod grid;
