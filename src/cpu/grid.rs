@@ -5,7 +5,7 @@
 //! cell plane, never accumulated, and ties are stepped one axis at a time (the cell between is empty),
 //! so the segments telescope exactly as the tree walk's do.
 
-use super::ray::{Frame, RayState};
+use super::ray::{first_crossing, Frame, RayState};
 use crate::volume::Sample;
 use crate::with_samples;
 
@@ -33,13 +33,7 @@ fn walk_samples<T: Sample>(f: &Frame, r: &mut RayState, s: &[T], (lo, hi): ([u32
     let mut base = cell[0] as usize + sy * cell[1] as usize + sz * cell[2] as usize;
     let mut t = ta;
     loop {
-        let a = if t_next[0] <= t_next[1] && t_next[0] <= t_next[2] {
-            0
-        } else if t_next[1] <= t_next[2] {
-            1
-        } else {
-            2
-        };
+        let a = first_crossing(t_next);
         let t_exit = t_next[a].min(tb);
         if t_exit > t {
             let c = &s[base..base + sz + sy + 2];

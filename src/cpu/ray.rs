@@ -58,6 +58,20 @@ impl<'a> Frame<'a> {
     }
 }
 
+/// The axis whose crossing comes first; of equal ones the lowest, so that ties are stepped one axis
+/// at a time, x before y before z (the cell or child between gets an empty segment). The tree walk and
+/// the cell walk both take crossings in this order, so their segments are the same.
+#[inline]
+pub(crate) fn first_crossing(t: [f32; 3]) -> usize {
+    if t[0] <= t[1] && t[0] <= t[2] {
+        0
+    } else if t[1] <= t[2] {
+        1
+    } else {
+        2
+    }
+}
+
 /// `[t0, t1]` of the ray `o + t·d` (`inv_d = 1 / d`) inside the box `[lo, hi]`, from `t = 0` on.
 pub(crate) fn box_span(o: Vec3, d: Vec3, inv_d: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32)> {
     let (mut t0, mut t1) = (0.0f32, f32::INFINITY);

@@ -12,7 +12,7 @@
 //! 0.75× the frame).
 
 use super::grid;
-use super::ray::{Frame, RayState};
+use super::ray::{first_crossing, Frame, RayState};
 use crate::selection::Decision;
 use crate::tree::BonNode;
 
@@ -99,14 +99,8 @@ fn descend(f: &Frame, r: &mut RayState, n: &BonNode, ta: f32, tb: f32) {
     let decisions = f.p.selection.decisions();
     let mut t = ta;
     loop {
-        // The nearest crossing left; ties are taken one axis at a time (the child between is empty).
-        let a = if cross[0] <= cross[1] && cross[0] <= cross[2] {
-            0
-        } else if cross[1] <= cross[2] {
-            1
-        } else {
-            2
-        };
+        // The nearest crossing left.
+        let a = first_crossing(cross);
         let t_next = cross[a].min(tb);
         if t_next > t {
             if level == 1 {
