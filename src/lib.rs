@@ -22,6 +22,7 @@ pub mod prepared;
 pub mod probe;
 pub mod render;
 pub mod scene;
+pub mod scratch_heap;
 pub mod selection;
 pub mod template;
 pub mod transfer;

@@ -2,6 +2,10 @@
 
 use std::process::ExitCode;
 
+/// Large allocations go to scratch files once a volume outgrows memory ([`bonvol::scratch_heap`]).
+#[global_allocator]
+static HEAP: bonvol::scratch_heap::ScratchHeap = bonvol::scratch_heap::ScratchHeap;
+
 fn main() -> ExitCode {
     // Output piped into `head` and the like: end quietly when the reader goes away (as other Unix
     // tools do), instead of panicking on the first write after it.

@@ -48,18 +48,71 @@ fn tree_bytes(dims: [usize; 3]) -> u64 {
         + index
 }
 
-/// Refuses a volume whose [`needed`] bytes exceed the memory available.
-pub fn check(dims: [usize; 3], time_steps: usize, file_bytes_per_sample: usize) -> Result<(), VolumeError> {
-    let Some(available) = available()? else { return Ok(()) };
-    let need = needed(dims, time_steps, file_bytes_per_sample);
-    if need > available {
-        return Err(VolumeError::OutOfMemory { dims, time_steps, need, available });
-    }
-    Ok(())
+/// Whether a copy of the volume fits in memory as it is, scratch files aside (a question: it turns
+/// nothing on).
+pub fn copy_fits(dims: [usize; 3], time_steps: usize, file_bytes_per_sample: usize) -> bool {
+    available().ok().flatten().is_none_or(|a| needed(dims, time_steps, file_bytes_per_sample) <= a)
 }
 
-/// Memory available to this process: `BONVOL_MEMORY`, else the kernel's `MemAvailable` (None where
-/// neither is known: no check).
+/// Refuses a volume whose [`needed`] bytes exceed the memory available.
+pub fn check(dims: [usize; 3], time_steps: usize, file_bytes_per_sample: usize) -> Result<(), VolumeError> {
+    fits(dims, time_steps, needed(dims, time_steps, file_bytes_per_sample))
+}
+
+/// [`check`] for a volume read in place from its file ([`crate::volume::MappedSamples`]): its
+/// samples live in the page cache, which gives them back under pressure, so only one time step's
+/// octree and a selection must fit.
+pub fn check_mapped(dims: [usize; 3], time_steps: usize) -> Result<(), VolumeError> {
+    fits(dims, time_steps, needed_in_place(dims))
+}
+
+/// What holding a volume read in place from its file needs: one time step's octree and a
+/// selection (its samples live in the page cache).
+pub fn needed_in_place(dims: [usize; 3]) -> u64 {
+    tree_bytes(dims)
+}
+
+/// The most memory this process has held resident so far, bytes (None where unknown).
+pub fn peak_rss() -> Option<u64> {
+    // SAFETY: a zeroed struct the call fills.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    (unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } == 0).then(|| usage.ru_maxrss as u64 * 1024)
+}
+
+/// Whether `need` bytes fit in the memory available, or in it and the scratch folder's free space
+/// once large allocations go there ([`crate::scratch_heap`], turned on here when the binary allows).
+fn fits(dims: [usize; 3], time_steps: usize, need: u64) -> Result<(), VolumeError> {
+    let Some(available) = available()? else { return Ok(()) };
+    if need <= available {
+        return Ok(());
+    }
+    if let Some((dir, now)) = crate::scratch_heap::enable_fallback() {
+        if need <= available.saturating_add(free_space(&dir).unwrap_or(0)) {
+            if now {
+                eprintln!(
+                    "bonvol: {} needed, {} of memory available: out of core, large arrays in scratch files in {}",
+                    human(need),
+                    human(available),
+                    dir.display()
+                );
+            }
+            return Ok(());
+        }
+    }
+    Err(VolumeError::OutOfMemory { dims, time_steps, need, available })
+}
+
+/// Free bytes on the file system holding `dir`.
+fn free_space(dir: &std::path::Path) -> Option<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let path = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
+    // SAFETY: a NUL-terminated path and a zeroed struct the call fills.
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    (unsafe { libc::statvfs(path.as_ptr(), &mut st) } == 0).then(|| st.f_bavail as u64 * st.f_frsize as u64)
+}
+
+/// Memory available to this process: `BONVOL_MEMORY`, else the kernel's `MemAvailable`, or less
+/// where the process's cgroup allows less (None where neither is known: no check).
 fn available() -> Result<Option<u64>, VolumeError> {
     if let Ok(text) = std::env::var("BONVOL_MEMORY") {
         return parse_bytes(&text).map(Some).ok_or(VolumeError::BadMemoryLimit(text));
@@ -70,7 +123,44 @@ fn available() -> Result<Option<u64>, VolumeError> {
         .find_map(|l| l.strip_prefix("MemAvailable:"))
         .and_then(|v| v.trim().strip_suffix("kB"))
         .and_then(|v| v.trim().parse::<u64>().ok());
-    Ok(kib.map(|k| k.saturating_mul(1024)))
+    let machine = kib.map(|k| k.saturating_mul(1024));
+    Ok(match (machine, cgroup_room()) {
+        (Some(m), Some(c)) => Some(m.min(c)),
+        (m, c) => m.or(c),
+    })
+}
+
+/// What the process's memory cgroup leaves: its limit less the anonymous memory its processes
+/// hold (the page cache it also counts is given back under pressure). v2 and v1; None without a
+/// limit.
+fn cgroup_room() -> Option<u64> {
+    let groups = std::fs::read_to_string("/proc/self/cgroup").ok()?;
+    let stat_value = |stat: &str, key: &str| {
+        stat.lines()
+            .find_map(|l| l.strip_prefix(key).and_then(|v| v.strip_prefix(' ')))
+            .and_then(|v| v.trim().parse::<u64>().ok())
+    };
+    let read = |p: String| std::fs::read_to_string(p).ok();
+    for line in groups.lines() {
+        let mut parts = line.splitn(3, ':');
+        let (_, controllers, path) = (parts.next()?, parts.next()?, parts.next()?);
+        let (limit, anon) = if controllers.is_empty() {
+            let dir = format!("/sys/fs/cgroup{path}");
+            let limit = read(format!("{dir}/memory.max")).and_then(|t| t.trim().parse::<u64>().ok());
+            (limit, read(format!("{dir}/memory.stat")).and_then(|s| stat_value(&s, "anon")))
+        } else if controllers.split(',').any(|c| c == "memory") {
+            let dir = format!("/sys/fs/cgroup/memory{path}");
+            let limit = read(format!("{dir}/memory.limit_in_bytes")).and_then(|t| t.trim().parse::<u64>().ok());
+            (limit, read(format!("{dir}/memory.stat")).and_then(|s| stat_value(&s, "total_rss")))
+        } else {
+            continue;
+        };
+        // v1 reports "no limit" as a number near 2^63.
+        if let Some(limit) = limit.filter(|&l| l < 1 << 62) {
+            return Some(limit.saturating_sub(anon.unwrap_or(0)));
+        }
+    }
+    None
 }
 
 /// Bytes for a person: `1.2 GB`, `340 MB`, `12 kB`.

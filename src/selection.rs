@@ -337,12 +337,31 @@ fn node_error(tree: &BonTree, i: usize, model: Model, p: &SelectionParams, m: &I
 /// the budget of `target` image RMS. The order of refinements does not depend on the target, and
 /// each target stops at the first point where the sum is within it, so a smaller target refines a
 /// superset: the selection is monotone. Returns the decisions and each drawn region's bound.
+///
+/// A budget of zero refines every region with a bound, in whatever order: there the nodes are swept
+/// in the tree's order instead (parents before children), which makes the same cut reading each node
+/// once, in storage order — the largest-first order reads them all over the tree, which a tree
+/// paged from scratch files ([`crate::scratch_heap`]) cannot afford.
 fn optical_decisions(
     tree: &BonTree,
     params: &SelectionParams,
     model: &ImageErrorModel,
     target: f32,
     exact: f32,
+) -> (Vec<Decision>, Option<Vec<f64>>) {
+    let budget = model.budget(target);
+    refine_to(tree, params, model, budget, exact, budget <= 0.0)
+}
+
+/// [`optical_decisions`] to `budget`, swept in the tree's order (`sweep`, for a zero budget) or
+/// largest bound first.
+fn refine_to(
+    tree: &BonTree,
+    params: &SelectionParams,
+    model: &ImageErrorModel,
+    budget: f64,
+    exact: f32,
+    sweep: bool,
 ) -> (Vec<Decision>, Option<Vec<f64>>) {
     let mut r = Refinement {
         tree,
@@ -352,15 +371,22 @@ fn optical_decisions(
         decisions: vec![Decision::Unreached; tree.nodes().len()],
         errors: vec![0.0; tree.nodes().len()],
         trilinear: vec![0.0; tree.nodes().len()],
-        queue: RefinementQueue::new(),
+        queue: (!sweep).then(RefinementQueue::new),
         total: 0.0,
         open: 0,
     };
     r.reach(0);
-    let budget = model.budget(target);
-    while r.open > 0 && r.total > budget {
-        let Some(i) = r.queue.pop() else { break };
-        r.refine(i);
+    if sweep {
+        for i in 0..tree.nodes().len() {
+            while r.errors[i] > 0.0 && matches!(r.decisions[i], Decision::Constant | Decision::Trilinear) {
+                r.refine(i);
+            }
+        }
+    } else {
+        while r.open > 0 && r.total > budget {
+            let Some(i) = r.queue.as_mut().and_then(RefinementQueue::pop) else { break };
+            r.refine(i);
+        }
     }
     (r.decisions, Some(r.errors))
 }
@@ -413,7 +439,8 @@ struct Refinement<'a> {
     /// reached together, read their samples together (later, in the queue's order, each would miss
     /// the cache on its own).
     trilinear: Vec<f64>,
-    queue: RefinementQueue,
+    /// The regions waiting, largest bound first (none in a sweep).
+    queue: Option<RefinementQueue>,
     total: f64,
     /// Regions of the cut with a non-zero bound (the sum is exactly zero when there are none).
     open: usize,
@@ -440,7 +467,9 @@ impl Refinement<'_> {
         if q > 0.0 {
             self.total += q;
             self.open += 1;
-            self.queue.push(q, i);
+            if let Some(queue) = &mut self.queue {
+                queue.push(q, i);
+            }
         }
     }
 
@@ -618,4 +647,31 @@ impl ViewOrder {
 /// Position of octant `o` among the octants allowed by `mask`, in increasing octant order.
 fn octant_rank(o: u32, mask: u32) -> usize {
     (0..o).filter(|p| p & !mask == 0).count()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// At a zero budget, the sweep in the tree's order makes the cut that largest-first refinement
+    /// makes, bound for bound — over smooth, odd-sized and opaque volumes, oblique views.
+    #[test]
+    fn a_zero_budget_sweep_makes_the_largest_first_cut() {
+        for spec in ["hipip-like:33", "odd:17x6x11", "sphere:24"] {
+            let mut scene = crate::scene::Scene::default();
+            scene.data.synthetic = Some(spec.into());
+            (scene.camera.azimuth, scene.camera.elevation) = (30.0, 25.0);
+            let prepared = scene.prepare().unwrap();
+            let (tree, params) = (&prepared.tree, prepared.selection.params());
+            let model = params.image_error.as_ref().unwrap();
+            let stats = tree.stats();
+            let exact = EXACT_EPS * stats.min.abs().max(stats.max.abs());
+            let (swept, swept_bounds) = refine_to(tree, params, model, 0.0, exact, true);
+            let (queued, queued_bounds) = refine_to(tree, params, model, 0.0, exact, false);
+            assert_eq!(swept, queued, "{spec}");
+            assert_eq!(swept_bounds, queued_bounds, "{spec}");
+            let descended = swept.iter().filter(|d| **d == Decision::Descend).count();
+            assert!(descended > 10, "{spec}: the cut refines ({descended} nodes descended)");
+        }
+    }
 }

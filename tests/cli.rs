@@ -404,13 +404,72 @@ fn a_volume_too_big_for_memory_is_refused_up_front() {
     let data = neghip.to_str().unwrap();
     for (limit, code, says) in [("1M", 3, "need about"), ("1Q", 2, "BONVOL_MEMORY"), ("1G", 0, "")] {
         for args in [vec!["info", "--data", data], vec!["info", "--synthetic", "sphere:64"]] {
-            let r =
-                Command::new(env!("CARGO_BIN_EXE_bonvol")).args(&args).env("BONVOL_MEMORY", limit).output().unwrap();
+            // Scratch files off: the refusal, not the out-of-core path (tested below).
+            let r = Command::new(env!("CARGO_BIN_EXE_bonvol"))
+                .args(&args)
+                .env("BONVOL_MEMORY", limit)
+                .env("BONVOL_SCRATCH", "off")
+                .output()
+                .unwrap();
             let err = String::from_utf8_lossy(&r.stderr);
             assert_eq!(r.status.code(), Some(code), "{limit} {args:?}: {err}");
             assert!(err.contains(says) && err.trim().lines().count() == usize::from(code != 0), "{err}");
         }
     }
+}
+
+/// Out of core — the samples read in place from the file, the tree's and the selection's large
+/// arrays in scratch files — a render makes the image it makes in memory, bit for bit. A memory
+/// limit the volume does not fit turns both on by itself and says so on one line; a scratch folder
+/// that cannot hold files is bad input.
+#[test]
+fn out_of_core_renders_the_in_memory_image() {
+    let dir = tempfile::tempdir().unwrap();
+    // 256³ bytes, a smooth blob and a shell: the tree's arrays pass the scratch heap's 16 MiB.
+    let n = 256usize;
+    let value = |i: usize| {
+        let p = [i % n, i / n % n, i / (n * n)].map(|c| c as f32 / n as f32 - 0.5);
+        let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        (200.0 * (-(p[0] - 0.1).powi(2) * 20.0 - p[1] * p[1] * 30.0 - p[2] * p[2] * 25.0).exp()
+            + 120.0 * (-((r - 0.4) / 0.03).powi(2)).exp()) as u8
+    };
+    let raw = dir.path().join("blob_256x256x256_uint8.raw");
+    std::fs::write(&raw, (0..n * n * n).map(value).collect::<Vec<u8>>()).unwrap();
+    let scratch = dir.path().join("scratch");
+    std::fs::create_dir(&scratch).unwrap();
+    let render = |out: &str, env: &[(&str, &std::path::Path)]| {
+        let out = dir.path().join(out);
+        let mut c = Command::new(env!("CARGO_BIN_EXE_bonvol"));
+        c.args(["render", "--data", raw.to_str().unwrap(), "--size", "64x64", "--azimuth", "30", "--elevation", "20"]);
+        c.args(["--out", out.to_str().unwrap(), "--json"]);
+        let r = c.envs(env.iter().copied()).output().unwrap();
+        let err = String::from_utf8_lossy(&r.stderr).into_owned();
+        assert!(r.status.success(), "{env:?}: {err}");
+        let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+        (bonvol::framebuffer::Framebuffer::load(&out).unwrap().0, j, err)
+    };
+    let path = std::path::Path::new;
+    let (in_memory, j, _) = render("a.exr", &[("BONVOL_MAP", path("never")), ("BONVOL_SCRATCH", path("off"))]);
+    assert_eq!((j["samples_mapped"].as_bool(), j["scratch_peak_bytes"].as_u64()), (Some(false), Some(0)));
+    let (out_of_core, j, _) = render("b.exr", &[("BONVOL_MAP", path("always")), ("BONVOL_SCRATCH", &scratch)]);
+    assert_eq!(j["samples_mapped"].as_bool(), Some(true));
+    let peak = j["scratch_peak_bytes"].as_u64().unwrap();
+    assert!(peak >= 2 * bonvol::scratch_heap::LARGE as u64, "{peak} bytes in scratch files");
+    assert_eq!(out_of_core, in_memory);
+    // 16 MB of samples against a 64 MB limit: over the 64 MB a copy and the tree would need.
+    let (by_itself, j, err) = render("c.exr", &[("BONVOL_MEMORY", path("64M")), ("TMPDIR", &scratch)]);
+    assert!(err.contains("out of core") && err.trim().lines().count() == 1, "{err}");
+    assert_eq!(j["samples_mapped"].as_bool(), Some(true));
+    assert!(j["scratch_peak_bytes"].as_u64().unwrap() > 0);
+    assert_eq!(by_itself, in_memory);
+    let r = Command::new(env!("CARGO_BIN_EXE_bonvol"))
+        .args(["info", "--synthetic", "sphere:8"])
+        .env("BONVOL_SCRATCH", dir.path().join("no-such-folder"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{err}");
+    assert!(err.contains("BONVOL_SCRATCH") && err.trim().lines().count() == 1, "{err}");
 }
 
 /// `--time-step` picks a step of a 4-D volume; one past the last is bad input.

@@ -54,7 +54,11 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         let sel = Selection::new(&tree, frame, volume.dims(), params);
         (sel, start.elapsed().as_secs_f64())
     });
-    let memory_estimate = bonvol::memory::needed(volume.dims(), volume.time_steps(), volume.voxel_type().size());
+    let memory_estimate = if volume.is_mapped() {
+        bonvol::memory::needed_in_place(volume.dims())
+    } else {
+        bonvol::memory::needed(volume.dims(), volume.time_steps(), volume.voxel_type().size())
+    };
     let out = json!({
         "source": label,
         "dims": volume.dims(),
@@ -77,6 +81,10 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         "total_bytes_per_sample": (volume.frame(a.source.time_step)?.bytes() + tree.bytes()) as f64
             / samples as f64,
         "build_seconds": tree.build_seconds(),
+        // Read in place from the file (memory-mapped) rather than copied.
+        "samples_mapped": volume.is_mapped(),
+        "scratch_peak_bytes": bonvol::scratch_heap::mapped_bytes().1,
+        "peak_rss_bytes": bonvol::memory::peak_rss(),
         // What the check before loading estimated (samples, octree, file bytes; bonvol::memory).
         "memory_estimate_bytes": memory_estimate,
         "levels": tree.nodes_per_level(),
@@ -120,12 +128,15 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         }
     );
     println!("values       min {} max {} mean {:.6} std {:.6}", stats.min, stats.max, stats.mean, stats.std);
+    if volume.is_mapped() {
+        println!("samples      read in place from the file (memory-mapped), {}", volume.voxel_type());
+    }
     println!(
-        "tree         {} nodes, {:.1} MiB ({:.2} bytes/sample; with the f32 samples {:.2}), built in {:.3} s",
+        "tree         {} nodes, {:.1} MiB ({:.2} bytes/sample; with the samples as held {:.2}), built in {:.3} s",
         tree.nodes().len(),
         tree.bytes() as f64 / (1 << 20) as f64,
         tree.bytes() as f64 / samples as f64,
-        tree.bytes() as f64 / samples as f64 + 4.0,
+        tree.bytes() as f64 / samples as f64 + volume.frame(a.source.time_step)?.bytes_per_sample() as f64,
         tree.build_seconds()
     );
     for l in tree.nodes_per_level().iter().rev() {
@@ -135,6 +146,10 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         "memory       about {} to hold and render (checked before loading)",
         bonvol::memory::human(memory_estimate)
     );
+    if let Some(dir) = bonvol::scratch_heap::folder() {
+        let peak = bonvol::scratch_heap::mapped_bytes().1;
+        println!("out of core  {} at most in scratch files in {}", bonvol::memory::human(peak), dir.display());
+    }
     if let Some((s, secs)) = &selection {
         let c = s.counts();
         println!(

@@ -196,8 +196,28 @@ fn devices(json: bool) -> Result<()> {
     Ok(())
 }
 
+/// Where large allocations may go when a volume outgrows memory: `BONVOL_SCRATCH` = a folder
+/// (from the start), `off` (never), or unset (the temporary folder, once memory runs short).
+fn scratch_from_env() -> anyhow::Result<()> {
+    use bonvol::scratch_heap;
+    match std::env::var_os("BONVOL_SCRATCH") {
+        None => scratch_heap::set_fallback(std::env::temp_dir()),
+        Some(v) if v == "off" => {}
+        Some(dir) => {
+            let dir = std::path::PathBuf::from(dir);
+            scratch_heap::enable(&dir)
+                .map_err(|e| anyhow::anyhow!("BONVOL_SCRATCH = {}: cannot hold scratch files: {e}", dir.display()))?;
+        }
+    }
+    Ok(())
+}
+
 pub fn run() -> ExitCode {
     let cli = Cli::parse();
+    if let Err(e) = scratch_from_env() {
+        eprintln!("bonvol: error: {e}");
+        return ExitCode::from(2);
+    }
     let result = match cli.command {
         Command::Info(a) => info::run(&a),
         Command::Render(a) => render::run(&a),

@@ -376,6 +376,9 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         "seconds": seconds,
         "setup_seconds": setup,
         "tree_seconds": prepared.tree_seconds,
+        "samples_mapped": prepared.volume.is_mapped(),
+        "scratch_peak_bytes": bonvol::scratch_heap::mapped_bytes().1,
+        "peak_rss_bytes": bonvol::memory::peak_rss(),
         "out": a.out.display().to_string(),
         "data": prepared.label,
     });

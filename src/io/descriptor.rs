@@ -153,10 +153,8 @@ fn load_raw(path: &Path, v: &VolumeTable) -> Result<Volume, LoadError> {
     )?;
     let layout = layout(path, v)?;
     let file = sibling(path, v.file.as_deref().ok_or_else(|| header("[volume] format 'raw' needs `file`").at(path))?);
-    let need = layout.byte_len().map_err(|p| p.at(path))?;
-    let bytes = read_all(&file)?;
-    let data = super::raw::skip(&bytes, v.header_bytes.unwrap_or(0), need).map_err(|p| p.at(&file))?;
-    layout.decode(data, false).map_err(|p| p.at(&file))
+    let policy = super::raw::MapPolicy::from_env().map_err(|p| p.at(path))?;
+    layout.load_at(&file, v.header_bytes.unwrap_or(0), false, policy)
 }
 
 fn load_slices(path: &Path, v: &VolumeTable) -> Result<Volume, LoadError> {

@@ -7,7 +7,7 @@
 //! the patient axes the samples are reordered onto. Fields bonvol has no use for (`kinds`, `space
 //! origin`, key/value pairs, ...) are ignored as the format allows.
 
-use super::raw::Layout;
+use super::raw::{Layout, MapPolicy};
 use super::{
     check_raw_length, gunzip_limited, header, read_all, read_head, read_rest, regular_file, sibling, text, LoadError,
     Problem, HEAD_BYTES,
@@ -59,7 +59,8 @@ fn samples(
     layout: &Layout,
     encoding: Encoding,
 ) -> Result<Volume, LoadError> {
-    let need = layout.byte_len().map_err(|p| p.at(path))?;
+    let need = layout.sample_bytes().map_err(|p| p.at(path))?;
+    let policy = MapPolicy::from_env().map_err(|p| p.at(path))?;
     let byte_skip: i64 =
         hdr.get("byte skip").map(|s| text::number(s, "byte skip")).transpose().map_err(|p| p.at(path))?.unwrap_or(0);
     let line_skip: usize =
@@ -73,7 +74,10 @@ fn samples(
         // Attached: the data follows the header's blank line.
         if encoding == Encoding::Raw && line_skip == 0 {
             check_raw_length(len - data_start as u64, byte_skip, need).map_err(|p| p.at(path))?;
+            let offset = if byte_skip < 0 { len - need as u64 } else { data_start as u64 + byte_skip as u64 };
+            return layout.load_at(path, offset, false, policy);
         }
+        layout.byte_len().map_err(|p| p.at(path))?;
         let bytes = read_rest(path, len, head)?;
         let data = extract(&bytes[data_start..], encoding, byte_skip, line_skip, need).map_err(|p| p.at(path))?;
         return decode(layout, encoding, &data, need).map_err(|p| p.at(path));
@@ -81,6 +85,14 @@ fn samples(
     if need % files.len() != 0 {
         return Err(header(format!("{} data files do not split {need} bytes evenly", files.len())).at(path));
     }
+    if let [f] = &files[..] {
+        if encoding == Encoding::Raw && line_skip == 0 && f.exists() {
+            check_raw_length(regular_file(f)?, byte_skip, need).map_err(|p| p.at(f))?;
+            let offset = if byte_skip < 0 { regular_file(f)? - need as u64 } else { byte_skip as u64 };
+            return layout.load_at(f, offset, false, policy);
+        }
+    }
+    layout.byte_len().map_err(|p| p.at(path))?;
     let mut all = Vec::new();
     for f in &files {
         if !f.exists() {

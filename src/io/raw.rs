@@ -1,9 +1,36 @@
 //! Headerless sample blocks: the layout a header describes, the size checks made before decoding,
-//! and raw files that carry their layout in their name (`name_XxYxZ_type.raw`).
+//! raw files that carry their layout in their name (`name_XxYxZ_type.raw`), and when a block is
+//! read in place from its file instead of copied ([`MapPolicy`]).
 
-use super::{header, read_all, LoadError, Problem};
-use crate::volume::{check_dims, Endian, Volume, VoxelType};
+use super::{header, read_all, regular_file, LoadError, Problem};
+use crate::volume::{check_dims, Endian, MappedSamples, Volume, VoxelType};
 use std::path::Path;
+
+/// Sample blocks of at least this many bytes are read in place by default ([`MapPolicy::Auto`]):
+/// a copy of them would be a large share of a machine's memory, and the first frame pays for
+/// paging them in only once.
+pub const MAP_MIN_BYTES: u64 = 64 << 20;
+
+/// When a block of raw samples is memory-mapped rather than read (`BONVOL_MAP`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MapPolicy {
+    /// Blocks of [`MAP_MIN_BYTES`] or more, and any block whose copy would not fit in memory.
+    Auto,
+    Always,
+    Never,
+}
+
+impl MapPolicy {
+    /// `BONVOL_MAP` = `auto` (or unset), `always` or `never`.
+    pub fn from_env() -> Result<MapPolicy, Problem> {
+        match std::env::var("BONVOL_MAP").as_deref() {
+            Err(_) | Ok("auto") => Ok(MapPolicy::Auto),
+            Ok("always") => Ok(MapPolicy::Always),
+            Ok("never") => Ok(MapPolicy::Never),
+            Ok(other) => Err(Problem::Unsupported(format!("BONVOL_MAP = {other:?}: expected auto, always or never"))),
+        }
+    }
+}
 
 /// What a header says about a block of samples.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -17,12 +44,58 @@ pub struct Layout {
 
 impl Layout {
     /// Bytes of sample data the layout needs, after checking dims, the sample limit and the memory
-    /// the volume will take.
+    /// a copy of the volume will take.
     pub fn byte_len(&self) -> Result<usize, Problem> {
-        let n = check_dims(self.dims, self.time_steps)?;
+        let need = self.sample_bytes()?;
         crate::memory::check(self.dims, self.time_steps, self.voxel_type.size())?;
+        Ok(need)
+    }
+
+    /// Bytes of sample data the layout needs, after checking dims and the sample limit (not the
+    /// memory: a block read in place is not copied).
+    pub fn sample_bytes(&self) -> Result<usize, Problem> {
+        let n = check_dims(self.dims, self.time_steps)?;
         n.checked_mul(self.voxel_type.size())
             .ok_or_else(|| header(format!("dims {:?} overflow the address space", self.dims)))
+    }
+
+    /// The volume from the samples at byte `offset` of `file`, which must end with them (or may
+    /// run on past them, if `allow_trailing`): read in place where `policy` asks and the layout
+    /// allows ([`MappedSamples::map`]: native byte order, a type stored as it is, positive
+    /// spacing), else read and decoded.
+    pub fn load_at(
+        &self,
+        file: &Path,
+        offset: u64,
+        allow_trailing: bool,
+        policy: MapPolicy,
+    ) -> Result<Volume, LoadError> {
+        let need = self.sample_bytes().map_err(|p| p.at(file))?;
+        let have = regular_file(file)?.saturating_sub(offset);
+        let copy_fits = crate::memory::copy_fits(self.dims, self.time_steps, self.voxel_type.size());
+        let wanted = match policy {
+            MapPolicy::Always => true,
+            MapPolicy::Never => false,
+            MapPolicy::Auto => need as u64 >= MAP_MIN_BYTES || !copy_fits,
+        };
+        if wanted
+            && (have == need as u64 || (allow_trailing && have > need as u64))
+            && self.spacing.iter().all(|&s| s > 0.0)
+        {
+            let f = std::fs::File::open(file).map_err(|e| Problem::Io(e).at(file))?;
+            let count = need / self.voxel_type.size();
+            let mapped = MappedSamples::map(&f, offset, count, self.voxel_type, self.endian)
+                .map_err(|e| Problem::Io(e).at(file))?;
+            if let Some(samples) = mapped {
+                crate::memory::check_mapped(self.dims, self.time_steps).map_err(|e| Problem::Volume(e).at(file))?;
+                let v = Volume::mapped(self.dims, self.time_steps, self.spacing, self.voxel_type, samples);
+                return v.map_err(|e| Problem::Volume(e).at(file));
+            }
+        }
+        self.byte_len().map_err(|p| p.at(file))?;
+        let bytes = read_all(file)?;
+        let data = skip(&bytes, offset, need).map_err(|p| p.at(file))?;
+        self.decode(data, allow_trailing).map_err(|p| p.at(file))
     }
 
     /// Decodes exactly `byte_len()` bytes into a volume; `bytes` may be longer only if `allow_trailing`.
@@ -71,8 +144,8 @@ pub(crate) fn load_by_name(path: &Path) -> Result<Volume, LoadError> {
         header("a raw file needs a descriptor toml or a name like NAME_64x64x64_uint8.raw (dims, then type)").at(path)
     })?;
     // Check sizes against the file length before reading it.
-    let need = layout.byte_len().map_err(|p| p.at(path))?;
-    let have = std::fs::metadata(path).map_err(|e| Problem::Io(e).at(path))?.len();
+    let need = layout.sample_bytes().map_err(|p| p.at(path))?;
+    let have = regular_file(path)?;
     if have != need as u64 {
         let p = if have < need as u64 {
             Problem::Truncated { need: need as u64, have }
@@ -81,7 +154,7 @@ pub(crate) fn load_by_name(path: &Path) -> Result<Volume, LoadError> {
         };
         return Err(p.at(path));
     }
-    layout.decode(&read_all(path)?, false).map_err(|p| p.at(path))
+    layout.load_at(path, 0, false, MapPolicy::from_env().map_err(|p| p.at(path))?)
 }
 
 #[cfg(test)]
@@ -97,6 +170,50 @@ mod tests {
         assert!(parse_name("foo.raw").is_none());
         assert!(parse_name("foo_64x64_uint8.raw").is_none());
         assert!(parse_name("foo_64x64x64_complex.raw").is_none());
+    }
+
+    /// Samples read in place are those read and decoded; a layout that cannot be read in place
+    /// (another byte order, an offset not aligned to the type, a negative spacing) is copied, with
+    /// the same values; non-finite samples are refused either way.
+    #[test]
+    fn mapped_samples_equal_decoded_ones() {
+        let dir = tempfile::tempdir().unwrap();
+        let dims = [4, 3, 5];
+        let values: Vec<u16> = (0..60).map(|i| (i * 997 % 4099) as u16).collect();
+        let other = if Endian::native() == Endian::Little { Endian::Big } else { Endian::Little };
+        for (endian, offset, flip, in_place) in [
+            (Endian::native(), 0, false, true),
+            (Endian::native(), 6, false, true),
+            (Endian::native(), 3, false, false),
+            (other, 0, false, false),
+            (Endian::native(), 0, true, false),
+        ] {
+            let mut bytes = vec![0xAB; offset];
+            for v in &values {
+                bytes.extend(if endian == Endian::Little { v.to_le_bytes() } else { v.to_be_bytes() });
+            }
+            let path = dir.path().join(format!("v{offset}{flip}.raw"));
+            std::fs::write(&path, &bytes).unwrap();
+            let spacing = [1.0, if flip { -2.0 } else { 2.0 }, 1.0];
+            let l = Layout { dims, time_steps: 1, voxel_type: VoxelType::U16, endian, spacing };
+            let mapped = l.load_at(&path, offset as u64, false, MapPolicy::Always).unwrap();
+            let copied = l.load_at(&path, offset as u64, false, MapPolicy::Never).unwrap();
+            assert_eq!((mapped.is_mapped(), copied.is_mapped()), (in_place, false), "{endian:?} at {offset}");
+            assert_eq!(mapped.data().to_vec(), copied.data().to_vec());
+            assert_eq!((mapped.range(), mapped.spacing()), (copied.range(), copied.spacing()));
+            let short = l.load_at(&path, offset as u64 + 2, false, MapPolicy::Always).unwrap_err();
+            assert!(matches!(short.problem, Problem::Truncated { .. }), "{short}");
+        }
+        let mut floats = vec![0.5f32; 60];
+        floats[17] = f32::NAN;
+        let path = dir.path().join("nan.raw");
+        std::fs::write(&path, floats.iter().flat_map(|f| f.to_ne_bytes()).collect::<Vec<u8>>()).unwrap();
+        let l = Layout { dims, time_steps: 1, voxel_type: VoxelType::F32, endian: Endian::native(), spacing: [1.0; 3] };
+        let e = l.load_at(&path, 0, false, MapPolicy::Always).unwrap_err();
+        assert!(
+            matches!(e.problem, Problem::Volume(crate::volume::VolumeError::NonFinite { count: 1, first: 17 })),
+            "{e}"
+        );
     }
 
     #[test]

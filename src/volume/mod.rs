@@ -12,7 +12,7 @@ mod orientation;
 mod samples;
 pub mod synthetic;
 
-pub use samples::{Sample, SampleSlice, Samples};
+pub use samples::{MappedSamples, Sample, SampleSlice, Samples};
 
 pub use orientation::{from_ras, PatientAxes};
 mod voxel;
@@ -50,7 +50,8 @@ pub enum VolumeError {
     /// Holding the volume needs more memory than the machine has available ([`crate::memory`]).
     #[error(
         "dims {dims:?} x {time_steps} time step(s) need about {} of memory (samples as f32, octree, file), {} \
-         available (BONVOL_MEMORY overrides): downsample it (data.downsample_xy = true), crop it, or use a bigger machine",
+         available (BONVOL_MEMORY overrides), nor room for scratch files (BONVOL_SCRATCH names their folder): \
+         downsample it (data.downsample_xy = true), crop it, or use a bigger machine",
         crate::memory::human(*need),
         crate::memory::human(*available)
     )]
@@ -128,17 +129,53 @@ impl Volume {
         for axis in (0..3).filter(|&a| spacing[a] < 0.0) {
             flip(&mut data, dims, axis);
         }
-        let spacing = spacing.map(f32::abs);
-        let count = data.iter().filter(|v| !v.is_finite()).count();
-        if count > 0 {
-            let first = data.iter().position(|v| !v.is_finite()).unwrap_or(0);
+        Volume::from_samples(dims, time_steps, spacing.map(f32::abs), voxel_type, Samples::compact(data))
+    }
+
+    /// A volume over samples read in place from a file ([`MappedSamples`]), validated as [`Volume::new`]
+    /// validates (one pass over the file). The spacing must be positive: a mapped file cannot be
+    /// flipped.
+    pub fn mapped(
+        dims: [usize; 3],
+        time_steps: usize,
+        spacing: [f32; 3],
+        voxel_type: VoxelType,
+        samples: MappedSamples,
+    ) -> Result<Self, VolumeError> {
+        let time_steps = time_steps.max(1);
+        let expected = check_dims(dims, time_steps)?;
+        let samples = Samples::Mapped(samples);
+        let got = samples.as_slice().len();
+        if got != expected {
+            return Err(VolumeError::WrongLength { expected, got });
+        }
+        if !spacing.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return Err(VolumeError::BadSpacing { spacing });
+        }
+        Volume::from_samples(dims, time_steps, spacing, voxel_type, samples)
+    }
+
+    /// The checks on the values (finite), their range and a new identity.
+    fn from_samples(
+        dims: [usize; 3],
+        time_steps: usize,
+        spacing: [f32; 3],
+        voxel_type: VoxelType,
+        samples: Samples,
+    ) -> Result<Self, VolumeError> {
+        let (range, non_finite) = range_of(samples.as_slice());
+        if let Some((count, first)) = non_finite {
             return Err(VolumeError::NonFinite { count, first });
         }
-        let range = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
         static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let data = std::sync::Arc::new(Samples::compact(data));
+        let data = std::sync::Arc::new(samples);
         Ok(Volume { dims, time_steps, spacing, voxel_type, data, range, patient_axes: None, id })
+    }
+
+    /// Whether the samples are read in place from the file rather than held in memory.
+    pub fn is_mapped(&self) -> bool {
+        self.data.is_mapped()
     }
 
     /// This volume's identity: equal only for it and its clones, so a renderer may keep the
@@ -239,6 +276,26 @@ fn flip(data: &mut [f32], dims: [usize; 3], axis: usize) {
             }
         }
     }
+}
+
+/// The smallest and largest of the finite samples, and for non-finite ones (only `f32` can hold
+/// them) their count and the first one's index; in parallel, in chunks.
+fn range_of(samples: SampleSlice<'_>) -> ((f32, f32), Option<(usize, usize)>) {
+    use rayon::prelude::*;
+    const CHUNK: usize = 1 << 16;
+    let extremes = |c: &[f32]| c.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    let join = |a: (f32, f32), b: (f32, f32)| (a.0.min(b.0), a.1.max(b.1));
+    let SampleSlice::F32(values) = samples else {
+        let range = with_samples!(samples, s => s
+            .par_chunks(CHUNK)
+            .map(|c| c.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| (lo.min(v.value()), hi.max(v.value()))))
+            .reduce(|| (f32::INFINITY, f32::NEG_INFINITY), join));
+        return (range, None);
+    };
+    let range = values.par_chunks(CHUNK).map(extremes).reduce(|| (f32::INFINITY, f32::NEG_INFINITY), join);
+    let count = values.par_chunks(CHUNK).map(|c| c.iter().filter(|v| !v.is_finite()).count()).sum::<usize>();
+    let non_finite = (count > 0).then(|| (count, values.par_iter().position_first(|v| !v.is_finite()).unwrap_or(0)));
+    (range, non_finite)
 }
 
 /// Min, max, mean and population σ of a run of samples.

@@ -10,7 +10,12 @@
 //! scattered reads (one match per call, which the branch predictor learns at once), and the
 //! [`with_samples!`](crate::with_samples) macro to run a loop once per stored type, monomorphised, where
 //! a per-sample match would cost.
+//!
+//! A volume too large to copy keeps its samples where they lie in the file ([`MappedSamples`]): the
+//! kernel pages them in as rays reach them and drops them again under memory pressure, so a volume
+//! larger than the memory given to the process still renders (issue #20). They stay in the file's type.
 
+use super::{Endian, VoxelType};
 use std::borrow::Cow;
 
 /// A stored sample type: converts to `f32` exactly.
@@ -31,13 +36,72 @@ macro_rules! exact_in_f32 {
 exact_in_f32!(u8, i8, u16, i16, f32);
 
 /// The samples of a volume, all time steps, x fastest.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug)]
 pub enum Samples {
     U8(Vec<u8>),
     I8(Vec<i8>),
     U16(Vec<u16>),
     I16(Vec<i16>),
     F32(Vec<f32>),
+    /// Read in place from a file.
+    Mapped(MappedSamples),
+}
+
+/// Samples read in place from a memory-mapped file: a type bonvol stores, in the machine's byte
+/// order, at an offset aligned to the type. The file must not change while it is mapped (the
+/// kernel would show the change, or fault on a truncation) — what any reader that maps its data
+/// asks, and why only files too large to copy are mapped ([`crate::io::map_policy`]).
+#[derive(Debug)]
+pub struct MappedSamples {
+    map: memmap2::Mmap,
+    voxel_type: VoxelType,
+}
+
+impl MappedSamples {
+    /// Maps `count` samples of `voxel_type` stored at byte `offset` of `file`; `None` when they
+    /// cannot be read in place: a type wider than `f32`'s exact range or converted on reading, a byte
+    /// order not the machine's, or an offset not a multiple of the sample's size.
+    pub fn map(
+        file: &std::fs::File,
+        offset: u64,
+        count: usize,
+        voxel_type: VoxelType,
+        endian: Endian,
+    ) -> std::io::Result<Option<MappedSamples>> {
+        let native = endian == Endian::native() || voxel_type.size() == 1;
+        let stored =
+            matches!(voxel_type, VoxelType::U8 | VoxelType::I8 | VoxelType::U16 | VoxelType::I16 | VoxelType::F32);
+        if !native || !stored || !offset.is_multiple_of(voxel_type.size() as u64) {
+            return Ok(None);
+        }
+        let len = count.checked_mul(voxel_type.size()).ok_or(std::io::ErrorKind::InvalidInput)?;
+        // SAFETY: the mapping is read-only and private to this process; a file changed under it by
+        // another shows changed values (bonvol validated the old ones), which the type documents.
+        let map = unsafe { memmap2::MmapOptions::new().offset(offset).len(len).map(file)? };
+        // The kernel maps at a page boundary and memmap2 adds the offset's remainder, so an offset
+        // aligned to the type gives an aligned slice; checked, not assumed.
+        if map.as_ptr().align_offset(voxel_type.size()) != 0 {
+            return Ok(None);
+        }
+        Ok(Some(MappedSamples { map, voxel_type }))
+    }
+
+    fn as_slice(&self) -> SampleSlice<'_> {
+        fn cast<T: Sample>(bytes: &[u8]) -> &[T] {
+            let n = bytes.len() / std::mem::size_of::<T>();
+            // SAFETY: `map` checked the alignment and the length is whole samples; every bit
+            // pattern is a valid value of these types (non-finite floats are rejected by the volume).
+            unsafe { std::slice::from_raw_parts(bytes.as_ptr().cast::<T>(), n) }
+        }
+        let b = &self.map[..];
+        match self.voxel_type {
+            VoxelType::U8 => SampleSlice::U8(b),
+            VoxelType::I8 => SampleSlice::I8(cast(b)),
+            VoxelType::U16 => SampleSlice::U16(cast(b)),
+            VoxelType::I16 => SampleSlice::I16(cast(b)),
+            _ => SampleSlice::F32(cast(b)),
+        }
+    }
 }
 
 /// A run of samples (one time step, or part of one) in their stored type.
@@ -97,7 +161,13 @@ impl Samples {
             Samples::U16(v) => SampleSlice::U16(v),
             Samples::I16(v) => SampleSlice::I16(v),
             Samples::F32(v) => SampleSlice::F32(v),
+            Samples::Mapped(m) => m.as_slice(),
         }
+    }
+
+    /// Whether the samples are read in place from a file.
+    pub fn is_mapped(&self) -> bool {
+        matches!(self, Samples::Mapped(_))
     }
 }
 
@@ -218,6 +288,7 @@ mod tests {
             Samples::U16(_) => "u16",
             Samples::I16(_) => "i16",
             Samples::F32(_) => "f32",
+            Samples::Mapped(_) => "mapped",
         };
         assert_eq!(kind(&[0.0, 255.0]), "u8");
         assert_eq!(kind(&[-128.0, 127.0]), "i8");

@@ -13,6 +13,17 @@ pub enum Endian {
     Big,
 }
 
+impl Endian {
+    /// This machine's byte order.
+    pub fn native() -> Endian {
+        if cfg!(target_endian = "big") {
+            Endian::Big
+        } else {
+            Endian::Little
+        }
+    }
+}
+
 /// The type samples were stored in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum VoxelType {
