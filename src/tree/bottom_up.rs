@@ -163,7 +163,11 @@ fn closed_fit(g: &Grid, n: &BonNode, half: &Moments, min: f32, max: f32) -> Node
 /// in node order (breadth first, children contiguous), bottom-up, written where they stay: a layer
 /// at a time, deepest first, holding only the layer below's slots and moments besides. The level-1
 /// fits, seven in eight of all, keep only their range and errors.
-pub(crate) fn fit_tree(g: &Grid, nodes: &[BonNode]) -> (Vec<NodeFit>, Vec<NodeErrors>) {
+pub(crate) fn fit_tree(
+    g: &Grid,
+    nodes: &[BonNode],
+    fitted: &(dyn Fn(usize) + Sync),
+) -> (Vec<NodeFit>, Vec<NodeErrors>) {
     let layers = layers(nodes);
     // Each layer's first slot among the kept fits and among the others' errors.
     let mut starts = Vec::with_capacity(layers.len());
@@ -186,8 +190,12 @@ pub(crate) fn fit_tree(g: &Grid, nodes: &[BonNode]) -> (Vec<NodeFit>, Vec<NodeEr
             list.push(i);
         }
         let (here, deeper) = errors[e0..].split_at_mut(small.len());
-        here.par_iter_mut().zip(&small).with_min_len(256).for_each(|(out, &i)| {
-            *out = NodeErrors::of(&fit_unweighted(g, nodes[i].lo(), nodes[i].hi()));
+        // In chunks, each told to `fitted` once: the bulk of a build, where a progress display looks.
+        here.par_chunks_mut(1 << 12).zip(small.par_chunks(1 << 12)).for_each(|(out, chunk)| {
+            for (out, &i) in out.iter_mut().zip(chunk) {
+                *out = NodeErrors::of(&fit_unweighted(g, nodes[i].lo(), nodes[i].hi()));
+            }
+            fitted(chunk.len());
         });
         let (fits_here, fits_deeper) = fits[k0..].split_at_mut(upper.len());
         // A child's closed-box extremes, and its half-open moments when it keeps a fit.
@@ -224,6 +232,7 @@ pub(crate) fn fit_tree(g: &Grid, nodes: &[BonNode]) -> (Vec<NodeFit>, Vec<NodeEr
                 half
             })
             .collect();
+        fitted(upper.len());
         below = (layer.start, slot, moments);
     }
     (fits, errors)
@@ -287,7 +296,11 @@ mod tests {
             let nodes = build_topology(cells);
             let ones = vec![1.0f32; samples.len()];
             let plain = Grid { samples: (&samples).into(), weights: None, dims };
-            let (got, _) = fit_tree(&plain, &nodes);
+            let fitted = std::sync::atomic::AtomicUsize::new(0);
+            let (got, _) = fit_tree(&plain, &nodes, &|n| {
+                fitted.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
+            });
+            assert_eq!(fitted.into_inner(), nodes.len(), "progress counts every node once");
             let reference = Grid { samples: (&samples).into(), weights: Some(&ones), dims };
             let upper: Vec<_> = nodes.iter().enumerate().filter(|(_, n)| n.keeps_fit()).collect();
             assert_eq!(got.len(), upper.len(), "one fit per node of level 2 and up");
