@@ -472,6 +472,33 @@ fn out_of_core_renders_the_in_memory_image() {
     assert!(err.contains("BONVOL_SCRATCH") && err.trim().lines().count() == 1, "{err}");
 }
 
+/// `export` writes raw samples and a descriptor that read back, copied or in place, as the volume
+/// itself: the CT head's slices and a 4-D NIfTI, value for value; `--out` must name a toml.
+#[test]
+fn export_round_trips() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["cthead", "fmri_example4d"] {
+        let source = common::dataset(name);
+        let toml = dir.path().join(format!("{name}.toml"));
+        let r = bonvol(&["export", "--data", source.to_str().unwrap(), "--out", toml.to_str().unwrap()]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let want = bonvol::io::load(&source).unwrap();
+        let got = bonvol::io::load(&toml).unwrap();
+        assert_eq!((got.dims(), got.time_steps(), got.spacing()), (want.dims(), want.time_steps(), want.spacing()));
+        assert_eq!(got.data().to_vec(), want.data().to_vec(), "{name}");
+        let j = Command::new(env!("CARGO_BIN_EXE_bonvol"))
+            .args(["info", "--data", toml.to_str().unwrap(), "--json"])
+            .env("BONVOL_MAP", "always")
+            .output()
+            .unwrap();
+        let j: serde_json::Value = serde_json::from_slice(&j.stdout).unwrap();
+        assert_eq!(j["samples_mapped"].as_bool(), Some(true), "{name}");
+        assert!((j["mean"].as_f64().unwrap() - want.stats(0).unwrap().mean).abs() < 1e-9, "{name}");
+    }
+    let r = bonvol(&["export", "--synthetic", "sphere:8", "--out", dir.path().join("x.raw").to_str().unwrap()]);
+    assert_eq!(r.status.code(), Some(2));
+}
+
 /// `--time-step` picks a step of a 4-D volume; one past the last is bad input.
 #[test]
 fn render_a_time_step() {

@@ -2,6 +2,7 @@
 //! mapping from errors to exit codes (2 for bad input: files, flags, scenes; 1 for anything else).
 
 mod compare;
+mod export;
 mod info;
 mod paper;
 mod plot;
@@ -43,6 +44,8 @@ enum Command {
     Sweep(sweep::SweepArgs),
     /// Open a window on a scene: every method one key away, live tolerance and importance.
     View(view::ViewArgs),
+    /// Write a volume as raw samples and a descriptor toml (read in place when large).
+    Export(export::ExportArgs),
     /// List the Vulkan devices (BONVOL_DEVICE=<index|name> picks one).
     Devices {
         #[arg(long)]
@@ -255,6 +258,7 @@ pub fn run() -> ExitCode {
         Command::Compare(a) => compare::run(&a),
         Command::Sweep(a) => sweep::run(&a),
         Command::View(a) => view::run(&a),
+        Command::Export(a) => export::run(&a),
         Command::Devices { json } => devices(json),
     };
     match result {

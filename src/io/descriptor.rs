@@ -154,7 +154,7 @@ fn load_raw(path: &Path, v: &VolumeTable) -> Result<Volume, LoadError> {
     let layout = layout(path, v)?;
     let file = sibling(path, v.file.as_deref().ok_or_else(|| header("[volume] format 'raw' needs `file`").at(path))?);
     let policy = super::raw::MapPolicy::from_env().map_err(|p| p.at(path))?;
-    layout.load_at(&file, v.header_bytes.unwrap_or(0), false, policy)
+    layout.load_at(&file, v.header_bytes.unwrap_or(0), policy)
 }
 
 fn load_slices(path: &Path, v: &VolumeTable) -> Result<Volume, LoadError> {

@@ -75,7 +75,7 @@ fn samples(
         if encoding == Encoding::Raw && line_skip == 0 {
             check_raw_length(len - data_start as u64, byte_skip, need).map_err(|p| p.at(path))?;
             let offset = if byte_skip < 0 { len - need as u64 } else { data_start as u64 + byte_skip as u64 };
-            return layout.load_at(path, offset, false, policy);
+            return layout.load_at(path, offset, policy);
         }
         layout.byte_len().map_err(|p| p.at(path))?;
         let bytes = read_rest(path, len, head)?;
@@ -89,7 +89,7 @@ fn samples(
         if encoding == Encoding::Raw && line_skip == 0 && f.exists() {
             check_raw_length(regular_file(f)?, byte_skip, need).map_err(|p| p.at(f))?;
             let offset = if byte_skip < 0 { regular_file(f)? - need as u64 } else { byte_skip as u64 };
-            return layout.load_at(f, offset, false, policy);
+            return layout.load_at(f, offset, policy);
         }
     }
     layout.byte_len().map_err(|p| p.at(path))?;

@@ -59,43 +59,45 @@ impl Layout {
             .ok_or_else(|| header(format!("dims {:?} overflow the address space", self.dims)))
     }
 
-    /// The volume from the samples at byte `offset` of `file`, which must end with them (or may
-    /// run on past them, if `allow_trailing`): read in place where `policy` asks and the layout
-    /// allows ([`MappedSamples::map`]: native byte order, a type stored as it is, positive
-    /// spacing), else read and decoded.
-    pub fn load_at(
-        &self,
-        file: &Path,
-        offset: u64,
-        allow_trailing: bool,
-        policy: MapPolicy,
-    ) -> Result<Volume, LoadError> {
+    /// The volume from the samples at byte `offset` of `file`, which must end with them: read in
+    /// place where `policy` asks and the layout allows ([`Layout::map_at`]), else read and decoded.
+    pub fn load_at(&self, file: &Path, offset: u64, policy: MapPolicy) -> Result<Volume, LoadError> {
         let need = self.sample_bytes().map_err(|p| p.at(file))?;
-        let have = regular_file(file)?.saturating_sub(offset);
-        let copy_fits = crate::memory::copy_fits(self.dims, self.time_steps, self.voxel_type.size());
         let wanted = match policy {
             MapPolicy::Always => true,
             MapPolicy::Never => false,
-            MapPolicy::Auto => need as u64 >= MAP_MIN_BYTES || !copy_fits,
+            MapPolicy::Auto => {
+                need as u64 >= MAP_MIN_BYTES
+                    || !crate::memory::copy_fits(self.dims, self.time_steps, self.voxel_type.size())
+            }
         };
-        if wanted
-            && (have == need as u64 || (allow_trailing && have > need as u64))
-            && self.spacing.iter().all(|&s| s > 0.0)
-        {
-            let f = std::fs::File::open(file).map_err(|e| Problem::Io(e).at(file))?;
-            let count = need / self.voxel_type.size();
-            let mapped = MappedSamples::map(&f, offset, count, self.voxel_type, self.endian)
-                .map_err(|e| Problem::Io(e).at(file))?;
-            if let Some(samples) = mapped {
-                crate::memory::check_mapped(self.dims, self.time_steps).map_err(|e| Problem::Volume(e).at(file))?;
-                let v = Volume::mapped(self.dims, self.time_steps, self.spacing, self.voxel_type, samples);
-                return v.map_err(|e| Problem::Volume(e).at(file));
+        if wanted {
+            if let Some(v) = self.map_at(file, offset, need)? {
+                return Ok(v);
             }
         }
         self.byte_len().map_err(|p| p.at(file))?;
         let bytes = read_all(file)?;
         let data = skip(&bytes, offset, need).map_err(|p| p.at(file))?;
-        self.decode(data, allow_trailing).map_err(|p| p.at(file))
+        self.decode(data, false).map_err(|p| p.at(file))
+    }
+
+    /// The volume over the `need` bytes at `offset` of `file`, mapped ([`MappedSamples::map`]);
+    /// `None` where they cannot be read in place: the file not exactly that long, a negative
+    /// spacing (a mapped file is not flipped), a type or byte order converted on reading.
+    fn map_at(&self, file: &Path, offset: u64, need: usize) -> Result<Option<Volume>, LoadError> {
+        let have = regular_file(file)?.saturating_sub(offset);
+        if have != need as u64 || self.spacing.iter().any(|&s| s <= 0.0) {
+            return Ok(None);
+        }
+        let f = std::fs::File::open(file).map_err(|e| Problem::Io(e).at(file))?;
+        let count = need / self.voxel_type.size();
+        let mapped =
+            MappedSamples::map(&f, offset, count, self.voxel_type, self.endian).map_err(|e| Problem::Io(e).at(file))?;
+        let Some(samples) = mapped else { return Ok(None) };
+        crate::memory::check_mapped(self.dims, self.time_steps).map_err(|e| Problem::Volume(e).at(file))?;
+        let v = Volume::mapped(self.dims, self.time_steps, self.spacing, self.voxel_type, samples);
+        v.map(Some).map_err(|e| Problem::Volume(e).at(file))
     }
 
     /// Decodes exactly `byte_len()` bytes into a volume; `bytes` may be longer only if `allow_trailing`.
@@ -154,7 +156,55 @@ pub(crate) fn load_by_name(path: &Path) -> Result<Volume, LoadError> {
         };
         return Err(p.at(path));
     }
-    layout.load_at(path, 0, false, MapPolicy::from_env().map_err(|p| p.at(path))?)
+    layout.load_at(path, 0, MapPolicy::from_env().map_err(|p| p.at(path))?)
+}
+
+/// Writes `volume` (all time steps) as raw samples in the type it holds them in, little-endian,
+/// x fastest, beside a descriptor at `descriptor` (a `.toml`) that reads them back — in place when
+/// they are large ([`MapPolicy`]): how a compressed or sliced volume becomes one bonvol maps. The
+/// raw file is named by the convention [`parse_name`] reads. Returns the raw file's path.
+pub fn export(volume: &Volume, descriptor: &Path) -> std::io::Result<std::path::PathBuf> {
+    use std::io::Write;
+    let samples = volume.data();
+    let type_name = match samples {
+        crate::volume::SampleSlice::U8(_) => "uint8",
+        crate::volume::SampleSlice::I8(_) => "int8",
+        crate::volume::SampleSlice::U16(_) => "uint16",
+        crate::volume::SampleSlice::I16(_) => "int16",
+        crate::volume::SampleSlice::F32(_) => "float32",
+    };
+    let [x, y, z] = volume.dims();
+    let dims =
+        if volume.time_steps() > 1 { format!("{x}x{y}x{z}x{}", volume.time_steps()) } else { format!("{x}x{y}x{z}") };
+    let stem = descriptor.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "volume".into());
+    let raw_name = format!("{stem}_{dims}_{type_name}.raw");
+    let raw = descriptor.with_file_name(&raw_name);
+    let mut out = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(&raw)?);
+    // In chunks: a volume read in place is written without a copy of it in memory.
+    for start in (0..samples.len()).step_by(1 << 16) {
+        let chunk = samples.sub(start..(start + (1 << 16)).min(samples.len()));
+        let bytes: Vec<u8> = crate::with_samples!(chunk, s => s.iter().flat_map(|v| v.to_le_bytes()).collect());
+        out.write_all(&bytes)?;
+    }
+    out.flush()?;
+    let mut dims: Vec<usize> = volume.dims().to_vec();
+    if volume.time_steps() > 1 {
+        dims.push(volume.time_steps());
+    }
+    let mut table = toml::Table::new();
+    table.insert("format".into(), "raw".into());
+    table.insert("file".into(), raw_name.into());
+    table.insert("dims".into(), toml::Value::Array(dims.iter().map(|&d| toml::Value::Integer(d as i64)).collect()));
+    table.insert("type".into(), type_name.into());
+    table.insert("endian".into(), "little".into());
+    table.insert(
+        "spacing".into(),
+        toml::Value::Array(volume.spacing().iter().map(|&s| toml::Value::Float(s as f64)).collect()),
+    );
+    let mut doc = toml::Table::new();
+    doc.insert("volume".into(), toml::Value::Table(table));
+    std::fs::write(descriptor, toml::to_string(&doc).map_err(std::io::Error::other)?)?;
+    Ok(raw)
 }
 
 #[cfg(test)]
@@ -196,12 +246,12 @@ mod tests {
             std::fs::write(&path, &bytes).unwrap();
             let spacing = [1.0, if flip { -2.0 } else { 2.0 }, 1.0];
             let l = Layout { dims, time_steps: 1, voxel_type: VoxelType::U16, endian, spacing };
-            let mapped = l.load_at(&path, offset as u64, false, MapPolicy::Always).unwrap();
-            let copied = l.load_at(&path, offset as u64, false, MapPolicy::Never).unwrap();
+            let mapped = l.load_at(&path, offset as u64, MapPolicy::Always).unwrap();
+            let copied = l.load_at(&path, offset as u64, MapPolicy::Never).unwrap();
             assert_eq!((mapped.is_mapped(), copied.is_mapped()), (in_place, false), "{endian:?} at {offset}");
             assert_eq!(mapped.data().to_vec(), copied.data().to_vec());
             assert_eq!((mapped.range(), mapped.spacing()), (copied.range(), copied.spacing()));
-            let short = l.load_at(&path, offset as u64 + 2, false, MapPolicy::Always).unwrap_err();
+            let short = l.load_at(&path, offset as u64 + 2, MapPolicy::Always).unwrap_err();
             assert!(matches!(short.problem, Problem::Truncated { .. }), "{short}");
         }
         let mut floats = vec![0.5f32; 60];
@@ -209,7 +259,7 @@ mod tests {
         let path = dir.path().join("nan.raw");
         std::fs::write(&path, floats.iter().flat_map(|f| f.to_ne_bytes()).collect::<Vec<u8>>()).unwrap();
         let l = Layout { dims, time_steps: 1, voxel_type: VoxelType::F32, endian: Endian::native(), spacing: [1.0; 3] };
-        let e = l.load_at(&path, 0, false, MapPolicy::Always).unwrap_err();
+        let e = l.load_at(&path, 0, MapPolicy::Always).unwrap_err();
         assert!(
             matches!(e.problem, Problem::Volume(crate::volume::VolumeError::NonFinite { count: 1, first: 17 })),
             "{e}"
