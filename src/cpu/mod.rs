@@ -4,8 +4,9 @@
 //! subtrees it draws cell by cell; `cpu-grid` walks every cell of the grid with no tree ([`grid`]).
 //! Both cast one ray per pixel centre from the scene's [`crate::camera::Camera`], integrate cell face
 //! to cell face (never at fixed steps) with the scene's optics, and composite front to back over the
-//! background. Work is split into 16×16 tiles over a rayon pool; each pixel is
-//! computed alone, so the image is bit-identical for any number of threads.
+//! background. Work is split into 16×16 tiles that the threads of a rayon pool take in image order
+//! from one counter; each pixel is computed alone, so the image is bit-identical for any number of
+//! threads.
 
 mod grid;
 pub(crate) mod ray;
@@ -15,6 +16,7 @@ use crate::framebuffer::Framebuffer;
 use crate::scene::Prepared;
 use glam::Vec3;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 /// Which CPU traversal.
@@ -58,27 +60,44 @@ pub fn render(p: &Prepared, method: CpuMethod, pool: Option<&rayon::ThreadPool>)
     }
 }
 
+/// A rendered tile: its pixels row by row, and its work counters.
+type Tile = (Vec<[f32; 4]>, Counts);
+
 fn render_in_pool(p: &Prepared, method: CpuMethod) -> (Framebuffer, Counts, f64) {
     let start = Instant::now();
     let frame = ray::Frame::new(p);
     let (w, h) = (p.camera.width, p.camera.height);
     let tiles: Vec<(u32, u32)> =
         (0..h.div_ceil(TILE)).flat_map(|ty| (0..w.div_ceil(TILE)).map(move |tx| (tx, ty))).collect();
-    let results: Vec<(Vec<[f32; 4]>, Counts)> = tiles
-        .par_iter()
-        .map(|&(tx, ty)| {
-            let mut px = Vec::with_capacity((TILE * TILE) as usize);
-            let mut counts = Counts::default();
-            for j in ty * TILE..((ty + 1) * TILE).min(h) {
-                for i in tx * TILE..((tx + 1) * TILE).min(w) {
-                    let (c, n) = pixel(&frame, method, i, j);
-                    px.push(c);
-                    counts += n;
-                }
+    let render_tile = |(tx, ty): (u32, u32)| {
+        let mut px = Vec::with_capacity((TILE * TILE) as usize);
+        let mut counts = Counts::default();
+        for j in ty * TILE..((ty + 1) * TILE).min(h) {
+            for i in tx * TILE..((tx + 1) * TILE).min(w) {
+                let (c, n) = pixel(&frame, method, i, j);
+                px.push(c);
+                counts += n;
             }
-            (px, counts)
+        }
+        (px, counts)
+    };
+    // Every thread takes the next tile in image order from one counter, so the threads work side by
+    // side on neighbouring tiles — on the same part of the tree and the samples — rather than on
+    // far-apart halves of the image as a split range would have them: what a volume paged from
+    // disk needs (its working set is then one band of tiles), at no cost in memory.
+    let next = AtomicUsize::new(0);
+    let mut done: Vec<(usize, Tile)> = (0..rayon::current_num_threads())
+        .into_par_iter()
+        .flat_map_iter(|_| {
+            std::iter::from_fn(|| {
+                let t = next.fetch_add(1, Ordering::Relaxed);
+                tiles.get(t).map(|&tile| (t, render_tile(tile)))
+            })
+            .collect::<Vec<_>>()
         })
         .collect();
+    done.sort_unstable_by_key(|(t, _)| *t);
+    let results = done.into_iter().map(|(_, r)| r);
     let mut fb = Framebuffer::new(w, h);
     let mut total = Counts::default();
     for ((tx, ty), (px, counts)) in tiles.iter().zip(results) {
