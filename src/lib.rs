@@ -20,6 +20,7 @@ pub mod optics;
 pub mod piecewise;
 pub mod prepared;
 pub mod probe;
+pub mod progress;
 pub mod render;
 pub mod scene;
 pub mod scratch_heap;

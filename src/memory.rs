@@ -135,27 +135,32 @@ fn available() -> Result<Option<u64>, VolumeError> {
 /// limit.
 fn cgroup_room() -> Option<u64> {
     let groups = std::fs::read_to_string("/proc/self/cgroup").ok()?;
+    cgroup_room_in(&groups, |p| std::fs::read_to_string(p).ok())
+}
+
+/// [`cgroup_room`] from the text of `/proc/self/cgroup` and a reader of the cgroup files.
+fn cgroup_room_in(groups: &str, read: impl Fn(&str) -> Option<String>) -> Option<u64> {
     let stat_value = |stat: &str, key: &str| {
         stat.lines()
             .find_map(|l| l.strip_prefix(key).and_then(|v| v.strip_prefix(' ')))
             .and_then(|v| v.trim().parse::<u64>().ok())
     };
-    let read = |p: String| std::fs::read_to_string(p).ok();
+    let number = |p: &str| read(p).and_then(|t| t.trim().parse::<u64>().ok());
     for line in groups.lines() {
         let mut parts = line.splitn(3, ':');
         let (_, controllers, path) = (parts.next()?, parts.next()?, parts.next()?);
         let (limit, anon) = if controllers.is_empty() {
             let dir = format!("/sys/fs/cgroup{path}");
-            let limit = read(format!("{dir}/memory.max")).and_then(|t| t.trim().parse::<u64>().ok());
-            (limit, read(format!("{dir}/memory.stat")).and_then(|s| stat_value(&s, "anon")))
+            let anon = read(&format!("{dir}/memory.stat")).and_then(|s| stat_value(&s, "anon"));
+            (number(&format!("{dir}/memory.max")), anon)
         } else if controllers.split(',').any(|c| c == "memory") {
             let dir = format!("/sys/fs/cgroup/memory{path}");
-            let limit = read(format!("{dir}/memory.limit_in_bytes")).and_then(|t| t.trim().parse::<u64>().ok());
-            (limit, read(format!("{dir}/memory.stat")).and_then(|s| stat_value(&s, "total_rss")))
+            let anon = read(&format!("{dir}/memory.stat")).and_then(|s| stat_value(&s, "total_rss"));
+            (number(&format!("{dir}/memory.limit_in_bytes")), anon)
         } else {
             continue;
         };
-        // v1 reports "no limit" as a number near 2^63.
+        // v2 writes "max" for no limit (not a number); v1 a number near 2^63.
         if let Some(limit) = limit.filter(|&l| l < 1 << 62) {
             return Some(limit.saturating_sub(anon.unwrap_or(0)));
         }
@@ -200,6 +205,30 @@ mod tests {
         assert_eq!(parse_bytes(" 3g "), Some(3 << 30));
         assert_eq!(parse_bytes("12Q"), None);
         assert_eq!(parse_bytes("-1M"), None);
+    }
+
+    /// The room a cgroup leaves is its limit less its anonymous memory, v1 and v2; none without a
+    /// limit ("max", v1's 2^63) or a memory controller.
+    #[test]
+    fn cgroup_room_from_v1_and_v2() {
+        let files = |want: &'static [(&'static str, &'static str)]| {
+            move |p: &str| want.iter().find(|(k, _)| *k == p).map(|(_, v)| v.to_string())
+        };
+        let v2 = files(&[
+            ("/sys/fs/cgroup/app/memory.max", "800000000\n"),
+            ("/sys/fs/cgroup/app/memory.stat", "anon 300000000\nfile 5\n"),
+        ]);
+        assert_eq!(cgroup_room_in("0::/app\n", v2), Some(500_000_000));
+        let v2_unlimited = files(&[("/sys/fs/cgroup/app/memory.max", "max\n")]);
+        assert_eq!(cgroup_room_in("0::/app\n", v2_unlimited), None);
+        let v1 = files(&[
+            ("/sys/fs/cgroup/memory/job/memory.limit_in_bytes", "268435456\n"),
+            ("/sys/fs/cgroup/memory/job/memory.stat", "cache 1\nrss 9\ntotal_rss 68435456\n"),
+        ]);
+        assert_eq!(cgroup_room_in("5:cpu:/\n4:memory:/job\n0::/\n", v1), Some(200_000_000));
+        let v1_unlimited = files(&[("/sys/fs/cgroup/memory/job/memory.limit_in_bytes", "9223372036854771712\n")]);
+        assert_eq!(cgroup_room_in("4:memory:/job\n", v1_unlimited), None);
+        assert_eq!(cgroup_room_in("3:cpuset:/\n", files(&[])), None);
     }
 
     /// The octree part of the estimate covers what a built tree holds, and not much more.

@@ -226,8 +226,9 @@ unsafe impl GlobalAlloc for ScratchHeap {
 mod tests {
     use super::*;
 
-    /// A mapped block holds what is written to it, reads zeros where nothing was, and is freed
-    /// through the table whether or not the heap is still on.
+    /// A large block is a mapping that holds what is written to it, reads zeros where nothing was,
+    /// keeps its contents through a realloc and leaves the table when freed; a small one is the
+    /// system allocator's.
     #[test]
     fn mapped_blocks_hold_data_and_free_by_the_table() {
         let dir = tempfile::tempdir().unwrap();

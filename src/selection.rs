@@ -377,9 +377,14 @@ fn refine_to(
     };
     r.reach(0);
     if sweep {
-        for i in 0..tree.nodes().len() {
+        let n = tree.nodes().len();
+        let progress = crate::progress::Task::start(crate::progress::Step::Select, n);
+        for i in 0..n {
             while r.errors[i] > 0.0 && matches!(r.decisions[i], Decision::Constant | Decision::Trilinear) {
                 r.refine(i);
+            }
+            if i % (1 << 16) == 0 {
+                progress.advance((1 << 16).min(n - i));
             }
         }
     } else {

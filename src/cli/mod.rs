@@ -215,32 +215,33 @@ fn scratch_from_env() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Draws a bar on stderr while an octree build runs for more than a second — a gigavoxel's takes
-/// a minute, more out of core — and nothing when stderr is not a terminal.
-fn show_build_progress() {
+/// Draws a bar on stderr while a long step of preparing a frame — the octree build, the exact
+/// selection's sweep — runs for more than a second (a gigavoxel's take a minute, more out of core),
+/// and nothing when stderr is not a terminal.
+fn show_progress() {
     use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-    let style = ProgressStyle::with_template("building the octree [{bar:30}] {percent:>3}% in {elapsed}")
-        .expect("a valid template");
+    let style = ProgressStyle::with_template("{msg} [{bar:30}] {percent:>3}% in {elapsed}").expect("a valid template");
     std::thread::spawn(move || {
-        let mut shown: Option<(std::time::Instant, Option<ProgressBar>)> = None;
+        let mut shown: Option<(bonvol::progress::Step, std::time::Instant, Option<ProgressBar>)> = None;
         loop {
             std::thread::sleep(std::time::Duration::from_millis(100));
-            let (fitted, to_fit) = bonvol::tree::build_progress();
-            if to_fit == 0 {
-                if let Some((_, Some(bar))) = shown.take() {
+            let now = bonvol::progress::current();
+            if shown.as_ref().map(|s| s.0) != now.map(|n| n.0) {
+                if let Some((_, _, Some(bar))) = shown.take() {
                     bar.finish_and_clear();
                 }
-                continue;
             }
-            let (since, bar) = shown.get_or_insert_with(|| (std::time::Instant::now(), None));
+            let Some((step, done, total)) = now else { continue };
+            let (_, since, bar) = shown.get_or_insert_with(|| (step, std::time::Instant::now(), None));
             if since.elapsed() < std::time::Duration::from_secs(1) {
                 continue;
             }
             let bar = bar.get_or_insert_with(|| {
-                ProgressBar::with_draw_target(Some(to_fit), ProgressDrawTarget::stderr()).with_style(style.clone())
+                let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
+                bar.with_style(style.clone()).with_message(step.label())
             });
-            bar.set_length(to_fit);
-            bar.set_position(fitted.min(to_fit));
+            bar.set_length(total);
+            bar.set_position(done);
         }
     });
 }
@@ -251,7 +252,7 @@ pub fn run() -> ExitCode {
         eprintln!("bonvol: error: {e}");
         return ExitCode::from(2);
     }
-    show_build_progress();
+    show_progress();
     let result = match cli.command {
         Command::Info(a) => info::run(&a),
         Command::Render(a) => render::run(&a),

@@ -28,7 +28,6 @@ use crate::piecewise::PiecewiseLinear;
 use crate::volume::{Sample, SampleSlice, Samples, Stats, Volume, VolumeError};
 use crate::with_samples;
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 /// A node's box and place in the tree (16 bytes). Cell indices fit `u16`: [`crate::volume`] refuses
@@ -153,40 +152,6 @@ pub struct LevelCount {
     pub nodes: u64,
 }
 
-/// Nodes fitted and nodes to fit by the builds running now (0 and 0 when none is), for a progress
-/// display such as the CLI's bar. A global, so no caller has to thread a handle through; every
-/// build in the process adds to it.
-pub fn build_progress() -> (u64, u64) {
-    (FITTED.load(Ordering::Relaxed), TO_FIT.load(Ordering::Relaxed))
-}
-
-static FITTED: AtomicU64 = AtomicU64::new(0);
-static TO_FIT: AtomicU64 = AtomicU64::new(0);
-
-/// One build's share of [`build_progress`], taken back when it ends.
-struct Progress {
-    nodes: u64,
-}
-
-impl Progress {
-    fn start(nodes: usize) -> Progress {
-        TO_FIT.fetch_add(nodes as u64, Ordering::Relaxed);
-        Progress { nodes: nodes as u64 }
-    }
-
-    fn fitted(n: usize) {
-        FITTED.fetch_add(n as u64, Ordering::Relaxed);
-    }
-}
-
-impl Drop for Progress {
-    fn drop(&mut self) {
-        // Back as if this build had never been: its nodes off both counts, fitted or not.
-        TO_FIT.fetch_sub(self.nodes, Ordering::Relaxed);
-        let _ = FITTED.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |f| Some(f.saturating_sub(self.nodes)));
-    }
-}
-
 /// The BON octree of one time step of a volume.
 #[derive(Debug, Clone)]
 pub struct BonTree {
@@ -249,12 +214,12 @@ impl BonTree {
 
     fn fit_all(&mut self, volume: &Volume, importance: Option<&PiecewiseLinear>) -> Result<(), VolumeError> {
         let frame = volume.frame(self.time_step)?;
-        let _progress = Progress::start(self.nodes.len());
+        let progress = crate::progress::Task::start(crate::progress::Step::Build, self.nodes.len());
         let weights: Option<Vec<f32>> =
             importance.map(|f| with_samples!(frame, s => s.par_iter().map(|&v| f.eval(v.value())).collect()));
         let grid = fit::Grid { samples: frame, weights: weights.as_deref(), dims: volume.dims() };
         if grid.weights.is_none() {
-            (self.fits, self.refitted) = bottom_up::fit_tree(&grid, &self.nodes, &Progress::fitted);
+            (self.fits, self.refitted) = bottom_up::fit_tree(&grid, &self.nodes, &|n| progress.advance(n));
             self.refitted_weighted = None;
         } else {
             let fit = |n: &BonNode| fit::fit_box(&grid, n.lo(), n.hi());
@@ -268,7 +233,7 @@ impl BonTree {
                 })
                 .unzip();
             (self.refitted, self.refitted_weighted) = (plain, Some(weighted));
-            Progress::fitted(self.nodes.len());
+            progress.advance(self.nodes.len());
         }
         self.importance = importance.cloned();
         Ok(())
