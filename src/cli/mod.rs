@@ -201,15 +201,16 @@ fn devices(json: bool) -> Result<()> {
 
 /// Where large allocations may go when a volume outgrows memory: `BONVOL_SCRATCH` = a folder
 /// (from the start), `off` (never), or unset (the temporary folder, once memory runs short).
-fn scratch_from_env() -> anyhow::Result<()> {
+fn scratch_from_env() -> Result<()> {
     use bonvol::scratch_heap;
     match std::env::var_os("BONVOL_SCRATCH") {
         None => scratch_heap::set_fallback(std::env::temp_dir()),
         Some(v) if v == "off" => {}
         Some(dir) => {
             let dir = std::path::PathBuf::from(dir);
-            scratch_heap::enable(&dir)
-                .map_err(|e| anyhow::anyhow!("BONVOL_SCRATCH = {}: cannot hold scratch files: {e}", dir.display()))?;
+            scratch_heap::enable(&dir).map_err(|e| {
+                InputError(format!("BONVOL_SCRATCH = {}: cannot hold scratch files: {e}", dir.display()))
+            })?;
         }
     }
     Ok(())
@@ -248,12 +249,8 @@ fn show_progress() {
 
 pub fn run() -> ExitCode {
     let cli = Cli::parse();
-    if let Err(e) = scratch_from_env() {
-        eprintln!("bonvol: error: {e}");
-        return ExitCode::from(2);
-    }
     show_progress();
-    let result = match cli.command {
+    let result = scratch_from_env().and_then(|()| match cli.command {
         Command::Info(a) => info::run(&a),
         Command::Render(a) => render::run(&a),
         Command::Compare(a) => compare::run(&a),
@@ -261,7 +258,7 @@ pub fn run() -> ExitCode {
         Command::View(a) => view::run(&a),
         Command::Export(a) => export::run(&a),
         Command::Devices { json } => devices(json),
-    };
+    });
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

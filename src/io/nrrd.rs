@@ -87,8 +87,9 @@ fn samples(
     }
     if let [f] = &files[..] {
         if encoding == Encoding::Raw && line_skip == 0 && f.exists() {
-            check_raw_length(regular_file(f)?, byte_skip, need).map_err(|p| p.at(f))?;
-            let offset = if byte_skip < 0 { regular_file(f)? - need as u64 } else { byte_skip as u64 };
+            let len = regular_file(f)?;
+            check_raw_length(len, byte_skip, need).map_err(|p| p.at(f))?;
+            let offset = if byte_skip < 0 { len - need as u64 } else { byte_skip as u64 };
             return layout.load_at(f, offset, policy);
         }
     }
