@@ -10,6 +10,7 @@
 pub mod camera;
 pub mod compare;
 pub mod cpu;
+pub mod distributed;
 pub mod error_model;
 pub mod framebuffer;
 pub mod framing;

@@ -4,6 +4,7 @@
 //! again. [`WorldFrame`] maps sample indices to world space.
 
 use crate::camera::{Camera, CameraParams, Projection};
+use crate::distributed::shared::SharedTop;
 use crate::error_model::{ImageErrorModel, Sensitivity, ShadingBound};
 use crate::optics::{Optics, Shading};
 use crate::piecewise::PiecewiseLinear;
@@ -11,7 +12,7 @@ use crate::scene::{validate, CameraSpec, ErrorModel, ImageSpec, Scene, SceneErro
 use crate::selection::{ClipBox, Selection, SelectionParams};
 use crate::transfer::TransferFunction;
 use crate::tree::BonTree;
-use crate::volume::{SampleSlice, Volume};
+use crate::volume::{SampleSlice, Stats, Volume};
 use glam::Vec3;
 use std::sync::Arc;
 use std::time::Instant;
@@ -58,6 +59,10 @@ pub struct Prepared {
     pub camera: Camera,
     pub optics: Optics,
     pub world: WorldFrame,
+    /// The frame the camera orbits: the volume's, or for a part of a distributed volume the whole's.
+    pub orbit: WorldFrame,
+    /// For a part of a distributed volume, the shared nodes above it (and the whole's statistics).
+    pub part: Option<Arc<SharedTop>>,
     pub time_step: usize,
     pub background: [f32; 3],
     /// Seconds to build the tree and the selection.
@@ -68,12 +73,37 @@ pub struct Prepared {
     pub framing: f32,
 }
 
+/// What a rank of a distributed volume knows of the whole when it prepares its part
+/// ([`Prepared::part`]).
+pub struct WholeVolume<'a> {
+    /// The whole volume's frame, which the camera orbits.
+    pub world: WorldFrame,
+    /// The whole volume's statistics (σ for the tolerance, the range a normalised transfer function
+    /// or importance spans).
+    pub stats: Stats,
+    /// The part's first sample in the whole volume.
+    pub offset: [u32; 3],
+    /// Makes the shared nodes from the part's tree (collective over the ranks).
+    pub shared: &'a dyn Fn(&BonTree) -> Result<SharedTop, SceneError>,
+}
+
 impl Prepared {
     pub fn new(scene: Scene, volume: Volume, label: String) -> Result<Prepared, SceneError> {
+        Prepared::build(scene, volume, label, None)
+    }
+
+    /// One rank's part of a distributed volume: its tree, the selection of its regions under the
+    /// shared nodes, the camera of the whole and no background (the ranks' images are composited
+    /// before it is added). The scene names its transfer function.
+    pub fn part(scene: Scene, volume: Volume, label: String, whole: WholeVolume) -> Result<Prepared, SceneError> {
+        Prepared::build(scene, volume, label, Some(whole))
+    }
+
+    fn build(scene: Scene, volume: Volume, label: String, whole: Option<WholeVolume>) -> Result<Prepared, SceneError> {
         let step = scene.data.time_step;
         let frame = volume.frame(step)?;
-        let stats = crate::volume::stats_of(frame);
-        let tf = resolve_transfer(&scene, &volume, step)?;
+        let stats = whole.as_ref().map_or_else(|| crate::volume::stats_of(frame), |w| w.stats);
+        let tf = resolve_transfer(&scene, &volume, step, &stats)?;
         let importance = match &scene.importance {
             None => None,
             Some(i) => {
@@ -87,7 +117,7 @@ impl Prepared {
             }
         };
         validate(&scene)?;
-        if let Some(c) = scene.selection.clip {
+        if let (Some(c), None) = (scene.selection.clip, &whole) {
             let cells = volume.cells();
             if (0..3).any(|a| c[a + 3] <= 0.0 || c[a] >= cells[a] as f32) {
                 return Err(SceneError::Invalid(format!(
@@ -95,21 +125,32 @@ impl Prepared {
                 )));
             }
         }
-        let world = WorldFrame::of(&volume);
-        let unframed = place_camera(&scene.camera, &scene.image, &world, 1.0);
-        let framing = if scene.transfer.is_none() {
+        let (world, orbit) = match &whole {
+            None => (WorldFrame::of(&volume), WorldFrame::of(&volume)),
+            Some(w) => {
+                let offset = Vec3::from(w.offset.map(|v| v as f32));
+                (WorldFrame { scale: w.world.scale, origin: w.world.origin + offset * w.world.scale }, w.world)
+            }
+        };
+        let unframed = place_camera(&scene.camera, &scene.image, &orbit, 1.0);
+        let framing = if scene.transfer.is_none() && whole.is_none() {
             crate::framing::framing_zoom(&volume, frame, &tf, &world, &unframed)
         } else {
             1.0
         };
-        let camera = place_camera(&scene.camera, &scene.image, &world, framing);
+        let camera = place_camera(&scene.camera, &scene.image, &orbit, framing);
         let start = Instant::now();
         let tree = BonTree::build(&volume, step, importance.as_ref())?;
-        let selection = select(&tree, frame, volume.dims(), &scene.selection, &tf, (&camera, &world, &scene.shading));
+        let part = match &whole {
+            None => None,
+            Some(w) => Some(Arc::new((w.shared)(&tree)?)),
+        };
+        let view = (&camera, &world, &scene.shading);
+        let selection = select(&tree, frame, volume.dims(), &scene.selection, &tf, view, part.clone());
         let tree_seconds = start.elapsed().as_secs_f64();
         let optics = make_optics(&scene, tf, &camera);
         Ok(Prepared {
-            background: scene.image.background,
+            background: if part.is_some() { [0.0; 3] } else { scene.image.background },
             scene,
             label,
             volume,
@@ -118,6 +159,8 @@ impl Prepared {
             camera,
             optics,
             world,
+            orbit,
+            part,
             time_step: step,
             tree_seconds,
             framing,
@@ -139,8 +182,8 @@ impl Prepared {
     /// Takes a new camera and image size. The selection is made again only when the image covers
     /// another area of the volume (a zoom): the optical error model's budget depends on that alone.
     pub fn set_camera(&mut self, camera: CameraSpec, image: ImageSpec) {
-        self.camera = place_camera(&camera, &image, &self.world, self.framing);
-        self.background = image.background;
+        self.camera = place_camera(&camera, &image, &self.orbit, self.framing);
+        self.background = if self.part.is_some() { [0.0; 3] } else { image.background };
         self.scene.camera = camera;
         self.scene.image = image;
         // The light is given in camera space: it turns with the camera.
@@ -158,14 +201,15 @@ impl Prepared {
     /// is not framed by the derived one's extent (as `Prepared::new` would not frame it), so the
     /// camera is placed again.
     pub fn set_optics(&mut self, scene: &Scene) -> Result<(), SceneError> {
-        let tf = resolve_transfer(scene, &self.volume, self.time_step)?;
+        let stats = self.part.as_ref().map_or_else(|| crate::volume::stats_of(self.samples()), |p| p.stats);
+        let tf = resolve_transfer(scene, &self.volume, self.time_step, &stats)?;
         validate(scene)?;
         self.scene.transfer = scene.transfer.clone();
         self.scene.render = scene.render.clone();
         self.scene.shading = scene.shading.clone();
         if scene.transfer.is_some() && self.framing != 1.0 {
             self.framing = 1.0;
-            self.camera = place_camera(&self.scene.camera, &self.scene.image, &self.world, self.framing);
+            self.camera = place_camera(&self.scene.camera, &self.scene.image, &self.orbit, self.framing);
         }
         self.optics = make_optics(&self.scene, tf, &self.camera);
         self.set_selection(self.scene.selection.clone());
@@ -176,7 +220,8 @@ impl Prepared {
     /// same tree.
     pub fn set_selection(&mut self, spec: SelectionSpec) {
         let view = (&self.camera, &self.world, &self.scene.shading);
-        self.selection = select(&self.tree, self.samples(), self.volume.dims(), &spec, &self.optics.tf, view);
+        let dims = self.volume.dims();
+        self.selection = select(&self.tree, self.samples(), dims, &spec, &self.optics.tf, view, self.part.clone());
         self.scene.selection = spec;
     }
 
@@ -188,13 +233,17 @@ impl Prepared {
 
 /// The transfer function a scene asks for on time step `step`: its own (rescaled from fractions
 /// of the data range when it says so), or the one derived from the data's histogram.
-fn resolve_transfer(scene: &Scene, volume: &Volume, step: usize) -> Result<TransferFunction, SceneError> {
+fn resolve_transfer(
+    scene: &Scene,
+    volume: &Volume,
+    step: usize,
+    stats: &Stats,
+) -> Result<TransferFunction, SceneError> {
     Ok(match &scene.transfer {
         None => TransferFunction::default_for(volume, step),
         Some(t) => {
             let tf = TransferFunction::new(&t.points)?;
             if t.normalized {
-                let stats = crate::volume::stats_of(volume.frame(step)?);
                 tf.rescaled(stats.min, stats.max)
             } else {
                 tf
@@ -233,9 +282,13 @@ fn select(
     spec: &SelectionSpec,
     tf: &TransferFunction,
     (camera, world, shading): (&Camera, &WorldFrame, &ShadingSpec),
+    part: Option<Arc<SharedTop>>,
 ) -> Selection {
-    let clip = spec.clip.map(|c| ClipBox { lo: [c[0], c[1], c[2]], hi: [c[3], c[4], c[5]] });
-    let stats = tree.stats();
+    // A part's clip box in its own sample indices.
+    let offset = part.as_ref().map_or([0.0; 3], |p| p.offset.map(|v| v as f32));
+    let at = |c: &[f32; 6], i: usize| [0, 1, 2].map(|a| c[i + a] - offset[a]);
+    let clip = spec.clip.map(|c| ClipBox { lo: at(&c, 0), hi: at(&c, 3) });
+    let stats = part.as_ref().map_or(tree.stats(), |p| p.stats);
     let image_error = ImageErrorModel {
         sensitivity: Arc::new(Sensitivity::new(tf, stats.min, stats.max)),
         view_area: view_area(camera),
@@ -252,6 +305,7 @@ fn select(
         clip,
         opacity: Some(tf.opacity()),
         image_error: Some(image_error),
+        part,
     };
     Selection::new(tree, samples, dims, params)
 }

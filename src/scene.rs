@@ -331,7 +331,8 @@ impl Scene {
         Prepared::new(self.clone(), volume, label)
     }
 
-    fn load_volume(&self) -> Result<(Volume, String), SceneError> {
+    /// The volume the scene names, loaded (or generated), and its label.
+    pub fn load_volume(&self) -> Result<(Volume, String), SceneError> {
         let (v, label) = match (&self.data.dataset, &self.data.synthetic) {
             (Some(_), Some(_)) => return Err(SceneError::Invalid("[data] has both dataset and synthetic".into())),
             (Some(d), None) => {

@@ -16,6 +16,7 @@
 //! are skipped (exact: the trilinear interpolant never leaves the range of its samples), as are
 //! regions outside the clip box, and every renderer sees the same regions.
 
+use crate::distributed::shared::{Child, SharedTop};
 use crate::error_model::ImageErrorModel;
 use crate::piecewise::PiecewiseLinear;
 use crate::tree::{BonNode, BonTree, NodeErrors, NodeFit, NodeSubset};
@@ -92,6 +93,9 @@ pub struct SelectionParams {
     pub opacity: Option<PiecewiseLinear>,
     /// How data error shows in the image; with it the selection predicts its image RMS.
     pub image_error: Option<ImageErrorModel>,
+    /// With a distributed volume ([`crate::distributed`]): the tree is one rank's part, and the
+    /// nodes above it that ranks share are decided first, with the whole volume's σ and size.
+    pub part: Option<std::sync::Arc<SharedTop>>,
 }
 
 /// Counts of one level's drawn and skipped regions.
@@ -134,29 +138,50 @@ pub struct Selection {
     /// Per node: every region drawn inside it is a cell (no constant or trilinear model below), so a
     /// ray may walk it cell by cell instead of node by node.
     by_cells: Vec<bool>,
+    /// With a distributed volume: the local nodes drawn with a shared node's model (sorted by
+    /// index), and one past the largest index.
+    shared_fits: Vec<(u32, NodeFit)>,
+    shared_end: u32,
     counts: SelectionCounts,
-    predicted_rms: Option<f64>,
+    /// The drawn regions' summed bound on integrated squared image error (see
+    /// [`ImageErrorModel::rms`]), with an image error model.
+    predicted_total: Option<f64>,
 }
 
 impl Selection {
     /// Selects regions of `tree` (whose samples are `samples`, the tree's time step of the volume).
     pub fn new(tree: &BonTree, samples: SampleSlice, dims: [usize; 3], params: SelectionParams) -> Selection {
-        let stats = tree.stats();
+        let stats = params.part.as_ref().map_or(tree.stats(), |p| p.stats);
         let exact = EXACT_EPS * stats.min.abs().max(stats.max.abs());
         // The optical rule has every drawn region's bound already; the paper's gets them here.
-        let (decisions, bounds) = match (params.max_error, &params.image_error) {
-            (Some(target), Some(model)) => optical_decisions(tree, &params, model, target, exact),
-            _ => (paper_decisions(tree, &params, exact), None),
+        let (decisions, bounds, shared) = match (&params.part, params.max_error, &params.image_error) {
+            (Some(part), _, _) => {
+                let (d, shared) = distributed_decisions(tree, part, &params, exact);
+                (d, None, shared)
+            }
+            (None, Some(target), Some(model)) => {
+                let (d, b) = optical_decisions(tree, &params, model, target, exact);
+                (d, b, Vec::new())
+            }
+            _ => (paper_decisions(tree, &params, exact), None, Vec::new()),
         };
-        let counts = tally(tree, samples, dims, &params, &decisions);
-        let predicted_rms = params.image_error.as_ref().map(|m| {
+        let mut counts = tally(tree, samples, dims, &params, &decisions);
+        let predicted_total = params.image_error.as_ref().map(|m| {
             let bound = |i: usize, model| {
                 bounds.as_ref().map_or_else(|| node_error(tree, i, model, &params, m, exact), |b| b[i])
             };
-            let total: f64 =
-                (0..decisions.len()).filter_map(|i| model_of(decisions[i]).map(|model| bound(i, model))).sum();
-            m.rms(total)
+            let drawn = |i: usize| shared.binary_search_by_key(&(i as u32), |s| s.local).is_err();
+            let local: f64 = (0..decisions.len())
+                .filter(|&i| drawn(i))
+                .filter_map(|i| model_of(decisions[i]).map(|model| bound(i, model)))
+                .sum();
+            let shared: f64 = shared.iter().filter(|s| s.owned).filter_map(|s| s.bound(&params, m, exact)).sum();
+            local + shared
         });
+        for s in &shared {
+            s.recount(&mut counts, &tree.nodes()[s.local as usize]);
+        }
+        counts.finish();
         let nodes = tree.nodes();
         let small = NodeSubset::new(nodes.len(), |i| model_of(decisions[i]).is_some() && !nodes[i].keeps_fit());
         let small_fits = {
@@ -169,14 +194,32 @@ impl Selection {
                 .collect()
         };
         let by_cells = drawn_by_cells(tree, &decisions);
+        let shared_fits: Vec<(u32, NodeFit)> = shared.iter().map(|s| (s.local, s.fit)).collect();
+        let shared_end = shared_fits.last().map_or(0, |s| s.0 + 1);
         static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        Selection { id, params, decisions, small, small_fits, by_cells, counts, predicted_rms }
+        Selection {
+            id,
+            params,
+            decisions,
+            small,
+            small_fits,
+            by_cells,
+            shared_fits,
+            shared_end,
+            counts,
+            predicted_total,
+        }
     }
 
     /// Node `i`'s fit, as [`BonTree::fit`] gives it; a drawn region's without refitting it.
     #[inline]
     pub fn fit(&self, tree: &BonTree, i: usize) -> NodeFit {
+        if (i as u32) < self.shared_end {
+            if let Ok(k) = self.shared_fits.binary_search_by_key(&(i as u32), |s| s.0) {
+                return self.shared_fits[k].1;
+            }
+        }
         if self.small.contains(i) {
             return self.small_fits[self.small.rank(i)];
         }
@@ -192,7 +235,13 @@ impl Selection {
     /// The image RMS the optical error model predicts for this selection against the exact one
     /// (when the parameters had an image error model).
     pub fn predicted_rms(&self) -> Option<f64> {
-        self.predicted_rms
+        Some(self.params.image_error.as_ref()?.rms(self.predicted_total?))
+    }
+
+    /// What [`Selection::predicted_rms`] is made from: the drawn regions' summed bound, which adds
+    /// up over the ranks of a distributed volume.
+    pub fn predicted_total(&self) -> Option<f64> {
+        self.predicted_total
     }
 
     /// The parameters it was made with.
@@ -295,17 +344,8 @@ fn paper_decisions(tree: &BonTree, params: &SelectionParams, exact: f32) -> Vec<
     let mut stack = vec![0usize];
     while let Some(i) = stack.pop() {
         let (n, e) = (&nodes[i], tree.errors(i));
-        decisions[i] = fixed_decision(n, &e.0, params).unwrap_or_else(|| {
-            let thr = ((tau_sigma * (n.cell_count() as f64 / total_cells).sqrt()) as f32).max(exact);
-            let (ec, el) = fit_errors(&e, params.use_importance, exact);
-            if ec <= thr {
-                Decision::Constant
-            } else if el <= thr {
-                Decision::Trilinear
-            } else {
-                Decision::Descend
-            }
-        });
+        decisions[i] = fixed_decision(n, &e.0, params)
+            .unwrap_or_else(|| paper_rule(n.cell_count() as f64 / total_cells, &e, tau_sigma, params, exact));
         if decisions[i] == Decision::Descend {
             stack.extend(tree.children(i));
         }
@@ -313,22 +353,185 @@ fn paper_decisions(tree: &BonTree, params: &SelectionParams, exact: f32) -> Vec<
     decisions
 }
 
+/// The paper's rule for a node covering the fraction `f` of the cells, with errors `e`.
+fn paper_rule(f: f64, e: &(NodeErrors, [f32; 2]), tau_sigma: f64, params: &SelectionParams, exact: f32) -> Decision {
+    let thr = ((tau_sigma * f.sqrt()) as f32).max(exact);
+    let (ec, el) = fit_errors(e, params.use_importance, exact);
+    if ec <= thr {
+        Decision::Constant
+    } else if el <= thr {
+        Decision::Trilinear
+    } else {
+        Decision::Descend
+    }
+}
+
 /// Node `i`'s bound on integrated squared image error when drawn with `model` (see
 /// [`crate::error_model`]): its value range covers the data and the model's values (the trilinear
 /// model's corners: the one part of the fit the bound needs that a refitted node does not keep).
 fn node_error(tree: &BonTree, i: usize, model: Model, p: &SelectionParams, m: &ImageErrorModel, exact: f32) -> f64 {
-    let (n, e) = (&tree.nodes()[i], tree.errors(i));
-    let (ec, el) = fit_errors(&e, p.use_importance, exact);
+    let n = &tree.nodes()[i];
+    region_error((n.lo(), n.hi()), &tree.errors(i), || tree.fit(i).corners, model, p, m, exact)
+}
+
+/// [`node_error`] of the box of cells `[lo, hi)` with errors `e` and, for the trilinear model, the
+/// corners `corners` gives.
+fn region_error(
+    (lo, hi): ([u32; 3], [u32; 3]),
+    e: &(NodeErrors, [f32; 2]),
+    corners: impl FnOnce() -> [f32; 8],
+    model: Model,
+    p: &SelectionParams,
+    m: &ImageErrorModel,
+    exact: f32,
+) -> f64 {
+    let (ec, el) = fit_errors(e, p.use_importance, exact);
     match model {
-        Model::Constant => m.region(n.lo(), n.hi(), ec, e.0.min, e.0.max),
+        Model::Constant => m.region(lo, hi, ec, e.0.min, e.0.max),
         Model::Trilinear => {
-            let corners = tree.fit(i).corners;
-            let lo = corners.iter().fold(e.0.min, |a, &c| a.min(c));
-            let hi = corners.iter().fold(e.0.max, |a, &c| a.max(c));
-            m.region(n.lo(), n.hi(), el, lo, hi)
+            let corners = corners();
+            let vlo = corners.iter().fold(e.0.min, |a, &c| a.min(c));
+            let vhi = corners.iter().fold(e.0.max, |a, &c| a.max(c));
+            m.region(lo, hi, el, vlo, vhi)
         }
         Model::Cell => 0.0,
     }
+}
+
+/// The optical rule at a zero target for one node: the coarsest model whose bound is zero, which is
+/// what refining every region with a bound makes ([`refine_to`]'s sweep).
+fn exact_optical_rule(bound: impl Fn(Model) -> f64) -> Decision {
+    if bound(Model::Constant) <= 0.0 {
+        Decision::Constant
+    } else if bound(Model::Trilinear) <= 0.0 {
+        Decision::Trilinear
+    } else {
+        Decision::Descend
+    }
+}
+
+/// A local node drawn (or skipped) as part of a shared node of a distributed volume: the shared
+/// node's model on the local node's box, and what the rank counts of it.
+struct SharedDraw {
+    local: u32,
+    decision: Decision,
+    /// The shared node's model restricted to the local node's box.
+    fit: NodeFit,
+    /// The shared node's own box, errors and corners (what its bound and counts are of).
+    node: BonNode,
+    errors: (NodeErrors, [f32; 2]),
+    corners: [f32; 8],
+    /// This rank counts it (its box holds the node's first cell); the others draw their part only.
+    owned: bool,
+}
+
+impl SharedDraw {
+    fn bound(&self, p: &SelectionParams, m: &ImageErrorModel, exact: f32) -> Option<f64> {
+        let whole = (self.node.lo(), self.node.hi());
+        model_of(self.decision).map(|model| region_error(whole, &self.errors, || self.corners, model, p, m, exact))
+    }
+
+    /// Moves what [`tally`] counted of the local node to the shared node: once, on its owner.
+    fn recount(&self, counts: &mut SelectionCounts, local: &BonNode) {
+        let top = self.node.level() as usize;
+        if counts.by_level.len() <= top {
+            let from = counts.by_level.len();
+            counts.by_level.extend((from..=top).map(|l| LevelRegions { level: l as u32, ..Default::default() }));
+        }
+        for (level, cells, sign) in
+            [(local.level() as usize, local.cell_count(), -1i64), (top, self.node.cell_count(), 1)]
+        {
+            if sign > 0 && !self.owned {
+                continue;
+            }
+            let l = &mut counts.by_level[level];
+            let field = match self.decision {
+                Decision::Constant => &mut l.constant,
+                Decision::Trilinear => &mut l.trilinear,
+                _ => &mut l.skipped,
+            };
+            *field = field.wrapping_add_signed(sign);
+            if model_of(self.decision).is_some() {
+                counts.coarse_cells = counts.coarse_cells.wrapping_add_signed(sign * cells as i64);
+            }
+        }
+    }
+}
+
+/// The decisions over one rank's tree of a distributed volume: the shared nodes top down with the
+/// whole volume's σ and size (every rank decides them alike), each decision given to the local
+/// node over its part; then the rank's own subtrees under the shared nodes refined, the same way.
+/// Returns the decisions and the local nodes drawn as part of shared nodes (sorted).
+fn distributed_decisions(
+    tree: &BonTree,
+    top: &SharedTop,
+    params: &SelectionParams,
+    exact: f32,
+) -> (Vec<Decision>, Vec<SharedDraw>) {
+    let total_cells = top.total_cells.max(1) as f64;
+    let tau_sigma = params.tolerance.max(0.0) as f64 * top.stats.std;
+    // The optical rule at a zero target decides each node alone; at any other target it ranks all
+    // regions against each other, which the ranks cannot do apart ([`crate::distributed`] refuses it).
+    let optical = params.max_error.is_some() && params.image_error.is_some();
+    let rule = |node: &BonNode, e: &(NodeErrors, [f32; 2]), corners: &dyn Fn() -> [f32; 8], p: &SelectionParams| {
+        fixed_decision(node, &e.0, p).unwrap_or_else(|| match (&p.image_error, optical) {
+            (Some(m), true) => {
+                exact_optical_rule(|model| region_error((node.lo(), node.hi()), e, corners, model, p, m, exact))
+            }
+            _ => paper_rule(node.cell_count() as f64 / total_cells, e, tau_sigma, p, exact),
+        })
+    };
+    let nodes = tree.nodes();
+    let mut decisions = vec![Decision::Unreached; nodes.len()];
+    let mut shared = Vec::new();
+    let (mut stack, mut local) = if top.nodes.is_empty() { (vec![], vec![0]) } else { (vec![0], vec![]) };
+    // A shared node's box is in whole-volume cells and the clip box in the part's: the node is
+    // tested against the clip here, and the rule sees no clip.
+    let unclipped = SelectionParams { clip: None, ..params.clone() };
+    let at = |a: usize, v: u32| v as f32 - top.offset[a] as f32;
+    while let Some(s) = stack.pop() {
+        let n = &top.nodes[s];
+        let Some(l) = n.local else { continue };
+        let node = n.node();
+        let errors = (NodeErrors::of(&n.fit), [n.fit.werr_constant, n.fit.werr_trilinear]);
+        let clipped =
+            params.clip.as_ref().is_some_and(|c| (0..3).any(|a| at(a, n.hi[a]) < c.lo[a] || at(a, n.lo[a]) > c.hi[a]));
+        let d = if clipped { Decision::Clipped } else { rule(&node, &errors, &|| n.fit.corners, &unclipped) };
+        decisions[l as usize] = d;
+        if d == Decision::Descend {
+            for c in &n.children {
+                match *c {
+                    Child::Shared(j) => stack.push(j as usize),
+                    Child::Local(i) => local.push(i as usize),
+                    Child::Elsewhere => {}
+                }
+            }
+        } else {
+            // Its cut is the local node's box; the model is the shared node's, on that box.
+            let (lo, hi) = (nodes[l as usize].lo(), nodes[l as usize].hi());
+            let whole = |v: [u32; 3]| [0, 1, 2].map(|a| v[a] + top.offset[a]);
+            shared.push(SharedDraw {
+                local: l,
+                decision: d,
+                fit: n.fit_on(whole(lo), whole(hi)),
+                node,
+                errors,
+                corners: n.fit.corners,
+                owned: n.owner == top.rank,
+            });
+        }
+    }
+    while let Some(i) = local.pop() {
+        let e = tree.errors(i);
+        decisions[i] = rule(&nodes[i], &e, &|| tree.fit(i).corners, params);
+        if decisions[i] == Decision::Descend {
+            local.extend(tree.children(i));
+        }
+    }
+    // A drawn shared node's local node is decided once: only its descendants could map to it too,
+    // and they are not reached.
+    shared.sort_by_key(|s| s.local);
+    (decisions, shared)
 }
 
 /// The optical error model's rule: starting from the root drawn with its constant model, refine the
@@ -547,15 +750,19 @@ fn tally(
             }
             a
         });
-    for l in &counts.by_level {
-        counts.constant += l.constant;
-        counts.trilinear += l.trilinear;
-        counts.cells += l.cells;
-        counts.skipped += l.skipped;
-    }
-    counts.regions = counts.constant + counts.trilinear + counts.cells;
-    counts.drawn_cells = counts.coarse_cells + counts.cells;
+    counts.finish();
     counts
+}
+
+impl SelectionCounts {
+    /// The totals from the per-level counts.
+    pub(crate) fn finish(&mut self) {
+        let sum = |f: fn(&LevelRegions) -> u64| self.by_level.iter().map(f).sum::<u64>();
+        (self.constant, self.trilinear, self.cells, self.skipped) =
+            (sum(|l| l.constant), sum(|l| l.trilinear), sum(|l| l.cells), sum(|l| l.skipped));
+        self.regions = self.constant + self.trilinear + self.cells;
+        self.drawn_cells = self.coarse_cells + self.cells;
+    }
 }
 
 /// Whether a cell draws nothing: outside the clip box, or its 8 samples' range transparent (the

@@ -14,6 +14,7 @@
 //! importance of its sample's value, in a second pass ([`fit_weighted`]).
 
 use super::NodeFit;
+use crate::piecewise::PiecewiseLinear;
 use crate::volume::{Sample, SampleSlice};
 use crate::with_samples;
 
@@ -243,7 +244,8 @@ fn fit_level1(g: &Grid, lo: [u32; 3]) -> NodeFit {
 }
 
 /// A box's running sums in the single pass: the 8 moments, `Σg²`, min and max.
-pub(super) struct Sums {
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Sums {
     /// The 8 moments in the box's centred coordinates.
     pub mom: [f64; 8],
     pub sq: f64,
@@ -252,7 +254,7 @@ pub(super) struct Sums {
 }
 
 impl Sums {
-    fn new() -> Sums {
+    pub(crate) fn new() -> Sums {
         Sums { mom: [0.0; 8], sq: 0.0, min: f32::INFINITY, max: f32::NEG_INFINITY }
     }
 
@@ -265,7 +267,7 @@ impl Sums {
     }
 
     /// The fits and their residuals, the samples having been shifted by `f0`.
-    pub(super) fn fit(&self, lo: [u32; 3], hi: [u32; 3], f0: f32) -> NodeFit {
+    pub(crate) fn fit(&self, lo: [u32; 3], hi: [u32; 3], f0: f32) -> NodeFit {
         self.fit_box(&BoxGrid::new(lo, hi), f0)
     }
 
@@ -289,6 +291,93 @@ impl Sums {
             _pad: 0.0,
         }
     }
+}
+
+/// The part of a node's sample box held by a grid that covers only some of it (a rank's part of a
+/// distributed volume): the node's first sample is at grid coordinates `origin` (negative where the
+/// node starts before the grid) and it has `n` samples per axis; the part is the grid's samples
+/// `take_lo..take_hi`, inside the node's.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct NodePart {
+    pub origin: [i64; 3],
+    pub n: [usize; 3],
+    pub take_lo: [usize; 3],
+    pub take_hi: [usize; 3],
+}
+
+impl NodePart {
+    /// Centred coordinates of grid sample `i` along `axis` in the node's box.
+    fn centred(&self, axis: usize, i: usize) -> f64 {
+        (i as i64 - self.origin[axis]) as f64 - (self.n[axis] as f64 - 1.0) / 2.0
+    }
+
+    /// Calls `row(v, w, start, u0)` for each x-row of the part: its centred `y`, `z`, first sample
+    /// and first centred `x`.
+    fn rows(&self, g: &Grid, mut row: impl FnMut(f64, f64, usize, f64)) {
+        for z in self.take_lo[2]..self.take_hi[2] {
+            for y in self.take_lo[1]..self.take_hi[1] {
+                row(
+                    self.centred(1, y),
+                    self.centred(2, z),
+                    g.row_start(self.take_lo[0], y, z),
+                    self.centred(0, self.take_lo[0]),
+                );
+            }
+        }
+    }
+
+    fn row_len(&self) -> usize {
+        self.take_hi[0] - self.take_lo[0]
+    }
+}
+
+/// [`fit_unweighted`]'s sums over one part of a node's box, shifted by `f0`: the parts' sums add
+/// up to the node's (moments and `Σg²` by addition, the range by min and max).
+pub(crate) fn part_sums(g: &Grid, part: &NodePart, f0: f32) -> Sums {
+    let mut sums = Sums::new();
+    if part.row_len() == 0 {
+        return sums;
+    }
+    part.rows(g, |v, w, start, u0| sums.add(g.row_sums(start, part.row_len(), f0, u0), v, w));
+    sums
+}
+
+/// `[Σ w·(f − p)², Σ w·(f − mean)²]` over one part of a node's box for its fit (`p` the trilinear
+/// model, from its corners), `w` the importance of each sample's value: what [`fit_weighted`]'s
+/// second pass sums, part by part.
+pub(crate) fn part_weighted_residuals(
+    g: &Grid,
+    part: &NodePart,
+    fit: &NodeFit,
+    importance: &PiecewiseLinear,
+) -> [f64; 2] {
+    let (mut lin, mut constant) = (0.0f64, 0.0f64);
+    let c = fit.corners.map(f64::from);
+    let t = |axis: usize, centred: f64| {
+        let m = (part.n[axis] as f64 - 1.0) / 2.0;
+        if m > 0.0 {
+            (centred + m) / (2.0 * m)
+        } else {
+            0.0
+        }
+    };
+    let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
+    part.rows(g, |v, w, start, u0| {
+        let (ty, tz) = (t(1, v), t(2, w));
+        // Along the row the model is linear in x: its values at the node's x ends on this row.
+        let end = |hi: usize| lerp(lerp(c[hi], c[hi | 2], ty), lerp(c[hi | 4], c[hi | 6], ty), tz);
+        let (p0, p1) = (end(0), end(1));
+        let mut u = u0;
+        g.samples.sub(start..start + part.row_len()).for_each(|f| {
+            let p = lerp(p0, p1, t(0, u));
+            let wt = importance.eval(f) as f64;
+            let f = f as f64;
+            lin += wt * (f - p) * (f - p);
+            constant += wt * (f - fit.mean as f64) * (f - fit.mean as f64);
+            u += 1.0;
+        });
+    });
+    [lin, constant]
 }
 
 /// Two passes: the moments, then each squared residual weighted by its sample's importance.

@@ -267,6 +267,18 @@ impl BonTree {
         f
     }
 
+    /// [`fit::part_sums`] over this tree's samples: a distributed volume's part of a node that
+    /// several ranks share.
+    pub(crate) fn part_sums(&self, part: &fit::NodePart, f0: f32) -> fit::Sums {
+        fit::part_sums(&fit::Grid { samples: self.frame(), weights: None, dims: self.dims }, part, f0)
+    }
+
+    /// [`fit::part_weighted_residuals`] with the tree's importance function (`None` without one).
+    pub(crate) fn part_weighted_residuals(&self, part: &fit::NodePart, fit: &NodeFit) -> Option<[f64; 2]> {
+        let grid = fit::Grid { samples: self.frame(), weights: None, dims: self.dims };
+        self.importance.as_ref().map(|f| fit::part_weighted_residuals(&grid, part, fit, f))
+    }
+
     /// The samples of the tree's time step.
     pub fn frame(&self) -> SampleSlice<'_> {
         self.samples.as_slice().sub(self.frame.clone())

@@ -62,6 +62,9 @@ pub enum VolumeError {
     /// A time step was asked for that the volume does not have.
     #[error("time step {step} out of range: the volume has {time_steps}")]
     NoSuchTimeStep { step: usize, time_steps: usize },
+    /// A part asked for that is not inside the volume.
+    #[error("the part of {n:?} samples at {lo:?} is not inside the volume's {dims:?}")]
+    PartOutside { lo: [usize; 3], n: [usize; 3], dims: [usize; 3] },
 }
 
 /// Checks sizes before anything is allocated: every axis ≥ 2 samples, the product within [`MAX_SAMPLES`].
@@ -249,6 +252,35 @@ impl Volume {
     /// tomls' `decoded_sha256` hashes).
     pub fn encode_le(&self) -> Vec<u8> {
         self.voxel_type.encode_le(&self.data().to_f32())
+    }
+
+    /// The samples of time step `step` in the box `lo..lo + n` (per axis) as a volume of their own,
+    /// in the same type and spacing: a rank's part of a distributed volume. Only the box's rows are
+    /// read, so a mapped file pages in only them.
+    pub fn part(&self, step: usize, lo: [usize; 3], n: [usize; 3]) -> Result<Volume, VolumeError> {
+        if (0..3).any(|a| n[a] == 0 || lo[a] + n[a] > self.dims[a]) {
+            return Err(VolumeError::PartOutside { lo, n, dims: self.dims });
+        }
+        let frame = self.frame(step)?;
+        fn rows<S: Copy>(s: &[S], dims: [usize; 3], lo: [usize; 3], n: [usize; 3]) -> Vec<S> {
+            let mut out = Vec::with_capacity(n.iter().product());
+            for z in lo[2]..lo[2] + n[2] {
+                for y in lo[1]..lo[1] + n[1] {
+                    let start = lo[0] + dims[0] * (y + dims[1] * z);
+                    out.extend_from_slice(&s[start..start + n[0]]);
+                }
+            }
+            out
+        }
+        let d = self.dims;
+        let samples = match frame {
+            SampleSlice::U8(s) => Samples::U8(rows(s, d, lo, n)),
+            SampleSlice::I8(s) => Samples::I8(rows(s, d, lo, n)),
+            SampleSlice::U16(s) => Samples::U16(rows(s, d, lo, n)),
+            SampleSlice::I16(s) => Samples::I16(rows(s, d, lo, n)),
+            SampleSlice::F32(s) => Samples::F32(rows(s, d, lo, n)),
+        };
+        Volume::from_samples(n, 1, self.spacing, self.voxel_type, samples)
     }
 
     /// A volume over the same grid with other samples (same dims, spacing and type).

@@ -1,0 +1,226 @@
+//! Sort-last distributed rendering: the volume divided among ranks along the BON tree's own split
+//! planes ([`partition`]), each rank holding, fitting and drawing only its box, the nodes above the
+//! boxes fitted from all ranks' sums and decided alike on every rank ([`shared`]), and the ranks'
+//! images composited in visibility order by binary swap or direct send ([`composite`]).
+
+pub mod comm;
+pub mod composite;
+#[cfg(feature = "mpi")]
+pub mod mpi_ranks;
+pub mod partition;
+pub mod shared;
+
+use crate::cpu::{self, CpuMethod};
+use crate::framebuffer::Framebuffer;
+use crate::prepared::{Prepared, WholeVolume, WorldFrame};
+use crate::scene::{ErrorModel, Scene, SceneError};
+use crate::selection::SelectionCounts;
+use crate::volume::{SampleSlice, Stats, Volume};
+use crate::with_samples;
+use comm::{Communicator, Reduce};
+use partition::{low_side_first, PartBox, Partition, PartitionError};
+use shared::SharedTop;
+use std::time::Instant;
+
+/// Why a distributed frame could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum DistributedError {
+    #[error("{0}")]
+    Scene(#[from] SceneError),
+    #[error("{0}")]
+    Partition(#[from] PartitionError),
+    /// A scene the ranks cannot render apart as one process would.
+    #[error("--distributed: {0}")]
+    Unsupported(String),
+}
+
+/// One distributed frame: the image on rank 0, and the work and times of all ranks.
+#[derive(Debug)]
+pub struct DistributedFrame {
+    /// The composited image over the background (rank 0 only).
+    pub image: Option<Framebuffer>,
+    pub label: String,
+    pub ranks: usize,
+    /// This rank's box of cells.
+    pub part: PartBox,
+    /// The selection's counts summed over the ranks (a shared node counted once).
+    pub counts: SelectionCounts,
+    /// The ray casters' counters summed over the ranks.
+    pub work: cpu::Counts,
+    /// The predicted image RMS of the whole selection.
+    pub predicted_rms: Option<f64>,
+    /// Slowest rank's seconds: loading its part, building its tree and selection (shared nodes
+    /// included), casting its rays, and compositing (with the gather to rank 0).
+    pub load_seconds: f64,
+    pub tree_seconds: f64,
+    pub render_seconds: f64,
+    pub composite_seconds: f64,
+    /// The frame: each rank's rays and compositing, the slowest rank's sum.
+    pub seconds: f64,
+}
+
+/// Refuses what the ranks would draw differently from one process: a derived transfer function
+/// (it reads the whole volume's histogram), shading (its gradients need samples across the parts'
+/// faces) and the optical rule at a non-zero target (it ranks every region against every other).
+pub fn check_scene(scene: &Scene) -> Result<(), DistributedError> {
+    let unsupported = |m: &str| Err(DistributedError::Unsupported(m.into()));
+    if scene.transfer.is_none() {
+        return unsupported(
+            "the scene must name its transfer function ([transfer] or --tf): the derived one reads the whole volume",
+        );
+    }
+    if scene.shading.enabled {
+        return unsupported("shaded scenes are not rendered distributed (gradients need samples across the parts' faces): use --shading off");
+    }
+    if scene.selection.error_model == ErrorModel::Optical && scene.selection.max_error > 0.0 {
+        return unsupported(
+            "the optical rule ranks all regions together: use --max-error 0 or the paper rule (--tolerance)",
+        );
+    }
+    Ok(())
+}
+
+/// Renders `scene` with the CPU ray caster on every rank of `comm`, each over its part of the
+/// volume, and composites the images on rank 0. Collective.
+pub fn render(
+    scene: &Scene,
+    comm: &dyn Communicator,
+    method: CpuMethod,
+    pool: Option<&rayon::ThreadPool>,
+) -> Result<DistributedFrame, DistributedError> {
+    check_scene(scene)?;
+    let start = Instant::now();
+    let (volume, label) = scene.load_volume()?;
+    let cells = volume.cells().map(|c| c as u32);
+    if let Some(c) = scene.selection.clip {
+        if (0..3).any(|a| c[a + 3] <= 0.0 || c[a] >= cells[a] as f32) {
+            return Err(SceneError::Invalid(format!("selection.clip {c:?} leaves nothing of the volume")).into());
+        }
+    }
+    let partition = Partition::new(cells, comm.size())?;
+    let me = partition.part(comm.rank());
+    let lo = me.lo.map(|v| v as usize);
+    let n = me.cells().map(|c| c as usize + 1);
+    let local = volume.part(scene.data.time_step, lo, n).map_err(SceneError::from)?;
+    let world = WorldFrame::of(&volume);
+    drop(volume);
+    let stats = whole_stats(&local, me, cells, comm);
+    let load_seconds = start.elapsed().as_secs_f64();
+    let shared = |tree: &crate::tree::BonTree| {
+        SharedTop::build(&partition, comm, tree, stats).map_err(|e| SceneError::Invalid(e.to_string()))
+    };
+    let mut part_scene = scene.clone();
+    part_scene.data.time_step = 0;
+    let whole = WholeVolume { world, stats, offset: me.lo, shared: &shared };
+    let p = Prepared::part(part_scene, local, label.clone(), whole)?;
+    let tree_seconds = p.tree_seconds;
+
+    let (fb, work, render_seconds) = match pool {
+        None => cpu::render(&p, method, None),
+        Some(pool) => cpu::render(&p, method, Some(pool)),
+    };
+    let t = Instant::now();
+    let cam = &p.camera;
+    let eye = (cam.projection == crate::camera::Projection::Persp).then(|| p.orbit.to_index(cam.eye));
+    let forward = cam.forward / p.orbit.scale;
+    let order = partition.front_to_back(|a, plane| low_side_first(eye, forward, a, plane));
+    let (w, h) = (fb.width, fb.height);
+    let flat: Vec<f32> = fb.pixels.iter().flatten().copied().collect();
+    let image = composite::composite(comm, &partition, &order, flat, (w * h) as usize).map(|px| {
+        let bg = scene.image.background;
+        let pixels = px
+            .chunks_exact(4)
+            .map(|c| [c[0] + (1.0 - c[3]) * bg[0], c[1] + (1.0 - c[3]) * bg[1], c[2] + (1.0 - c[3]) * bg[2], c[3]])
+            .collect();
+        Framebuffer { width: w, height: h, pixels }
+    });
+    let composite_seconds = t.elapsed().as_secs_f64();
+
+    let levels = crate::tree::BonNode::new([0; 3], cells).level() as usize + 1;
+    let counts = sum_counts(p.selection.counts(), levels, comm);
+    let mut sums = [work.rays, work.segments, work.cells, work.regions].map(|v| v as f64);
+    comm.all_reduce(&mut sums, Reduce::Sum);
+    let [rays, segments, cells_visited, regions] = sums.map(|v| v as u64);
+    let mut total = [p.selection.predicted_total().unwrap_or(0.0)];
+    comm.all_reduce(&mut total, Reduce::Sum);
+    let predicted_rms = p.selection.params().image_error.as_ref().map(|m| m.rms(total[0]));
+    let mut times = [load_seconds, tree_seconds, render_seconds, composite_seconds, render_seconds + composite_seconds];
+    comm.all_reduce(&mut times, Reduce::Max);
+    Ok(DistributedFrame {
+        image,
+        label,
+        ranks: comm.size(),
+        part: me,
+        counts,
+        work: cpu::Counts { rays, segments, cells: cells_visited, regions },
+        predicted_rms,
+        load_seconds: times[0],
+        tree_seconds: times[1],
+        render_seconds: times[2],
+        composite_seconds: times[3],
+        seconds: times[4],
+    })
+}
+
+/// The whole volume's statistics from every rank's owned samples (its cells' lower samples, and
+/// the last plane where its box ends at the volume's end): the count, sum and range, then the
+/// squared deviations from the mean — the two passes [`crate::volume::stats_of`] makes.
+fn whole_stats(part: &Volume, me: PartBox, cells: [u32; 3], comm: &dyn Communicator) -> Stats {
+    let dims = part.dims();
+    let owned = [0, 1, 2].map(|a| (me.cells()[a] + u32::from(me.hi[a] == cells[a])) as usize);
+    let frame = part.data();
+    let rows = |f: &mut dyn FnMut(SampleSlice)| {
+        for z in 0..owned[2] {
+            for y in 0..owned[1] {
+                let start = dims[0] * (y + dims[1] * z);
+                f(frame.sub(start..start + owned[0]));
+            }
+        }
+    };
+    let (mut n, mut sum, mut lo, mut hi) = (0.0f64, 0.0f64, f64::INFINITY, f64::NEG_INFINITY);
+    rows(&mut |r| {
+        with_samples!(r, s => for v in s {
+            let v = crate::volume::Sample::value(*v) as f64;
+            sum += v;
+            lo = lo.min(v);
+            hi = hi.max(v);
+        });
+        n += r.len() as f64;
+    });
+    let mut add = [n, sum];
+    comm.all_reduce(&mut add, Reduce::Sum);
+    let (mut min, mut max) = ([lo], [hi]);
+    comm.all_reduce(&mut min, Reduce::Min);
+    comm.all_reduce(&mut max, Reduce::Max);
+    let mean = add[1] / add[0].max(1.0);
+    let mut ss = [0.0f64];
+    rows(&mut |r| r.for_each(|v| ss[0] += (v as f64 - mean).powi(2)));
+    comm.all_reduce(&mut ss, Reduce::Sum);
+    Stats { min: min[0] as f32, max: max[0] as f32, mean, std: (ss[0] / add[0].max(1.0)).sqrt() }
+}
+
+/// The selection counts summed over the ranks, level by level up to the whole tree's `levels`.
+fn sum_counts(c: &SelectionCounts, levels: usize, comm: &dyn Communicator) -> SelectionCounts {
+    let mut v = vec![0.0f64; 1 + 4 * levels];
+    v[0] = c.coarse_cells as f64;
+    for l in &c.by_level {
+        let i = 1 + 4 * l.level as usize;
+        v[i..i + 4].copy_from_slice(&[l.constant, l.trilinear, l.cells, l.skipped].map(|x| x as f64));
+    }
+    comm.all_reduce(&mut v, Reduce::Sum);
+    let by_level = (0..levels)
+        .map(|l| {
+            let g = |k: usize| v[1 + 4 * l + k] as u64;
+            crate::selection::LevelRegions {
+                level: l as u32,
+                constant: g(0),
+                trilinear: g(1),
+                cells: g(2),
+                skipped: g(3),
+            }
+        })
+        .collect();
+    let mut out = SelectionCounts { coarse_cells: v[0] as u64, by_level, ..Default::default() };
+    out.finish();
+    out
+}

@@ -1,0 +1,113 @@
+//! Distributed rendering against one process: the ranks (threads here, over the same
+//! [`bonvol::distributed::comm::Communicator`] MPI implements) composite the image one process
+//! draws, and their selections add up to its selection.
+
+mod common;
+
+use bonvol::cpu::CpuMethod;
+use bonvol::distributed::comm::run_threads;
+use bonvol::distributed::{render, DistributedFrame};
+use bonvol::framebuffer::Framebuffer;
+use bonvol::scene::Scene;
+use bonvol::selection::SelectionCounts;
+
+fn one_process(scene: &Scene) -> (Framebuffer, SelectionCounts) {
+    let p = scene.prepare().unwrap();
+    let (fb, _, _) = bonvol::cpu::render(&p, CpuMethod::Tree, None);
+    (fb, p.selection.counts().clone())
+}
+
+fn ranks(scene: &Scene, n: usize) -> DistributedFrame {
+    let mut frames = run_threads(n, |c| render(scene, c, CpuMethod::Tree, None).unwrap());
+    frames.swap_remove(0)
+}
+
+fn rms(a: &Framebuffer, b: &Framebuffer) -> f64 {
+    let sq: f64 =
+        a.pixels.iter().zip(&b.pixels).flat_map(|(p, q)| (0..4).map(|c| ((p[c] - q[c]) as f64).powi(2))).sum();
+    (sq / (4 * a.pixels.len()) as f64).sqrt()
+}
+
+/// Renders `scene` on `n` ranks and holds image and counts to one process's.
+fn matches_one_process(scene: &Scene, n: usize, what: &str) -> SelectionCounts {
+    let (want, counts) = one_process(scene);
+    let got = ranks(scene, n);
+    let image = got.image.as_ref().expect("rank 0 holds the image");
+    let e = rms(image, &want);
+    assert!(e <= 1e-5, "{what}, {n} ranks: RMS {e:.2e} against one process");
+    assert_eq!(got.counts, counts, "{what}, {n} ranks: the selections differ");
+    assert!(want.pixels.iter().any(|p| p[3] > 0.1), "{what}: the view shows something");
+    counts
+}
+
+#[test]
+fn four_ranks_draw_the_exact_image_of_one_process() {
+    for name in ["neghip", "cthead", "hipip"] {
+        let scene = common::preset(name, 96).reference();
+        matches_one_process(&scene, 4, name);
+    }
+    // The default rule (optical, zero target) and integrator; early termination off, since each
+    // rank would stop its rays on its own opacity.
+    let mut scene = common::preset("cthead", 96);
+    scene.render.termination = 1.0;
+    matches_one_process(&scene, 4, "cthead, default rule");
+}
+
+#[test]
+fn at_a_tolerance_the_ranks_select_what_one_process_selects() {
+    // The paper's rule with importance: weighted errors of the shared nodes come from all ranks.
+    let mut scene = common::preset("hipip", 64).reference();
+    scene.selection.use_paper_rule(0.9);
+    scene.selection.use_importance = true;
+    let coarse = matches_one_process(&scene, 4, "hipip τ = 0.9");
+    let exact = one_process(&common::preset("hipip", 64).reference()).1;
+    assert!(
+        coarse.coarse_cells > 10 * exact.coarse_cells && coarse.regions < exact.regions,
+        "the tolerance is exercised: {} of {} cells coarse, {} at τ = 0",
+        coarse.coarse_cells,
+        coarse.drawn_cells,
+        exact.coarse_cells
+    );
+    // Direct send (3 ranks), binary swap over three levels (8), and an uneven split (5).
+    for n in [3, 5, 8] {
+        matches_one_process(&scene, n, "hipip τ = 0.9");
+    }
+}
+
+#[test]
+fn shared_nodes_drawn_whole_are_drawn_in_parts() {
+    // An exact linear function: the root's trilinear fit is exact, so the whole volume is one
+    // region, which every rank draws its part of, and one rank counts.
+    let mut scene = Scene::default().reference();
+    scene.data.synthetic = Some("linear-ramp:33x20x17".into());
+    scene.transfer = Some(bonvol::scene::TransferSpec {
+        points: vec![[0.0, 1.0, 0.5, 0.2, 0.0], [1.0, 0.2, 0.5, 1.0, 0.08]],
+        normalized: true,
+    });
+    scene.image.width = 48;
+    scene.image.height = 48;
+    let counts = matches_one_process(&scene, 4, "linear ramp");
+    assert_eq!((counts.regions, counts.trilinear), (1, 1), "{counts:?}");
+    // A smooth field at a large tolerance: nodes above the parts drawn by their constant or
+    // trilinear fits, on non-power-of-two dims, perspective.
+    scene.data.synthetic = Some("odd:40x23x65".into());
+    scene.selection.use_paper_rule(0.6);
+    scene.camera.projection = bonvol::camera::Projection::Persp;
+    for n in [2, 3, 4] {
+        matches_one_process(&scene, n, "odd τ = 0.6");
+    }
+}
+
+#[test]
+fn scenes_the_ranks_cannot_render_alike_are_refused() {
+    let mut scene = common::preset("neghip", 32);
+    scene.transfer = None;
+    let e = bonvol::distributed::check_scene(&scene).unwrap_err().to_string();
+    assert!(e.contains("transfer function"), "{e}");
+    let mut scene = common::preset("neghip", 32);
+    scene.shading.enabled = true;
+    assert!(bonvol::distributed::check_scene(&scene).unwrap_err().to_string().contains("shad"));
+    let mut scene = common::preset("neghip", 32);
+    scene.selection.use_optical_target(0.01);
+    assert!(bonvol::distributed::check_scene(&scene).unwrap_err().to_string().contains("optical"));
+}
