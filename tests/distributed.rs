@@ -111,3 +111,50 @@ fn scenes_the_ranks_cannot_render_alike_are_refused() {
     scene.selection.use_optical_target(0.01);
     assert!(bonvol::distributed::check_scene(&scene).unwrap_err().to_string().contains("optical"));
 }
+
+/// `mpirun -np 4 bonvol render SCENE --distributed`: the MPI processes composite the image one
+/// process renders, and a rank that cannot go on ends them all with the input error's exit code.
+#[cfg(feature = "mpi")]
+#[test]
+fn mpirun_four_processes_write_the_one_process_image() {
+    use std::process::Command;
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("cthead.toml");
+    let mut s = common::preset("cthead", 128).reference();
+    s.camera.azimuth = 120.0;
+    std::fs::write(&scene, s.to_toml()).unwrap();
+    let (one, four) = (dir.path().join("one.exr"), dir.path().join("four.exr"));
+    let bonvol = env!("CARGO_BIN_EXE_bonvol");
+    let scene = scene.to_str().unwrap();
+    let run = |c: &mut Command| {
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{c:?}: {}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()
+    };
+    let mpirun = || {
+        let mut c = Command::new("mpirun");
+        // Root in CI containers; more ranks than the machine's cores.
+        c.env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+            .args(["--oversubscribe", "-np"]);
+        c
+    };
+    let a = run(Command::new(bonvol).args(["render", scene, "--json", "--out", one.to_str().unwrap()]));
+    let b = run(mpirun()
+        .args(["4", bonvol, "render", scene, "--distributed", "--threads", "1", "--json"])
+        .args(["--out", four.to_str().unwrap()]));
+    assert_eq!(b["ranks"], 4);
+    assert_eq!(a["regions"], b["regions"], "the selections differ");
+    let load = |p: &std::path::Path| Framebuffer::load(p).unwrap().0;
+    let e = rms(&load(&one), &load(&four));
+    assert!(e <= 1e-5, "RMS {e:.2e} between one process and four");
+    // A shaded scene cannot be split: every process ends, with the input error's code.
+    let o = mpirun()
+        .args(["2", bonvol, "render", scene, "--distributed", "--shading", "on", "--out"])
+        .arg(four)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("shaded scenes are not rendered distributed"), "{err}");
+}

@@ -2,6 +2,7 @@
 //! mapping from errors to exit codes (2 for bad input: files, flags, scenes; 1 for anything else).
 
 mod compare;
+mod distributed;
 mod export;
 mod info;
 mod paper;
@@ -123,6 +124,7 @@ fn exit_code(err: &anyhow::Error) -> u8 {
             || e.is::<VolumeError>()
             || e.is::<InputError>()
             || e.is::<bonvol::scene::SceneError>()
+            || e.is::<bonvol::distributed::DistributedError>()
             || e.is::<bonvol::framebuffer::ImageError>()
             || e.is::<bonvol::transfer::TransferError>()
             || matches!(gpu(e), Some(G::NoSuchDevice(..) | G::Refused(_)))

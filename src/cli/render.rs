@@ -287,6 +287,10 @@ pub struct RenderArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Render distributed over MPI: start under `mpirun -np N`; each process renders its part of
+    /// the volume with the CPU method and rank 0 writes the composited image (needs the `mpi` build).
+    #[arg(long)]
+    pub distributed: bool,
 }
 
 impl RenderArgs {
@@ -344,6 +348,9 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     let ext = a.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     if !matches!(ext.as_deref(), Some("png" | "exr")) {
         return Err(InputError(format!("--out {}: use a .png or .exr file", a.out.display())).into());
+    }
+    if a.distributed {
+        return super::distributed::run(a);
     }
     let scene = a.scene.scene()?;
     let prepared = scene.prepare()?;

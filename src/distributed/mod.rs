@@ -50,12 +50,14 @@ pub struct DistributedFrame {
     /// The predicted image RMS of the whole selection.
     pub predicted_rms: Option<f64>,
     /// Slowest rank's seconds: loading its part, building its tree and selection (shared nodes
-    /// included), casting its rays, and compositing (with the gather to rank 0).
+    /// included), casting its rays, waiting for the slowest rank's rays (load imbalance), and
+    /// compositing (with the gather to rank 0).
     pub load_seconds: f64,
     pub tree_seconds: f64,
     pub render_seconds: f64,
+    pub wait_seconds: f64,
     pub composite_seconds: f64,
-    /// The frame: each rank's rays and compositing, the slowest rank's sum.
+    /// The frame: rays, the wait and compositing, the slowest rank's sum.
     pub seconds: f64,
 }
 
@@ -119,6 +121,11 @@ pub fn render(
         None => cpu::render(&p, method, None),
         Some(pool) => cpu::render(&p, method, Some(pool)),
     };
+    // The ranks wait for the slowest before they composite: what that costs is load imbalance, not
+    // compositing, and is reported apart.
+    let t = Instant::now();
+    comm.all_reduce(&mut [0.0], Reduce::Sum);
+    let wait_seconds = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let cam = &p.camera;
     let eye = (cam.projection == crate::camera::Projection::Persp).then(|| p.orbit.to_index(cam.eye));
@@ -144,7 +151,8 @@ pub fn render(
     let mut total = [p.selection.predicted_total().unwrap_or(0.0)];
     comm.all_reduce(&mut total, Reduce::Sum);
     let predicted_rms = p.selection.params().image_error.as_ref().map(|m| m.rms(total[0]));
-    let mut times = [load_seconds, tree_seconds, render_seconds, composite_seconds, render_seconds + composite_seconds];
+    let frame = render_seconds + wait_seconds + composite_seconds;
+    let mut times = [load_seconds, tree_seconds, render_seconds, wait_seconds, composite_seconds, frame];
     comm.all_reduce(&mut times, Reduce::Max);
     Ok(DistributedFrame {
         image,
@@ -157,8 +165,9 @@ pub fn render(
         load_seconds: times[0],
         tree_seconds: times[1],
         render_seconds: times[2],
-        composite_seconds: times[3],
-        seconds: times[4],
+        wait_seconds: times[3],
+        composite_seconds: times[4],
+        seconds: times[5],
     })
 }
 

@@ -1,7 +1,7 @@
-//! [`Communicator`] over MPI (the `mpi` crate, rsmpi, on the system's Open MPI): one process per
+//! [`super::comm::Communicator`] over MPI (the `mpi` crate, rsmpi, on the system's Open MPI): one process per
 //! rank, started by `mpirun`.
 
-use super::comm::{Communicator, Reduce};
+use super::comm::{Communicator as Ranks, Reduce};
 use mpi::collective::SystemOperation;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
@@ -27,7 +27,7 @@ impl MpiRanks {
     }
 }
 
-impl Communicator for MpiRanks {
+impl Ranks for MpiRanks {
     fn rank(&self) -> usize {
         self.world.rank() as usize
     }
