@@ -15,6 +15,12 @@
 //! Under both, regions whose value range is fully transparent under the transfer function's opacity
 //! are skipped (exact: the trilinear interpolant never leaves the range of its samples), as are
 //! regions outside the clip box, and every renderer sees the same regions.
+//!
+//! For a rank of a distributed volume ([`SelectionParams::part`]) the tree is the rank's part: the
+//! shared nodes above it are decided first, then the part's subtrees, each node alone — the paper's
+//! rule, or the optical rule at a zero target (the coarsest model whose bound is zero) — with the
+//! whole volume's σ and size, so every rank makes the decisions one process would
+//! ([`distributed_decisions`]).
 
 use crate::distributed::shared::{Child, SharedTop};
 use crate::error_model::ImageErrorModel;

@@ -11,10 +11,10 @@ use bonvol::framebuffer::Framebuffer;
 use bonvol::scene::Scene;
 use bonvol::selection::SelectionCounts;
 
-fn one_process(scene: &Scene) -> (Framebuffer, SelectionCounts) {
+fn one_process(scene: &Scene) -> (Framebuffer, SelectionCounts, Option<f64>) {
     let p = scene.prepare().unwrap();
     let (fb, _, _) = bonvol::cpu::render(&p, CpuMethod::Tree, None);
-    (fb, p.selection.counts().clone())
+    (fb, p.selection.counts().clone(), p.selection.predicted_rms())
 }
 
 fn ranks(scene: &Scene, n: usize) -> DistributedFrame {
@@ -30,12 +30,15 @@ fn rms(a: &Framebuffer, b: &Framebuffer) -> f64 {
 
 /// Renders `scene` on `n` ranks and holds image and counts to one process's.
 fn matches_one_process(scene: &Scene, n: usize, what: &str) -> SelectionCounts {
-    let (want, counts) = one_process(scene);
+    let (want, counts, predicted) = one_process(scene);
     let got = ranks(scene, n);
     let image = got.image.as_ref().expect("rank 0 holds the image");
     let e = rms(image, &want);
     assert!(e <= 1e-5, "{what}, {n} ranks: RMS {e:.2e} against one process");
     assert_eq!(got.counts, counts, "{what}, {n} ranks: the selections differ");
+    // The predicted image RMS too: the ranks' bounds add up to the one process's.
+    let (a, b) = (got.predicted_rms.unwrap(), predicted.unwrap());
+    assert!((a - b).abs() <= 1e-9 + 1e-6 * b, "{what}, {n} ranks: predicted RMS {a} against {b}");
     assert!(want.pixels.iter().any(|p| p[3] > 0.1), "{what}: the view shows something");
     counts
 }
@@ -61,6 +64,7 @@ fn at_a_tolerance_the_ranks_select_what_one_process_selects() {
     scene.selection.use_importance = true;
     let coarse = matches_one_process(&scene, 4, "hipip τ = 0.9");
     let exact = one_process(&common::preset("hipip", 64).reference()).1;
+    assert!(one_process(&scene).2.unwrap() > 0.0, "a coarse selection predicts an error");
     assert!(
         coarse.coarse_cells > 10 * exact.coarse_cells && coarse.regions < exact.regions,
         "the tolerance is exercised: {} of {} cells coarse, {} at τ = 0",
@@ -119,13 +123,7 @@ fn scenes_the_ranks_cannot_render_alike_are_refused() {
 fn mpirun_four_processes_write_the_one_process_image() {
     use std::process::Command;
     let dir = tempfile::tempdir().unwrap();
-    let scene = dir.path().join("cthead.toml");
-    let mut s = common::preset("cthead", 128).reference();
-    s.camera.azimuth = 120.0;
-    std::fs::write(&scene, s.to_toml()).unwrap();
-    let (one, four) = (dir.path().join("one.exr"), dir.path().join("four.exr"));
     let bonvol = env!("CARGO_BIN_EXE_bonvol");
-    let scene = scene.to_str().unwrap();
     let run = |c: &mut Command| {
         let o = c.output().unwrap();
         assert!(o.status.success(), "{c:?}: {}", String::from_utf8_lossy(&o.stderr));
@@ -139,19 +137,33 @@ fn mpirun_four_processes_write_the_one_process_image() {
             .args(["--oversubscribe", "-np"]);
         c
     };
-    let a = run(Command::new(bonvol).args(["render", scene, "--json", "--out", one.to_str().unwrap()]));
-    let b = run(mpirun()
-        .args(["4", bonvol, "render", scene, "--distributed", "--threads", "1", "--json"])
-        .args(["--out", four.to_str().unwrap()]));
-    assert_eq!(b["ranks"], 4);
-    assert_eq!(a["regions"], b["regions"], "the selections differ");
     let load = |p: &std::path::Path| Framebuffer::load(p).unwrap().0;
-    let e = rms(&load(&one), &load(&four));
-    assert!(e <= 1e-5, "RMS {e:.2e} between one process and four");
+    let mut tolerant = common::preset("hipip", 96).reference();
+    tolerant.selection.use_paper_rule(0.9);
+    tolerant.selection.use_importance = true;
+    let scenes = ["neghip", "cthead", "hipip"].map(|name| (name, common::preset(name, 128).reference()));
+    for (name, mut s) in scenes.into_iter().chain([("hipip τ = 0.9", tolerant)]) {
+        s.camera.azimuth = 120.0;
+        let scene = dir.path().join("scene.toml");
+        std::fs::write(&scene, s.to_toml()).unwrap();
+        let (one, four) = (dir.path().join("one.exr"), dir.path().join("four.exr"));
+        let scene = scene.to_str().unwrap();
+        let a = run(Command::new(bonvol).args(["render", scene, "--json", "--out", one.to_str().unwrap()]));
+        let b = run(mpirun()
+            .args(["4", bonvol, "render", scene, "--distributed", "--threads", "1", "--json"])
+            .args(["--out", four.to_str().unwrap()]));
+        assert_eq!(b["ranks"], 4);
+        for key in ["regions", "drawn_cells", "coarse_cells"] {
+            assert_eq!(a[key], b[key], "{name}: {key} differs");
+        }
+        let e = rms(&load(&one), &load(&four));
+        assert!(e <= 1e-5, "{name}: RMS {e:.2e} between one process and four");
+    }
     // A shaded scene cannot be split: every process ends, with the input error's code.
+    let out = dir.path().join("x.png");
     let o = mpirun()
-        .args(["2", bonvol, "render", scene, "--distributed", "--shading", "on", "--out"])
-        .arg(four)
+        .args(["2", bonvol, "render", "neghip", "--distributed", "--shading", "on", "--out"])
+        .arg(out)
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);

@@ -92,7 +92,11 @@ pub fn render(
 ) -> Result<DistributedFrame, DistributedError> {
     check_scene(scene)?;
     let start = Instant::now();
-    let (volume, label) = scene.load_volume()?;
+    // Raw data mapped and not scanned whole: this rank reads its part of the file only.
+    let (volume, label) = {
+        let _parts = crate::io::raw::PartLoads::begin();
+        scene.load_volume()?
+    };
     let cells = volume.cells().map(|c| c as u32);
     if let Some(c) = scene.selection.clip {
         if (0..3).any(|a| c[a + 3] <= 0.0 || c[a] >= cells[a] as f32) {

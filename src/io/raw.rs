@@ -20,10 +20,40 @@ pub enum MapPolicy {
     Never,
 }
 
+thread_local! {
+    /// Whether this thread loads volumes to cut into the parts of a distributed volume ([`PartLoads`]).
+    static FOR_PARTS: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// While it lives, loads on this thread map every raw block whose layout allows it (whatever its
+/// size), leave the scan of its samples to the parts cut from it ([`Volume::part`] checks its own)
+/// and check the memory of no whole-volume tree: a rank of a distributed volume then reads and
+/// holds only its part of the file.
+pub struct PartLoads(());
+
+impl PartLoads {
+    pub fn begin() -> PartLoads {
+        FOR_PARTS.with(|f| f.set(true));
+        PartLoads(())
+    }
+}
+
+impl Drop for PartLoads {
+    fn drop(&mut self) {
+        FOR_PARTS.with(|f| f.set(false));
+    }
+}
+
+fn for_parts() -> bool {
+    FOR_PARTS.with(|f| f.get())
+}
+
 impl MapPolicy {
-    /// `BONVOL_MAP` = `auto` (or unset), `always` or `never`.
+    /// `BONVOL_MAP` = `auto` (or unset), `always` or `never`; `auto` maps always while this thread
+    /// loads for parts ([`PartLoads`]).
     pub fn from_env() -> Result<MapPolicy, Problem> {
         match std::env::var("BONVOL_MAP").as_deref() {
+            Err(_) | Ok("auto") if for_parts() => Ok(MapPolicy::Always),
             Err(_) | Ok("auto") => Ok(MapPolicy::Auto),
             Ok("always") => Ok(MapPolicy::Always),
             Ok("never") => Ok(MapPolicy::Never),
@@ -95,6 +125,10 @@ impl Layout {
         let mapped =
             MappedSamples::map(&f, offset, count, self.voxel_type, self.endian).map_err(|e| Problem::Io(e).at(file))?;
         let Some(samples) = mapped else { return Ok(None) };
+        if for_parts() {
+            let v = Volume::mapped_unscanned(self.dims, self.time_steps, self.spacing, self.voxel_type, samples);
+            return v.map(Some).map_err(|e| Problem::Volume(e).at(file));
+        }
         crate::memory::check_mapped(self.dims, self.time_steps).map_err(|e| Problem::Volume(e).at(file))?;
         let v = Volume::mapped(self.dims, self.time_steps, self.spacing, self.voxel_type, samples);
         v.map(Some).map_err(|e| Problem::Volume(e).at(file))
@@ -220,6 +254,33 @@ mod tests {
         assert!(parse_name("foo.raw").is_none());
         assert!(parse_name("foo_64x64_uint8.raw").is_none());
         assert!(parse_name("foo_64x64x64_complex.raw").is_none());
+    }
+
+    /// Loading for parts maps even a small block and reads none of it; each part cut from it holds
+    /// its own samples and range, and a non-finite sample is refused by the part that holds it.
+    #[test]
+    fn loads_for_parts_leave_the_scan_to_the_parts() {
+        let dir = tempfile::tempdir().unwrap();
+        let dims = [4, 3, 5];
+        let mut values: Vec<f32> = (0..60).map(|i| i as f32).collect();
+        values[59] = f32::NAN;
+        let path = dir.path().join("parts.raw");
+        std::fs::write(&path, values.iter().flat_map(|f| f.to_ne_bytes()).collect::<Vec<u8>>()).unwrap();
+        let l = Layout { dims, time_steps: 1, voxel_type: VoxelType::F32, endian: Endian::native(), spacing: [1.0; 3] };
+        let auto = MapPolicy::from_env().unwrap();
+        let whole = {
+            let _parts = PartLoads::begin();
+            assert_eq!(MapPolicy::from_env().unwrap(), if auto == MapPolicy::Auto { MapPolicy::Always } else { auto });
+            l.load_at(&path, 0, MapPolicy::Always).unwrap()
+        };
+        assert!(whole.is_mapped() && whole.range().0.is_nan(), "unscanned");
+        let low = whole.part(0, [0, 0, 0], [4, 3, 3]).unwrap();
+        assert_eq!(low.data().to_vec(), values[..36].to_vec());
+        assert_eq!(low.range(), (0.0, 35.0));
+        let e = whole.part(0, [1, 1, 2], [3, 2, 3]).unwrap_err();
+        assert_eq!(e, crate::volume::VolumeError::NonFinite { count: 1, first: 17 });
+        // The guard ends with its scope.
+        assert_eq!(MapPolicy::from_env().unwrap(), auto);
     }
 
     /// Samples read in place are those read and decoded; a layout that cannot be read in place

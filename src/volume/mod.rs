@@ -158,6 +158,32 @@ impl Volume {
         Volume::from_samples(dims, time_steps, spacing, voxel_type, samples)
     }
 
+    /// [`Volume::mapped`] without the pass over the samples: their range is unknown (NaN) and
+    /// their finiteness unchecked, so the volume is only for cutting parts from ([`Volume::part`]
+    /// checks each part's samples) — a rank of a distributed volume reads none of the file but
+    /// its part.
+    pub fn mapped_unscanned(
+        dims: [usize; 3],
+        time_steps: usize,
+        spacing: [f32; 3],
+        voxel_type: VoxelType,
+        samples: MappedSamples,
+    ) -> Result<Self, VolumeError> {
+        let time_steps = time_steps.max(1);
+        let expected = check_dims(dims, time_steps)?;
+        let samples = Samples::Mapped(samples);
+        let got = samples.as_slice().len();
+        if got != expected {
+            return Err(VolumeError::WrongLength { expected, got });
+        }
+        if !spacing.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return Err(VolumeError::BadSpacing { spacing });
+        }
+        let data = std::sync::Arc::new(samples);
+        let range = (f32::NAN, f32::NAN);
+        Ok(Volume { dims, time_steps, spacing, voxel_type, data, range, patient_axes: None, id: next_id() })
+    }
+
     /// The checks on the values (finite), their range and a new identity.
     fn from_samples(
         dims: [usize; 3],
@@ -170,10 +196,8 @@ impl Volume {
         if let Some((count, first)) = non_finite {
             return Err(VolumeError::NonFinite { count, first });
         }
-        static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
-        let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let data = std::sync::Arc::new(samples);
-        Ok(Volume { dims, time_steps, spacing, voxel_type, data, range, patient_axes: None, id })
+        Ok(Volume { dims, time_steps, spacing, voxel_type, data, range, patient_axes: None, id: next_id() })
     }
 
     /// Whether the samples are read in place from the file rather than held in memory.
@@ -212,7 +236,7 @@ impl Volume {
         self.voxel_type
     }
 
-    /// Smallest and largest sample over all time steps.
+    /// Smallest and largest sample over all time steps (NaN for [`Volume::mapped_unscanned`]).
     pub fn range(&self) -> (f32, f32) {
         self.range
     }
@@ -287,6 +311,12 @@ impl Volume {
     pub fn with_data(&self, data: Vec<f32>) -> Result<Self, VolumeError> {
         Volume::new(self.dims, self.time_steps, self.spacing, self.voxel_type, data)
     }
+}
+
+/// A new volume identity.
+fn next_id() -> u64 {
+    static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 /// Reverses the samples of every time step along `axis` (x fastest).
