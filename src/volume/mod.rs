@@ -145,17 +145,7 @@ impl Volume {
         voxel_type: VoxelType,
         samples: MappedSamples,
     ) -> Result<Self, VolumeError> {
-        let time_steps = time_steps.max(1);
-        let expected = check_dims(dims, time_steps)?;
-        let samples = Samples::Mapped(samples);
-        let got = samples.as_slice().len();
-        if got != expected {
-            return Err(VolumeError::WrongLength { expected, got });
-        }
-        if !spacing.iter().all(|s| s.is_finite() && *s > 0.0) {
-            return Err(VolumeError::BadSpacing { spacing });
-        }
-        Volume::from_samples(dims, time_steps, spacing, voxel_type, samples)
+        Volume::mapped_unscanned(dims, time_steps, spacing, voxel_type, samples)?.scanned()
     }
 
     /// [`Volume::mapped`] without the pass over the samples: their range is unknown (NaN) and
@@ -179,9 +169,7 @@ impl Volume {
         if !spacing.iter().all(|s| s.is_finite() && *s > 0.0) {
             return Err(VolumeError::BadSpacing { spacing });
         }
-        let data = std::sync::Arc::new(samples);
-        let range = (f32::NAN, f32::NAN);
-        Ok(Volume { dims, time_steps, spacing, voxel_type, data, range, patient_axes: None, id: next_id() })
+        Ok(Volume::unscanned(dims, time_steps, spacing, voxel_type, samples))
     }
 
     /// The checks on the values (finite), their range and a new identity.
@@ -192,12 +180,29 @@ impl Volume {
         voxel_type: VoxelType,
         samples: Samples,
     ) -> Result<Self, VolumeError> {
-        let (range, non_finite) = range_of(samples.as_slice());
+        Volume::unscanned(dims, time_steps, spacing, voxel_type, samples).scanned()
+    }
+
+    fn unscanned(
+        dims: [usize; 3],
+        time_steps: usize,
+        spacing: [f32; 3],
+        voxel_type: VoxelType,
+        samples: Samples,
+    ) -> Self {
+        let data = std::sync::Arc::new(samples);
+        let range = (f32::NAN, f32::NAN);
+        Volume { dims, time_steps, spacing, voxel_type, data, range, patient_axes: None, id: next_id() }
+    }
+
+    /// The range found in one pass, which also refuses non-finite samples.
+    fn scanned(mut self) -> Result<Self, VolumeError> {
+        let (range, non_finite) = range_of(self.data());
         if let Some((count, first)) = non_finite {
             return Err(VolumeError::NonFinite { count, first });
         }
-        let data = std::sync::Arc::new(samples);
-        Ok(Volume { dims, time_steps, spacing, voxel_type, data, range, patient_axes: None, id: next_id() })
+        self.range = range;
+        Ok(self)
     }
 
     /// Whether the samples are read in place from the file rather than held in memory.
