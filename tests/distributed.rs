@@ -18,7 +18,8 @@ fn one_process(scene: &Scene) -> (Framebuffer, SelectionCounts, Option<f64>) {
 }
 
 fn ranks(scene: &Scene, n: usize) -> DistributedFrame {
-    let mut frames = run_threads(n, |c| render(scene, c, CpuMethod::Tree, None).unwrap());
+    let mut frames =
+        run_threads(n, |c| render(scene, c, &mut |p| Ok(bonvol::cpu::render(p, CpuMethod::Tree, None))).unwrap());
     frames.swap_remove(0)
 }
 
@@ -159,6 +160,33 @@ fn mpirun_four_processes_write_the_one_process_image() {
         let e = rms(&load(&one), &load(&four));
         assert!(e <= 1e-5, "{name}: RMS {e:.2e} between one process and four");
     }
+    // The GPU ray caster (lavapipe without a GPU), validation on: each rank draws its part on its
+    // own device, the composite is the one-process image.
+    let mut s = common::preset("neghip", 96).reference();
+    s.camera.elevation = -35.0;
+    let scene = dir.path().join("gpu.toml");
+    std::fs::write(&scene, s.to_toml()).unwrap();
+    let (one, two) = (dir.path().join("one.exr"), dir.path().join("two.exr"));
+    let gpu = |c: &mut Command| {
+        let o = c.env("BONVOL_VALIDATION", "1").output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(o.status.success() && !err.contains("validation"), "{c:?}: {err}");
+    };
+    let scene = scene.to_str().unwrap();
+    gpu(Command::new(bonvol).args(["render", scene, "--method", "gpu", "--out", one.to_str().unwrap()]));
+    gpu(mpirun().args([
+        "2",
+        bonvol,
+        "render",
+        scene,
+        "--distributed",
+        "--method",
+        "gpu",
+        "--out",
+        two.to_str().unwrap(),
+    ]));
+    let e = rms(&load(&one), &load(&two));
+    assert!(e <= 1e-5, "gpu: RMS {e:.2e} between one process and two");
     // A shaded scene cannot be split: every process ends, with the input error's code.
     let out = dir.path().join("x.png");
     let o = mpirun()

@@ -1,26 +1,25 @@
 //! `bonvol render --distributed`: run under `mpirun`, each process renders its part of the volume
-//! with the CPU ray caster and rank 0 writes the composited image ([`bonvol::distributed`]). Built
-//! only with the `mpi` feature; without it the flag says how to get it.
+//! with the method asked for and rank 0 writes the composited image ([`bonvol::distributed`]).
+//! Built only with the `mpi` feature; without it the flag says how to get it.
 
 use super::render::{Method, RenderArgs};
 use super::InputError;
 use anyhow::Result;
 
 pub fn run(a: &RenderArgs) -> Result<()> {
-    let method = match a.method {
-        Method::Cpu => bonvol::cpu::CpuMethod::Tree,
-        Method::CpuGrid => bonvol::cpu::CpuMethod::Grid,
-        m => {
-            return Err(
-                InputError(format!("--distributed renders with the cpu or cpu-grid method, not {}", m.name())).into()
-            )
-        }
-    };
-    with_ranks(a, method)
+    if a.method == Method::Slicing {
+        // Its slices are spaced from each part's own box, so the parts' slabs would not meet.
+        return Err(InputError(
+            "--distributed: slicing places its slices per part (seams where parts meet): use cpu, gpu or projection"
+                .into(),
+        )
+        .into());
+    }
+    with_ranks(a)
 }
 
 #[cfg(not(feature = "mpi"))]
-fn with_ranks(_: &RenderArgs, _: bonvol::cpu::CpuMethod) -> Result<()> {
+fn with_ranks(_: &RenderArgs) -> Result<()> {
     Err(InputError(
         "--distributed needs bonvol built with MPI: install Open MPI and libclang (apt: openmpi-bin libopenmpi-dev \
          libclang-dev), build with `cargo build --release --features mpi` and start it with mpirun"
@@ -30,11 +29,11 @@ fn with_ranks(_: &RenderArgs, _: bonvol::cpu::CpuMethod) -> Result<()> {
 }
 
 #[cfg(feature = "mpi")]
-fn with_ranks(a: &RenderArgs, method: bonvol::cpu::CpuMethod) -> Result<()> {
+fn with_ranks(a: &RenderArgs) -> Result<()> {
     use bonvol::distributed::comm::Communicator;
     let ranks = bonvol::distributed::mpi_ranks::MpiRanks::init()
         .ok_or_else(|| InputError("MPI was initialised already in this process".into()))?;
-    let result = render_on(a, method, &ranks);
+    let result = render_on(a, &ranks);
     match result {
         Err(e) if ranks.size() > 1 => {
             // The other ranks would wait for this one for ever: end them all.
@@ -46,18 +45,21 @@ fn with_ranks(a: &RenderArgs, method: bonvol::cpu::CpuMethod) -> Result<()> {
 }
 
 #[cfg(feature = "mpi")]
-fn render_on(
-    a: &RenderArgs,
-    method: bonvol::cpu::CpuMethod,
-    ranks: &bonvol::distributed::mpi_ranks::MpiRanks,
-) -> Result<()> {
+fn render_on(a: &RenderArgs, ranks: &bonvol::distributed::mpi_ranks::MpiRanks) -> Result<()> {
+    use bonvol::distributed::DistributedError;
     use serde_json::json;
     let scene = a.scene.scene()?;
-    let pool = match a.threads {
-        None => None,
-        Some(n) => Some(rayon::ThreadPoolBuilder::new().num_threads(n).build()?),
+    let method = a.method()?;
+    let mut renderers = bonvol::render::Renderers::new(super::render::gpu_options(a)?, a.threads);
+    let mut draw = |p: &bonvol::prepared::Prepared| {
+        let f = renderers.render(p, &method).map_err(|e| DistributedError::Render(Box::new(e)))?;
+        Ok((f.image, f.counts, f.seconds))
     };
-    let f = bonvol::distributed::render(&scene, ranks, method, pool.as_ref())?;
+    let f = bonvol::distributed::render(&scene, ranks, &mut draw);
+    for m in renderers.validation_messages() {
+        eprintln!("bonvol: validation: {m}");
+    }
+    let f = f?;
     let Some(image) = &f.image else { return Ok(()) };
     image.save(&a.out)?;
     let c = &f.counts;

@@ -288,7 +288,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub json: bool,
     /// Render distributed over MPI: start under `mpirun -np N`; each process renders its part of
-    /// the volume with the CPU method and rank 0 writes the composited image (needs the `mpi` build).
+    /// the volume with --method and rank 0 writes the composited image (needs the `mpi` build).
     #[arg(long)]
     pub distributed: bool,
 }
@@ -331,7 +331,7 @@ impl RenderArgs {
     }
 }
 
-fn gpu_options(a: &RenderArgs) -> Result<bonvol::gpu::ContextOptions> {
+pub(super) fn gpu_options(a: &RenderArgs) -> Result<bonvol::gpu::ContextOptions> {
     if a.gpu_budget.is_some_and(|b| b.is_nan() || b <= 0.0) {
         return Err(InputError("--gpu-budget must be positive".into()).into());
     }

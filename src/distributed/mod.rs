@@ -10,7 +10,7 @@ pub mod mpi_ranks;
 pub mod partition;
 pub mod shared;
 
-use crate::cpu::{self, CpuMethod};
+use crate::cpu;
 use crate::framebuffer::Framebuffer;
 use crate::prepared::{Prepared, WholeVolume, WorldFrame};
 use crate::scene::{ErrorModel, Scene, SceneError};
@@ -32,7 +32,13 @@ pub enum DistributedError {
     /// A scene the ranks cannot render apart as one process would.
     #[error("--distributed: {0}")]
     Unsupported(String),
+    /// The method failed on this rank's part.
+    #[error("{0}")]
+    Render(#[source] Box<dyn std::error::Error + Send + Sync>),
 }
+
+/// Draws one rank's part: its image (premultiplied, over no background), work counters and seconds.
+pub type DrawPart<'a> = &'a mut dyn FnMut(&Prepared) -> Result<(Framebuffer, cpu::Counts, f64), DistributedError>;
 
 /// One distributed frame: the image on rank 0, and the work and times of all ranks.
 #[derive(Debug)]
@@ -82,14 +88,9 @@ pub fn check_scene(scene: &Scene) -> Result<(), DistributedError> {
     Ok(())
 }
 
-/// Renders `scene` with the CPU ray caster on every rank of `comm`, each over its part of the
-/// volume, and composites the images on rank 0. Collective.
-pub fn render(
-    scene: &Scene,
-    comm: &dyn Communicator,
-    method: CpuMethod,
-    pool: Option<&rayon::ThreadPool>,
-) -> Result<DistributedFrame, DistributedError> {
+/// Renders `scene` on every rank of `comm`, each drawing its part of the volume with `draw`, and
+/// composites the images on rank 0. Collective.
+pub fn render(scene: &Scene, comm: &dyn Communicator, draw: DrawPart) -> Result<DistributedFrame, DistributedError> {
     check_scene(scene)?;
     let start = Instant::now();
     // Raw data mapped and not scanned whole: this rank reads its part of the file only.
@@ -107,10 +108,12 @@ pub fn render(
     let me = partition.part(comm.rank());
     let lo = me.lo.map(|v| v as usize);
     let n = me.cells().map(|c| c as usize + 1);
-    let local = volume.part(scene.data.time_step, lo, n).map_err(SceneError::from)?;
+    let mut local = volume.part(scene.data.time_step, lo, n).map_err(SceneError::from)?;
     let world = WorldFrame::of(&volume);
     drop(volume);
     let stats = whole_stats(&local, me, cells, comm);
+    // The tables the methods make over the data's range are then the ones one process makes.
+    local.widen_range(stats.min, stats.max);
     let load_seconds = start.elapsed().as_secs_f64();
     let shared = |tree: &crate::tree::BonTree| {
         SharedTop::build(&partition, comm, tree, stats).map_err(|e| SceneError::Invalid(e.to_string()))
@@ -121,10 +124,7 @@ pub fn render(
     let p = Prepared::part(part_scene, local, label.clone(), whole)?;
     let tree_seconds = p.tree_seconds;
 
-    let (fb, work, render_seconds) = match pool {
-        None => cpu::render(&p, method, None),
-        Some(pool) => cpu::render(&p, method, Some(pool)),
-    };
+    let (fb, work, render_seconds) = draw(&p)?;
     // The ranks wait for the slowest before they composite: what that costs is load imbalance, not
     // compositing, and is reported apart.
     let t = Instant::now();

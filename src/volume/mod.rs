@@ -246,6 +246,12 @@ impl Volume {
         self.range
     }
 
+    /// Widens the range to hold `[lo, hi]`: a part of a distributed volume takes the whole's, so
+    /// what the methods tabulate over it is what one process tabulates.
+    pub fn widen_range(&mut self, lo: f32, hi: f32) {
+        self.range = (self.range.0.min(lo), self.range.1.max(hi));
+    }
+
     /// All samples, x fastest, then y, z, t.
     pub fn data(&self) -> SampleSlice<'_> {
         self.data.as_slice()
