@@ -21,21 +21,43 @@ pub fn framing_zoom(
     camera: &Camera,
 ) -> f32 {
     let stats = crate::volume::stats_of(samples);
-    let zero = ZeroTable::new(&tf.opacity(), stats.min, stats.max, 4096);
     let dims = volume.dims();
-    let [nx, ny, _] = dims;
-    // Per axis, how many shown samples each index plane holds; the box keeps the middle 99 % of
-    // them, so stray voxels (a CT table's edge, noise around an MR head) do not set the frame.
-    let mut planes: [Vec<u64>; 3] = dims.map(|n| vec![0; n]);
-    let mut i = 0;
-    samples.for_each(|v| {
-        if !zero.is_zero_over(v, v) {
-            planes[0][i % nx] += 1;
-            planes[1][(i / nx) % ny] += 1;
-            planes[2][i / (nx * ny)] += 1;
+    let planes = shown_per_plane(samples, (dims, dims, [0; 3]), tf, (stats.min, stats.max));
+    framing_from(&planes, world, camera)
+}
+
+/// Per axis, how many samples `tf` shows on each index plane of the volume: of the first `take`
+/// samples per axis of `samples` (a box of `dims` samples whose first is at `offset` in the volume),
+/// counted on the volume's planes (`planes[a]` as long as the box reaches), the data spanning `range`.
+pub fn shown_per_plane(
+    samples: SampleSlice,
+    (dims, take, offset): ([usize; 3], [usize; 3], [usize; 3]),
+    tf: &TransferFunction,
+    (lo, hi): (f32, f32),
+) -> [Vec<u64>; 3] {
+    let zero = ZeroTable::new(&tf.opacity(), lo, hi, 4096);
+    let mut planes: [Vec<u64>; 3] = [0, 1, 2].map(|a| vec![0; offset[a] + take[a]]);
+    for z in 0..take[2] {
+        for y in 0..take[1] {
+            let start = dims[0] * (y + dims[1] * z);
+            let mut x = 0;
+            samples.sub(start..start + take[0]).for_each(|v| {
+                if !zero.is_zero_over(v, v) {
+                    planes[0][offset[0] + x] += 1;
+                    planes[1][offset[1] + y] += 1;
+                    planes[2][offset[2] + z] += 1;
+                }
+                x += 1;
+            });
         }
-        i += 1;
-    });
+    }
+    planes
+}
+
+/// [`framing_zoom`] from the shown samples per plane ([`shown_per_plane`], the whole volume's).
+/// The box keeps the middle 99 % of them, so stray voxels (a CT table's edge, noise around an MR
+/// head) do not set the frame.
+pub fn framing_from(planes: &[Vec<u64>; 3], world: &WorldFrame, camera: &Camera) -> f32 {
     let shown: u64 = planes[0].iter().sum();
     if shown == 0 {
         return 1.0;

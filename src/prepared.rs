@@ -85,6 +85,9 @@ pub struct WholeVolume<'a> {
     pub offset: [u32; 3],
     /// Makes the shared nodes from the part's tree (collective over the ranks).
     pub shared: &'a dyn Fn(&BonTree) -> Result<SharedTop, SceneError>,
+    /// For a scene without its own transfer function: the one derived from the whole volume, and
+    /// the samples it shows per plane of the whole (what the default view is framed by).
+    pub derived: Option<(TransferFunction, [Vec<u64>; 3])>,
 }
 
 impl Prepared {
@@ -93,8 +96,8 @@ impl Prepared {
     }
 
     /// One rank's part of a distributed volume: its tree, the selection of its regions under the
-    /// shared nodes, the camera of the whole and no background (the ranks' images are composited
-    /// before it is added). The scene names its transfer function.
+    /// shared nodes, the camera and transfer function of the whole and no background (the ranks'
+    /// images are composited before it is added).
     pub fn part(scene: Scene, volume: Volume, label: String, whole: WholeVolume) -> Result<Prepared, SceneError> {
         Prepared::build(scene, volume, label, Some(whole))
     }
@@ -103,7 +106,10 @@ impl Prepared {
         let step = scene.data.time_step;
         let frame = volume.frame(step)?;
         let stats = whole.as_ref().map_or_else(|| crate::volume::stats_of(frame), |w| w.stats);
-        let tf = resolve_transfer(&scene, &volume, step, &stats)?;
+        let tf = match whole.as_ref().and_then(|w| w.derived.as_ref()) {
+            Some((tf, _)) if scene.transfer.is_none() => tf.clone(),
+            _ => resolve_transfer(&scene, &volume, step, &stats)?,
+        };
         let importance = match &scene.importance {
             None => None,
             Some(i) => {
@@ -133,10 +139,12 @@ impl Prepared {
             }
         };
         let unframed = place_camera(&scene.camera, &scene.image, &orbit, 1.0);
-        let framing = if scene.transfer.is_none() && whole.is_none() {
-            crate::framing::framing_zoom(&volume, frame, &tf, &world, &unframed)
-        } else {
-            1.0
+        let framing = match (&scene.transfer, &whole) {
+            (Some(_), _) => 1.0,
+            (None, None) => crate::framing::framing_zoom(&volume, frame, &tf, &world, &unframed),
+            (None, Some(w)) => {
+                w.derived.as_ref().map_or(1.0, |d| crate::framing::framing_from(&d.1, &orbit, &unframed))
+            }
         };
         let camera = place_camera(&scene.camera, &scene.image, &orbit, framing);
         let start = Instant::now();

@@ -128,19 +128,30 @@ impl TransferFunction {
     pub fn default_for(volume: &Volume, step: usize) -> Self {
         let frame = volume.frame(step).unwrap_or(volume.data());
         let s = crate::volume::stats_of(frame);
-        let (lo, hi) = (s.min, s.max);
+        let grid = (volume.dims(), volume.spacing());
+        TransferFunction::default_from(&frame, (s.min, s.max), frame.len(), grid)
+    }
+
+    /// [`TransferFunction::default_for`] from passes over the samples, whose range is `(lo, hi)`
+    /// and count `count`, on a grid of `dims` samples spaced `spacing`: one volume's, or a
+    /// distributed volume's added up over its ranks.
+    pub fn default_from(
+        samples: &dyn SamplePasses,
+        (lo, hi): (f32, f32),
+        count: usize,
+        (dims, spacing): ([usize; 3], [f32; 3]),
+    ) -> Self {
         if hi <= lo {
             return TransferFunction::new(&[[lo, 1.0, 1.0, 1.0, 0.05]]).expect("valid constant function");
         }
         // Histogram mode = background.
         const BINS: usize = 256;
-        let mut hist = [0u64; BINS];
         let bin = |v: f32| (((v - lo) / (hi - lo)) * BINS as f32).clamp(0.0, BINS as f32 - 1.0) as usize;
-        frame.for_each(|v| hist[bin(v)] += 1);
+        let hist = samples.histogram(BINS, &bin);
         let mode = (0..BINS).max_by_key(|&b| hist[b]).unwrap_or(0);
         let width = (hi - lo) / BINS as f32;
         if mode < BINS / 4 {
-            return Self::object_above_background(volume, frame, &hist, (lo, hi));
+            return Self::object_above_background((dims, spacing), count, &hist, (lo, hi));
         }
         let (b_lo, b_hi) = (lo + mode as f32 * width, lo + (mode + 1) as f32 * width);
         let ramp = |v: f32| -> f32 {
@@ -153,11 +164,11 @@ impl TransferFunction {
             }
         };
         // Scale so the mean optical depth across the diagonal is about 2.
-        let mean_ramp = frame.values().map(|v| ramp(v) as f64).sum::<f64>() / frame.len() as f64;
+        let mean_ramp = samples.sum(&|v| ramp(v) as f64) / count as f64;
         let diag = {
-            let sp = volume.spacing();
+            let sp = spacing;
             let m = sp.iter().cloned().fold(f32::INFINITY, f32::min);
-            let e: Vec<f64> = (0..3).map(|a| (volume.dims()[a] - 1) as f64 * (sp[a] / m) as f64).collect();
+            let e: Vec<f64> = (0..3).map(|a| (dims[a] - 1) as f64 * (sp[a] / m) as f64).collect();
             (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()
         };
         let kappa = 2.0 / (diag * mean_ramp.max(1e-6));
@@ -190,7 +201,12 @@ impl TransferFunction {
     /// the top percent (bone, vessels) nearly opaque, scaled to the object's size; colours follow
     /// inferno (a perceptually uniform map) from its 40 % point (below, it is too dark to read on
     /// black), by rank within the object, so the rarer, denser structure is the brighter colour.
-    fn object_above_background(volume: &Volume, frame: SampleSlice, hist: &[u64], (lo, hi): (f32, f32)) -> Self {
+    fn object_above_background(
+        (dims, sp): ([usize; 3], [f32; 3]),
+        count: usize,
+        hist: &[u64],
+        (lo, hi): (f32, f32),
+    ) -> Self {
         let bins = hist.len();
         let width = (hi - lo) / bins as f32;
         let split = otsu_split(hist);
@@ -209,11 +225,10 @@ impl TransferFunction {
             hi
         };
         // The object's size in voxel units: its share of the volume's diagonal.
-        let sp = volume.spacing();
         let m = sp.iter().cloned().fold(f32::INFINITY, f32::min);
-        let extent: Vec<f64> = (0..3).map(|a| (volume.dims()[a] - 1) as f64 * (sp[a] / m) as f64).collect();
+        let extent: Vec<f64> = (0..3).map(|a| (dims[a] - 1) as f64 * (sp[a] / m) as f64).collect();
         let diag = extent.iter().map(|e| e * e).sum::<f64>().sqrt();
-        let chord = (diag * (object as f64 / frame.len().max(1) as f64).cbrt() / 3f64.sqrt()).max(1.0);
+        let chord = (diag * (object as f64 / count.max(1) as f64).cbrt() / 3f64.sqrt()).max(1.0);
         let alpha = |depth: f64| (1.0 - (-depth / chord).exp()) as f32;
         // (object fraction, optical depth across the object's chord) at each control point.
         let stops = [(0.0, 0.0), (0.5, 4.0), (0.9, 8.0), (0.99, 40.0), (1.0, 40.0)];
@@ -243,6 +258,27 @@ impl TransferFunction {
         points.insert(0, [lo.min(first[0]), first[1], first[2], first[3], 0.0]);
         points.dedup_by(|b, a| b[0] == a[0] && b[4] == a[4]);
         TransferFunction::new(&points).expect("default points are valid")
+    }
+}
+
+/// The passes over a volume's samples the derived transfer function makes: what one volume's samples
+/// answer alone, and the ranks of a distributed volume answer together.
+pub trait SamplePasses {
+    /// How many samples fall in each of `bins` bins, `bin` giving a sample's.
+    fn histogram(&self, bins: usize, bin: &dyn Fn(f32) -> usize) -> Vec<u64>;
+    /// `Σ f(v)` over the samples, in their order.
+    fn sum(&self, f: &dyn Fn(f32) -> f64) -> f64;
+}
+
+impl SamplePasses for SampleSlice<'_> {
+    fn histogram(&self, bins: usize, bin: &dyn Fn(f32) -> usize) -> Vec<u64> {
+        let mut hist = vec![0u64; bins];
+        self.for_each(|v| hist[bin(v)] += 1);
+        hist
+    }
+
+    fn sum(&self, f: &dyn Fn(f32) -> f64) -> f64 {
+        self.values().map(f).sum()
     }
 }
 

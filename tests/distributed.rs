@@ -104,11 +104,17 @@ fn shared_nodes_drawn_whole_are_drawn_in_parts() {
 }
 
 #[test]
+fn the_derived_transfer_function_and_framing_are_the_whole_volumes() {
+    // Made from histograms and sums over every rank's samples: the same function, the same zoom.
+    for (name, n) in [("cthead", 4), ("hipip", 3)] {
+        let mut scene = common::preset(name, 96).reference();
+        scene.transfer = None;
+        matches_one_process(&scene, n, &format!("{name}, derived transfer function"));
+    }
+}
+
+#[test]
 fn scenes_the_ranks_cannot_render_alike_are_refused() {
-    let mut scene = common::preset("neghip", 32);
-    scene.transfer = None;
-    let e = bonvol::distributed::check_scene(&scene).unwrap_err().to_string();
-    assert!(e.contains("transfer function"), "{e}");
     let mut scene = common::preset("neghip", 32);
     scene.shading.enabled = true;
     assert!(bonvol::distributed::check_scene(&scene).unwrap_err().to_string().contains("shad"));

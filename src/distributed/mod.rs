@@ -15,6 +15,7 @@ use crate::framebuffer::Framebuffer;
 use crate::prepared::{Prepared, WholeVolume, WorldFrame};
 use crate::scene::{ErrorModel, Scene, SceneError};
 use crate::selection::SelectionCounts;
+use crate::transfer::{SamplePasses, TransferFunction};
 use crate::volume::{SampleSlice, Stats, Volume};
 use crate::with_samples;
 use comm::{Communicator, Reduce};
@@ -67,16 +68,11 @@ pub struct DistributedFrame {
     pub seconds: f64,
 }
 
-/// Refuses what the ranks would draw differently from one process: a derived transfer function
-/// (it reads the whole volume's histogram), shading (its gradients need samples across the parts'
-/// faces) and the optical rule at a non-zero target (it ranks every region against every other).
+/// Refuses what the ranks would draw differently from one process: shading (its gradients need
+/// samples across the parts' faces) and the optical rule at a non-zero target (it ranks every
+/// region against every other).
 pub fn check_scene(scene: &Scene) -> Result<(), DistributedError> {
     let unsupported = |m: &str| Err(DistributedError::Unsupported(m.into()));
-    if scene.transfer.is_none() {
-        return unsupported(
-            "the scene must name its transfer function ([transfer] or --tf): the derived one reads the whole volume",
-        );
-    }
     if scene.shading.enabled {
         return unsupported("shaded scenes are not rendered distributed (gradients need samples across the parts' faces): use --shading off");
     }
@@ -109,9 +105,11 @@ pub fn render(scene: &Scene, comm: &dyn Communicator, draw: DrawPart) -> Result<
     let lo = me.lo.map(|v| v as usize);
     let n = me.cells().map(|c| c as usize + 1);
     let mut local = volume.part(scene.data.time_step, lo, n).map_err(SceneError::from)?;
-    let world = WorldFrame::of(&volume);
+    let (world, grid) = (WorldFrame::of(&volume), (volume.dims(), volume.spacing()));
     drop(volume);
-    let stats = whole_stats(&local, me, cells, comm);
+    let owned = Owned::new(&local, me, cells, comm);
+    let (stats, count) = owned.stats();
+    let derived = scene.transfer.is_none().then(|| owned.derived((stats, count), grid, me.lo));
     // The tables the methods make over the data's range are then the ones one process makes.
     local.widen_range(stats.min, stats.max);
     let load_seconds = start.elapsed().as_secs_f64();
@@ -120,7 +118,7 @@ pub fn render(scene: &Scene, comm: &dyn Communicator, draw: DrawPart) -> Result<
     };
     let mut part_scene = scene.clone();
     part_scene.data.time_step = 0;
-    let whole = WholeVolume { world, stats, offset: me.lo, shared: &shared };
+    let whole = WholeVolume { world, stats, offset: me.lo, shared: &shared, derived };
     let p = Prepared::part(part_scene, local, label.clone(), whole)?;
     let tree_seconds = p.tree_seconds;
 
@@ -175,41 +173,93 @@ pub fn render(scene: &Scene, comm: &dyn Communicator, draw: DrawPart) -> Result<
     })
 }
 
-/// The whole volume's statistics from every rank's owned samples (its cells' lower samples, and
-/// the last plane where its box ends at the volume's end): the count, sum and range, then the
-/// squared deviations from the mean — the two passes [`crate::volume::stats_of`] makes.
-fn whole_stats(part: &Volume, me: PartBox, cells: [u32; 3], comm: &dyn Communicator) -> Stats {
-    let dims = part.dims();
-    let owned = [0, 1, 2].map(|a| (me.cells()[a] + u32::from(me.hi[a] == cells[a])) as usize);
-    let frame = part.data();
-    let rows = |f: &mut dyn FnMut(SampleSlice)| {
-        for z in 0..owned[2] {
-            for y in 0..owned[1] {
-                let start = dims[0] * (y + dims[1] * z);
-                f(frame.sub(start..start + owned[0]));
+/// The samples of a part its rank owns — its cells' lower samples, and the last plane where its
+/// box ends at the volume's end — so that every sample of the volume is counted once over the ranks.
+struct Owned<'a> {
+    frame: SampleSlice<'a>,
+    dims: [usize; 3],
+    take: [usize; 3],
+    comm: &'a dyn Communicator,
+}
+
+impl<'a> Owned<'a> {
+    fn new(part: &'a Volume, me: PartBox, cells: [u32; 3], comm: &'a dyn Communicator) -> Owned<'a> {
+        let take = [0, 1, 2].map(|a| (me.cells()[a] + u32::from(me.hi[a] == cells[a])) as usize);
+        Owned { frame: part.data(), dims: part.dims(), take, comm }
+    }
+
+    /// Calls `f` on each row of owned samples.
+    fn rows(&self, f: &mut dyn FnMut(SampleSlice)) {
+        for z in 0..self.take[2] {
+            for y in 0..self.take[1] {
+                let start = self.dims[0] * (y + self.dims[1] * z);
+                f(self.frame.sub(start..start + self.take[0]));
             }
         }
-    };
-    let (mut n, mut sum, mut lo, mut hi) = (0.0f64, 0.0f64, f64::INFINITY, f64::NEG_INFINITY);
-    rows(&mut |r| {
-        with_samples!(r, s => for v in s {
-            let v = crate::volume::Sample::value(*v) as f64;
-            sum += v;
-            lo = lo.min(v);
-            hi = hi.max(v);
+    }
+
+    /// The whole volume's statistics: the count, sum and range, then the squared deviations from
+    /// the mean — the two passes [`crate::volume::stats_of`] makes, each summed over the ranks.
+    fn stats(&self) -> (Stats, usize) {
+        let (mut n, mut sum, mut lo, mut hi) = (0.0f64, 0.0f64, f64::INFINITY, f64::NEG_INFINITY);
+        self.rows(&mut |r| {
+            with_samples!(r, s => for v in s {
+                let v = crate::volume::Sample::value(*v) as f64;
+                sum += v;
+                lo = lo.min(v);
+                hi = hi.max(v);
+            });
+            n += r.len() as f64;
         });
-        n += r.len() as f64;
-    });
-    let mut add = [n, sum];
-    comm.all_reduce(&mut add, Reduce::Sum);
-    let (mut min, mut max) = ([lo], [hi]);
-    comm.all_reduce(&mut min, Reduce::Min);
-    comm.all_reduce(&mut max, Reduce::Max);
-    let mean = add[1] / add[0].max(1.0);
-    let mut ss = [0.0f64];
-    rows(&mut |r| r.for_each(|v| ss[0] += (v as f64 - mean).powi(2)));
-    comm.all_reduce(&mut ss, Reduce::Sum);
-    Stats { min: min[0] as f32, max: max[0] as f32, mean, std: (ss[0] / add[0].max(1.0)).sqrt() }
+        let mut add = [n, sum];
+        self.comm.all_reduce(&mut add, Reduce::Sum);
+        let (mut min, mut max) = ([lo], [hi]);
+        self.comm.all_reduce(&mut min, Reduce::Min);
+        self.comm.all_reduce(&mut max, Reduce::Max);
+        let mean = add[1] / add[0].max(1.0);
+        let mut ss = [0.0f64];
+        self.rows(&mut |r| r.for_each(|v| ss[0] += (v as f64 - mean).powi(2)));
+        self.comm.all_reduce(&mut ss, Reduce::Sum);
+        let stats = Stats { min: min[0] as f32, max: max[0] as f32, mean, std: (ss[0] / add[0].max(1.0)).sqrt() };
+        (stats, add[0] as usize)
+    }
+
+    /// The transfer function one process derives from the whole volume ([`TransferFunction::default_from`]),
+    /// and the shown samples per plane its framing needs ([`crate::framing::shown_per_plane`]).
+    fn derived(
+        &self,
+        (stats, count): (Stats, usize),
+        (dims, spacing): ([usize; 3], [f32; 3]),
+        offset: [u32; 3],
+    ) -> (TransferFunction, [Vec<u64>; 3]) {
+        let tf = TransferFunction::default_from(self, (stats.min, stats.max), count, (dims, spacing));
+        let offset = offset.map(|v| v as usize);
+        let mut planes =
+            crate::framing::shown_per_plane(self.frame, (self.dims, self.take, offset), &tf, (stats.min, stats.max));
+        for (p, n) in planes.iter_mut().zip(dims) {
+            p.resize(n, 0);
+            let mut all: Vec<f64> = p.iter().map(|&c| c as f64).collect();
+            self.comm.all_reduce(&mut all, Reduce::Sum);
+            *p = all.into_iter().map(|c| c as u64).collect();
+        }
+        (tf, planes)
+    }
+}
+
+impl SamplePasses for Owned<'_> {
+    fn histogram(&self, bins: usize, bin: &dyn Fn(f32) -> usize) -> Vec<u64> {
+        let mut hist = vec![0.0f64; bins];
+        self.rows(&mut |r| r.for_each(|v| hist[bin(v)] += 1.0));
+        self.comm.all_reduce(&mut hist, Reduce::Sum);
+        hist.into_iter().map(|n| n as u64).collect()
+    }
+
+    fn sum(&self, f: &dyn Fn(f32) -> f64) -> f64 {
+        let mut total = [0.0f64];
+        self.rows(&mut |r| r.for_each(|v| total[0] += f(v)));
+        self.comm.all_reduce(&mut total, Reduce::Sum);
+        total[0]
+    }
 }
 
 /// The selection counts summed over the ranks, level by level up to the whole tree's `levels`.
