@@ -89,7 +89,72 @@ pub fn check_scene(scene: &Scene) -> Result<(), DistributedError> {
 pub fn render(scene: &Scene, comm: &dyn Communicator, draw: DrawPart) -> Result<DistributedFrame, DistributedError> {
     check_scene(scene)?;
     let start = Instant::now();
-    // Raw data mapped and not scanned whole: this rank reads its part of the file only.
+    let loaded = load_part(scene, comm)?;
+    let load_seconds = start.elapsed().as_secs_f64();
+    let (partition, me, stats) = (&loaded.partition, loaded.me, loaded.stats);
+    let shared = |tree: &crate::tree::BonTree| {
+        SharedTop::build(partition, comm, tree, stats).map_err(|e| SceneError::Invalid(e.to_string()))
+    };
+    let mut part_scene = scene.clone();
+    part_scene.data.time_step = 0;
+    let whole = WholeVolume { world: loaded.world, stats, offset: me.lo, shared: &shared, derived: loaded.derived };
+    let p = Prepared::part(part_scene, loaded.volume, loaded.label.clone(), whole)?;
+
+    let (fb, work, render_seconds) = draw(&p)?;
+    // The ranks wait for the slowest before they composite: what that costs is load imbalance, not
+    // compositing, and is reported apart.
+    let t = Instant::now();
+    comm.all_reduce(&mut [0.0], Reduce::Sum);
+    let wait_seconds = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let image = composite_image(&p, partition, comm, fb, scene.image.background);
+    let composite_seconds = t.elapsed().as_secs_f64();
+
+    let levels = crate::tree::BonNode::new([0; 3], partition.cells()).level() as usize + 1;
+    let counts = sum_counts(p.selection.counts(), levels, comm);
+    let mut sums = [work.rays, work.segments, work.cells, work.regions].map(|v| v as f64);
+    comm.all_reduce(&mut sums, Reduce::Sum);
+    let [rays, segments, cells, regions] = sums.map(|v| v as u64);
+    let mut total = [p.selection.predicted_total().unwrap_or(0.0)];
+    comm.all_reduce(&mut total, Reduce::Sum);
+    let predicted_rms = p.selection.params().image_error.as_ref().map(|m| m.rms(total[0]));
+    let frame = render_seconds + wait_seconds + composite_seconds;
+    let mut times = [load_seconds, p.tree_seconds, render_seconds, wait_seconds, composite_seconds, frame];
+    comm.all_reduce(&mut times, Reduce::Max);
+    Ok(DistributedFrame {
+        image,
+        label: loaded.label,
+        ranks: comm.size(),
+        part: me,
+        counts,
+        work: cpu::Counts { rays, segments, cells, regions },
+        predicted_rms,
+        load_seconds: times[0],
+        tree_seconds: times[1],
+        render_seconds: times[2],
+        wait_seconds: times[3],
+        composite_seconds: times[4],
+        seconds: times[5],
+    })
+}
+
+/// This rank's part of the scene's volume, with what it knows of the whole.
+struct LoadedPart {
+    partition: Partition,
+    me: PartBox,
+    /// The part's samples (its box's cells' samples, one time step), the range widened to the
+    /// whole's so the tables the methods make over it are the ones one process makes.
+    volume: Volume,
+    world: WorldFrame,
+    stats: Stats,
+    derived: Option<(TransferFunction, [Vec<u64>; 3])>,
+    label: String,
+}
+
+/// Loads the volume for parts (raw data mapped and not scanned whole: this rank reads its part of
+/// the file only), divides it, cuts this rank's part and reduces the whole's statistics (and, for a
+/// scene without its own, the derived transfer function) over the ranks. Collective.
+fn load_part(scene: &Scene, comm: &dyn Communicator) -> Result<LoadedPart, DistributedError> {
     let (volume, label) = {
         let _parts = crate::io::raw::PartLoads::begin();
         scene.load_volume()?
@@ -102,74 +167,39 @@ pub fn render(scene: &Scene, comm: &dyn Communicator, draw: DrawPart) -> Result<
     }
     let partition = Partition::new(cells, comm.size())?;
     let me = partition.part(comm.rank());
-    let lo = me.lo.map(|v| v as usize);
-    let n = me.cells().map(|c| c as usize + 1);
-    let mut local = volume.part(scene.data.time_step, lo, n).map_err(SceneError::from)?;
+    let (lo, n) = (me.lo.map(|v| v as usize), me.cells().map(|c| c as usize + 1));
+    let mut part = volume.part(scene.data.time_step, lo, n).map_err(SceneError::from)?;
     let (world, grid) = (WorldFrame::of(&volume), (volume.dims(), volume.spacing()));
     drop(volume);
-    let owned = Owned::new(&local, me, cells, comm);
+    let owned = Owned::new(&part, me, cells, comm);
     let (stats, count) = owned.stats();
     let derived = scene.transfer.is_none().then(|| owned.derived((stats, count), grid, me.lo));
-    // The tables the methods make over the data's range are then the ones one process makes.
-    local.widen_range(stats.min, stats.max);
-    let load_seconds = start.elapsed().as_secs_f64();
-    let shared = |tree: &crate::tree::BonTree| {
-        SharedTop::build(&partition, comm, tree, stats).map_err(|e| SceneError::Invalid(e.to_string()))
-    };
-    let mut part_scene = scene.clone();
-    part_scene.data.time_step = 0;
-    let whole = WholeVolume { world, stats, offset: me.lo, shared: &shared, derived };
-    let p = Prepared::part(part_scene, local, label.clone(), whole)?;
-    let tree_seconds = p.tree_seconds;
+    part.widen_range(stats.min, stats.max);
+    Ok(LoadedPart { partition, me, volume: part, world, stats, derived, label })
+}
 
-    let (fb, work, render_seconds) = draw(&p)?;
-    // The ranks wait for the slowest before they composite: what that costs is load imbalance, not
-    // compositing, and is reported apart.
-    let t = Instant::now();
-    comm.all_reduce(&mut [0.0], Reduce::Sum);
-    let wait_seconds = t.elapsed().as_secs_f64();
-    let t = Instant::now();
+/// Composites every rank's image of its part in the view's front-to-back order; rank 0 gets the
+/// whole image over `background`. Collective.
+fn composite_image(
+    p: &Prepared,
+    partition: &Partition,
+    comm: &dyn Communicator,
+    fb: Framebuffer,
+    background: [f32; 3],
+) -> Option<Framebuffer> {
     let cam = &p.camera;
     let eye = (cam.projection == crate::camera::Projection::Persp).then(|| p.orbit.to_index(cam.eye));
     let forward = cam.forward / p.orbit.scale;
     let order = partition.front_to_back(|a, plane| low_side_first(eye, forward, a, plane));
     let (w, h) = (fb.width, fb.height);
     let flat: Vec<f32> = fb.pixels.iter().flatten().copied().collect();
-    let image = composite::composite(comm, &partition, &order, flat, (w * h) as usize).map(|px| {
-        let bg = scene.image.background;
+    composite::composite(comm, partition, &order, flat, (w * h) as usize).map(|px| {
+        let bg = background;
         let pixels = px
             .chunks_exact(4)
             .map(|c| [c[0] + (1.0 - c[3]) * bg[0], c[1] + (1.0 - c[3]) * bg[1], c[2] + (1.0 - c[3]) * bg[2], c[3]])
             .collect();
         Framebuffer { width: w, height: h, pixels }
-    });
-    let composite_seconds = t.elapsed().as_secs_f64();
-
-    let levels = crate::tree::BonNode::new([0; 3], cells).level() as usize + 1;
-    let counts = sum_counts(p.selection.counts(), levels, comm);
-    let mut sums = [work.rays, work.segments, work.cells, work.regions].map(|v| v as f64);
-    comm.all_reduce(&mut sums, Reduce::Sum);
-    let [rays, segments, cells_visited, regions] = sums.map(|v| v as u64);
-    let mut total = [p.selection.predicted_total().unwrap_or(0.0)];
-    comm.all_reduce(&mut total, Reduce::Sum);
-    let predicted_rms = p.selection.params().image_error.as_ref().map(|m| m.rms(total[0]));
-    let frame = render_seconds + wait_seconds + composite_seconds;
-    let mut times = [load_seconds, tree_seconds, render_seconds, wait_seconds, composite_seconds, frame];
-    comm.all_reduce(&mut times, Reduce::Max);
-    Ok(DistributedFrame {
-        image,
-        label,
-        ranks: comm.size(),
-        part: me,
-        counts,
-        work: cpu::Counts { rays, segments, cells: cells_visited, regions },
-        predicted_rms,
-        load_seconds: times[0],
-        tree_seconds: times[1],
-        render_seconds: times[2],
-        wait_seconds: times[3],
-        composite_seconds: times[4],
-        seconds: times[5],
     })
 }
 
