@@ -50,6 +50,11 @@ fn four_ranks_draw_the_exact_image_of_one_process() {
         let scene = common::preset(name, 96).reference();
         matches_one_process(&scene, 4, name);
     }
+    // A clip box that cuts through the parts: the ranks clip their rays and nodes alike.
+    let mut scene = common::preset("cthead", 96).reference();
+    scene.selection.clip = Some([20.0, 70.5, 10.0, 200.0, 180.0, 90.0]);
+    let clipped = matches_one_process(&scene, 4, "cthead, clipped");
+    assert!(clipped.skipped > 0 && clipped.regions > 0, "{clipped:?}");
     // The default rule (optical, zero target) and integrator; early termination off, since each
     // rank would stop its rays on its own opacity.
     let mut scene = common::preset("cthead", 96);
