@@ -258,3 +258,70 @@ fn check_structure(
         n.lo, n.hi
     )))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::comm::run_threads;
+    use super::*;
+    use crate::piecewise::PiecewiseLinear;
+    use crate::volume::synthetic::Synthetic;
+
+    /// Every shared node's fit, made from the ranks' parts, is the fit one process's tree has for
+    /// that node — model, range and errors, plain and importance-weighted — and its local node
+    /// covers the node's cut by the rank's box. (The sums are f64 either way: the two agree bit for
+    /// bit in f32 here.)
+    #[test]
+    fn shared_fits_are_the_whole_trees_fits() {
+        let v = Synthetic::parse("hipip-like:40x23x65").unwrap().generate().unwrap();
+        let (lo, hi) = v.range();
+        let importance = PiecewiseLinear::non_negative(vec![[lo, 0.2], [hi, 1.5]]).unwrap();
+        let whole = BonTree::build(&v, 0, Some(&importance)).unwrap();
+        let stats = whole.stats();
+        let cells = v.cells().map(|c| c as u32);
+        let mut worst = 0.0f32;
+        for ranks in [2, 3, 4] {
+            let partition = Partition::new(cells, ranks).unwrap();
+            let tops = run_threads(ranks, |c| {
+                let me = partition.part(c.rank());
+                let part = v.part(0, me.lo.map(|x| x as usize), me.cells().map(|x| x as usize + 1)).unwrap();
+                let tree = BonTree::build(&part, 0, Some(&importance)).unwrap();
+                let top = SharedTop::build(&partition, c, &tree, stats).unwrap();
+                let box_of = |l: u32| (tree.nodes()[l as usize].lo(), tree.nodes()[l as usize].hi());
+                let covered: Vec<Option<CellBox>> = top.nodes.iter().map(|n| n.local.map(box_of)).collect();
+                (top, covered)
+            });
+            assert!(!tops[0].0.nodes.is_empty(), "{ranks} ranks share the root at least");
+            for (rank, (top, covered)) in tops.iter().enumerate() {
+                let me = partition.part(rank);
+                for (n, cover) in top.nodes.iter().zip(covered) {
+                    let i = whole
+                        .nodes()
+                        .iter()
+                        .position(|w| (w.lo(), w.hi()) == (n.lo, n.hi))
+                        .expect("a whole tree's node");
+                    let (got, want) = (n.fit, whole.fit(i));
+                    let pairs = got.corners.iter().zip(&want.corners).map(|(a, b)| (*a, *b)).chain([
+                        (got.min, want.min),
+                        (got.max, want.max),
+                        (got.mean, want.mean),
+                        (got.err_constant, want.err_constant),
+                        (got.err_trilinear, want.err_trilinear),
+                        (got.werr_constant, want.werr_constant),
+                        (got.werr_trilinear, want.werr_trilinear),
+                    ]);
+                    for (a, b) in pairs {
+                        worst = worst.max((a - b).abs() / (hi - lo));
+                    }
+                    assert!(got.err_trilinear > 0.0 && got.werr_trilinear != got.err_trilinear, "node {i}: a real fit");
+                    // The local node is the cut, in the part's cells.
+                    let cut = me.meets(n.lo, n.hi).then(|| {
+                        let c = |a: usize| (n.lo[a].max(me.lo[a]) - me.lo[a], n.hi[a].min(me.hi[a]) - me.lo[a]);
+                        ([c(0).0, c(1).0, c(2).0], [c(0).1, c(1).1, c(2).1])
+                    });
+                    assert_eq!(*cover, cut, "{ranks} ranks, rank {rank}, node {i}");
+                }
+            }
+        }
+        assert!(worst <= 1e-5, "off by {worst} of the range");
+    }
+}
