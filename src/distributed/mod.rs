@@ -192,8 +192,9 @@ fn composite_image(
     let forward = cam.forward / p.orbit.scale;
     let order = partition.front_to_back(|a, plane| low_side_first(eye, forward, a, plane));
     let (w, h) = (fb.width, fb.height);
+    let rects: Vec<composite::Rect> = (0..partition.ranks()).map(|r| screen_rect(p, partition.part(r))).collect();
     let flat: Vec<f32> = fb.pixels.iter().flatten().copied().collect();
-    composite::composite(comm, partition, &order, flat, (w * h) as usize).map(|px| {
+    composite::composite(comm, partition, &order, flat, w as usize, &rects).map(|px| {
         let bg = background;
         let pixels = px
             .chunks_exact(4)
@@ -201,6 +202,41 @@ fn composite_image(
             .collect();
         Framebuffer { width: w, height: h, pixels }
     })
+}
+
+/// The pixels a part of the volume can cover in the view: the bounding rectangle of its corners'
+/// projections and a pixel more (the whole image when a corner is behind a perspective eye).
+fn screen_rect(p: &Prepared, b: PartBox) -> composite::Rect {
+    let cam = &p.camera;
+    let (w, h) = (cam.width as f32, cam.height as f32);
+    let whole = composite::Rect { x0: 0, y0: 0, x1: cam.width, y1: cam.height };
+    let aspect = w / h;
+    let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+    for corner in 0..8 {
+        let at = glam::Vec3::from([0, 1, 2].map(|a| if corner >> a & 1 == 1 { b.hi[a] } else { b.lo[a] } as f32));
+        let d = p.orbit.to_world(at) - cam.eye;
+        // Where `Camera::ray` puts it: screen x and y in units of the half height.
+        let depth = match cam.projection {
+            crate::camera::Projection::Ortho => 1.0,
+            crate::camera::Projection::Persp => d.dot(cam.forward),
+        };
+        if depth <= 1e-6 {
+            return whole;
+        }
+        let (sx, sy) = (d.dot(cam.right) / depth / cam.half_height, d.dot(cam.up) / depth / cam.half_height);
+        let px = [(sx / aspect + 1.0) * w / 2.0 - 0.5, (1.0 - sy) * h / 2.0 - 0.5];
+        for k in 0..2 {
+            lo[k] = lo[k].min(px[k]);
+            hi[k] = hi[k].max(px[k]);
+        }
+    }
+    let clamp = |v: f32, n: u32| v.clamp(0.0, n as f32) as u32;
+    composite::Rect {
+        x0: clamp(lo[0].floor() - 1.0, cam.width),
+        y0: clamp(lo[1].floor() - 1.0, cam.height),
+        x1: clamp(hi[0].ceil() + 2.0, cam.width),
+        y1: clamp(hi[1].ceil() + 2.0, cam.height),
+    }
 }
 
 /// The samples of a part its rank owns — its cells' lower samples, and the last plane where its
