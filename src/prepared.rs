@@ -110,18 +110,7 @@ impl Prepared {
             Some((tf, _)) if scene.transfer.is_none() => tf.clone(),
             _ => resolve_transfer(&scene, &volume, step, &stats)?,
         };
-        let importance = match &scene.importance {
-            None => None,
-            Some(i) => {
-                let f = PiecewiseLinear::non_negative(i.points.clone())?;
-                Some(if i.normalized {
-                    let span = (stats.max - stats.min).max(f32::MIN_POSITIVE);
-                    PiecewiseLinear::non_negative(f.points().iter().map(|p| [stats.min + p[0] * span, p[1]]).collect())?
-                } else {
-                    f
-                })
-            }
-        };
+        let importance = importance_of(&scene, &stats)?;
         validate(&scene)?;
         if let (Some(c), None) = (scene.selection.clip, &whole) {
             let cells = volume.cells();
@@ -131,21 +120,7 @@ impl Prepared {
                 )));
             }
         }
-        let (world, orbit) = match &whole {
-            None => (WorldFrame::of(&volume), WorldFrame::of(&volume)),
-            Some(w) => {
-                let offset = Vec3::from(w.offset.map(|v| v as f32));
-                (WorldFrame { scale: w.world.scale, origin: w.world.origin + offset * w.world.scale }, w.world)
-            }
-        };
-        let unframed = place_camera(&scene.camera, &scene.image, &orbit, 1.0);
-        let framing = match (&scene.transfer, &whole) {
-            (Some(_), _) => 1.0,
-            (None, None) => crate::framing::framing_zoom(&volume, frame, &tf, &world, &unframed),
-            (None, Some(w)) => {
-                w.derived.as_ref().map_or(1.0, |d| crate::framing::framing_from(&d.1, &orbit, &unframed))
-            }
-        };
+        let (world, orbit, framing) = frames(&scene, &volume, frame, &tf, whole.as_ref());
         let camera = place_camera(&scene.camera, &scene.image, &orbit, framing);
         let start = Instant::now();
         let tree = BonTree::build(&volume, step, importance.as_ref())?;
@@ -237,6 +212,43 @@ impl Prepared {
     pub fn samples(&self) -> SampleSlice<'_> {
         self.volume.frame(self.time_step).expect("time step validated in Prepared::new")
     }
+}
+
+/// The scene's importance function, its points mapped onto the data range `stats` spans when they
+/// are fractions of it.
+fn importance_of(scene: &Scene, stats: &Stats) -> Result<Option<PiecewiseLinear>, SceneError> {
+    let Some(i) = &scene.importance else { return Ok(None) };
+    let f = PiecewiseLinear::non_negative(i.points.clone())?;
+    if !i.normalized {
+        return Ok(Some(f));
+    }
+    let span = (stats.max - stats.min).max(f32::MIN_POSITIVE);
+    Ok(Some(PiecewiseLinear::non_negative(f.points().iter().map(|p| [stats.min + p[0] * span, p[1]]).collect())?))
+}
+
+/// The volume's world frame, the frame the camera orbits (the whole volume's, for a part) and the
+/// default view's zoom: with the derived transfer function, the one that frames what it shows.
+fn frames(
+    scene: &Scene,
+    volume: &Volume,
+    frame: SampleSlice,
+    tf: &TransferFunction,
+    whole: Option<&WholeVolume>,
+) -> (WorldFrame, WorldFrame, f32) {
+    let (world, orbit) = match whole {
+        None => (WorldFrame::of(volume), WorldFrame::of(volume)),
+        Some(w) => {
+            let offset = Vec3::from(w.offset.map(|v| v as f32));
+            (WorldFrame { scale: w.world.scale, origin: w.world.origin + offset * w.world.scale }, w.world)
+        }
+    };
+    let unframed = || place_camera(&scene.camera, &scene.image, &orbit, 1.0);
+    let framing = match (&scene.transfer, whole) {
+        (Some(_), _) => 1.0,
+        (None, None) => crate::framing::framing_zoom(volume, frame, tf, &world, &unframed()),
+        (None, Some(w)) => w.derived.as_ref().map_or(1.0, |d| crate::framing::framing_from(&d.1, &orbit, &unframed())),
+    };
+    (world, orbit, framing)
 }
 
 /// The transfer function a scene asks for on time step `step`: its own (rescaled from fractions
