@@ -1,0 +1,214 @@
+//! The optical error model's rule: refinement of the region with the largest bound until the bounds
+//! sum to the target's budget (or, at a zero budget, a sweep in the tree's order), and the rule
+//! for one node at a zero target.
+
+use super::{fixed_decision, node_error, Decision, Model, SelectionParams};
+use crate::error_model::ImageErrorModel;
+use crate::tree::BonTree;
+
+/// The optical rule at a zero target for one node: the coarsest model whose bound is zero, which is
+/// what refining every region with a bound makes ([`refine_to`]'s sweep).
+pub(super) fn exact_optical_rule(bound: impl Fn(Model) -> f64) -> Decision {
+    if bound(Model::Constant) <= 0.0 {
+        Decision::Constant
+    } else if bound(Model::Trilinear) <= 0.0 {
+        Decision::Trilinear
+    } else {
+        Decision::Descend
+    }
+}
+
+/// The optical error model's rule: starting from the root drawn with its constant model, refine the
+/// region with the largest error bound (to within a quarter octave, [`RefinementQueue`]) — constant
+/// to trilinear (when that fit is better), trilinear to children — until the summed bound is within
+/// the budget of `target` image RMS. The order of refinements does not depend on the target, and
+/// each target stops at the first point where the sum is within it, so a smaller target refines a
+/// superset: the selection is monotone. Returns the decisions and each drawn region's bound.
+///
+/// A budget of zero refines every region with a bound, in whatever order: there the nodes are swept
+/// in the tree's order instead (parents before children), which makes the same cut reading each node
+/// once, in storage order — the largest-first order reads them all over the tree, which a tree
+/// paged from scratch files ([`crate::scratch_heap`]) cannot afford.
+pub(super) fn optical_decisions(
+    tree: &BonTree,
+    params: &SelectionParams,
+    model: &ImageErrorModel,
+    target: f32,
+    exact: f32,
+) -> (Vec<Decision>, Option<Vec<f64>>) {
+    let budget = model.budget(target);
+    refine_to(tree, params, model, budget, exact, budget <= 0.0)
+}
+
+/// [`optical_decisions`] to `budget`, swept in the tree's order (`sweep`, for a zero budget) or
+/// largest bound first.
+fn refine_to(
+    tree: &BonTree,
+    params: &SelectionParams,
+    model: &ImageErrorModel,
+    budget: f64,
+    exact: f32,
+    sweep: bool,
+) -> (Vec<Decision>, Option<Vec<f64>>) {
+    let mut r = Refinement {
+        tree,
+        params,
+        model,
+        exact,
+        decisions: vec![Decision::Unreached; tree.nodes().len()],
+        errors: vec![0.0; tree.nodes().len()],
+        trilinear: vec![0.0; tree.nodes().len()],
+        queue: (!sweep).then(RefinementQueue::new),
+        total: 0.0,
+        open: 0,
+    };
+    r.reach(0);
+    if sweep {
+        let n = tree.nodes().len();
+        let progress = crate::progress::Task::start(crate::progress::Step::Select, n);
+        for i in 0..n {
+            while r.errors[i] > 0.0 && matches!(r.decisions[i], Decision::Constant | Decision::Trilinear) {
+                r.refine(i);
+            }
+            if i % (1 << 16) == 0 {
+                progress.advance((1 << 16).min(n - i));
+            }
+        }
+    } else {
+        while r.open > 0 && r.total > budget {
+            let Some(i) = r.queue.as_mut().and_then(RefinementQueue::pop) else { break };
+            r.refine(i);
+        }
+    }
+    (r.decisions, Some(r.errors))
+}
+
+/// The regions waiting for refinement, largest bound first — to within a quarter of an octave: a
+/// bucket per value of a bound's top 13 bits (exponent and 2 mantissa bits), last in first out within
+/// a bucket. The order is still fixed by the tree alone (what monotonicity needs) and a pop costs
+/// O(1), where a binary heap over a million regions spent most of the selection's time.
+struct RefinementQueue {
+    buckets: Vec<Vec<u32>>,
+    /// No bucket above this one holds anything.
+    top: usize,
+}
+
+impl RefinementQueue {
+    fn new() -> RefinementQueue {
+        RefinementQueue { buckets: vec![Vec::new(); 1 << 13], top: 0 }
+    }
+
+    /// Queues node `i` with bound `q` (positive and finite, so its bits order like its value).
+    fn push(&mut self, q: f64, i: usize) {
+        let b = (q.to_bits() >> 50) as usize;
+        self.buckets[b].push(i as u32);
+        self.top = self.top.max(b);
+    }
+
+    fn pop(&mut self) -> Option<usize> {
+        loop {
+            if let Some(i) = self.buckets[self.top].pop() {
+                return Some(i as usize);
+            }
+            if self.top == 0 {
+                return None;
+            }
+            self.top -= 1;
+        }
+    }
+}
+
+/// The state of [`optical_decisions`]: the current cut, its regions' bounds and their sum.
+struct Refinement<'a> {
+    tree: &'a BonTree,
+    params: &'a SelectionParams,
+    model: &'a ImageErrorModel,
+    exact: f32,
+    decisions: Vec<Decision>,
+    errors: Vec<f64>,
+    /// A constant region's bound as trilinear, found when it is reached: the bound needs the
+    /// model's corners, which most nodes refit from their samples, and the children of one node,
+    /// reached together, read their samples together (later, in the queue's order, each would miss
+    /// the cache on its own).
+    trilinear: Vec<f64>,
+    /// The regions waiting, largest bound first (none in a sweep).
+    queue: Option<RefinementQueue>,
+    total: f64,
+    /// Regions of the cut with a non-zero bound (the sum is exactly zero when there are none).
+    open: usize,
+}
+
+impl Refinement<'_> {
+    fn reach(&mut self, i: usize) {
+        match fixed_decision(&self.tree.nodes()[i], &self.tree.errors(i).0, self.params) {
+            Some(d) => self.decisions[i] = d,
+            None => {
+                let bound = |model| node_error(self.tree, i, model, self.params, self.model, self.exact);
+                let constant = bound(Model::Constant);
+                // Only a region with an error is refined.
+                self.trilinear[i] = if constant > 0.0 { bound(Model::Trilinear) } else { 0.0 };
+                self.draw(i, constant, Model::Constant)
+            }
+        }
+    }
+
+    /// Draws node `i` with `model`, whose bound is `q`.
+    fn draw(&mut self, i: usize, q: f64, model: Model) {
+        self.decisions[i] = if model == Model::Constant { Decision::Constant } else { Decision::Trilinear };
+        self.errors[i] = q;
+        if q > 0.0 {
+            self.total += q;
+            self.open += 1;
+            if let Some(queue) = &mut self.queue {
+                queue.push(q, i);
+            }
+        }
+    }
+
+    fn refine(&mut self, i: usize) {
+        let before = self.errors[i];
+        self.total -= before;
+        self.open -= 1;
+        // A constant region goes trilinear when that fit is better.
+        if self.decisions[i] == Decision::Constant && self.trilinear[i] < before {
+            self.draw(i, self.trilinear[i], Model::Trilinear);
+        } else {
+            self.decisions[i] = Decision::Descend;
+            self.errors[i] = 0.0;
+            for c in self.tree.children(i) {
+                self.reach(c);
+            }
+        }
+        if self.open == 0 {
+            self.total = 0.0;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::EXACT_EPS;
+    use super::*;
+
+    /// At a zero budget, the sweep in the tree's order makes the cut that largest-first refinement
+    /// makes, bound for bound — over smooth, odd-sized and opaque volumes, oblique views.
+    #[test]
+    fn a_zero_budget_sweep_makes_the_largest_first_cut() {
+        for spec in ["hipip-like:33", "odd:17x6x11", "sphere:24"] {
+            let mut scene = crate::scene::Scene::default();
+            scene.data.synthetic = Some(spec.into());
+            (scene.camera.azimuth, scene.camera.elevation) = (30.0, 25.0);
+            let prepared = scene.prepare().unwrap();
+            let (tree, params) = (&prepared.tree, prepared.selection.params());
+            let model = params.image_error.as_ref().unwrap();
+            let stats = tree.stats();
+            let exact = EXACT_EPS * stats.min.abs().max(stats.max.abs());
+            let (swept, swept_bounds) = refine_to(tree, params, model, 0.0, exact, true);
+            let (queued, queued_bounds) = refine_to(tree, params, model, 0.0, exact, false);
+            assert_eq!(swept, queued, "{spec}");
+            assert_eq!(swept_bounds, queued_bounds, "{spec}");
+            let descended = swept.iter().filter(|d| **d == Decision::Descend).count();
+            assert!(descended > 10, "{spec}: the cut refines ({descended} nodes descended)");
+        }
+    }
+}
