@@ -40,9 +40,11 @@ fn tree_bytes(dims: [usize; 3]) -> u64 {
     let per_node = std::mem::size_of::<BonNode>() as u64 + SELECTION_BYTES_PER_NODE;
     // The nodes below level 2 keep their range and errors instead of a fit.
     let refitted = nodes - kept_fits;
-    // The fit index: 12 bytes per 64 nodes.
+    // The fit index: 12 bytes per 64 nodes; the selection's drawn cells, a bit per sample.
     let index = nodes.div_ceil(64) * 12;
+    let drawn_cells = dims.iter().map(|&n| n as u64).product::<u64>().div_ceil(64) * 8;
     nodes * per_node
+        + drawn_cells
         + kept_fits * std::mem::size_of::<NodeFit>() as u64
         + refitted * std::mem::size_of::<NodeErrors>() as u64
         + index

@@ -104,6 +104,31 @@ fn transparent_and_clipped_regions_are_skipped() {
     assert!((0.1..0.2).contains(&ratio), "clipped ratio {ratio}");
 }
 
+/// The selection's bit per drawn cell is set for exactly the cells it draws one by one (what the
+/// CPU ray caster's cell walk skips by), with a transfer function, a clip box, and dims that leave
+/// lone cells.
+#[test]
+fn drawn_cells_are_the_cells_drawn() {
+    let opacity = PiecewiseLinear::non_negative(vec![[0.5, 0.0], [0.6, 1.0]]).unwrap();
+    let clip = ClipBox { lo: [2.5, 0.0, 1.0], hi: [15.5, 14.0, 30.0] };
+    for (spec, clip) in [("sphere:33", None), ("sphere:33", Some(clip)), ("hipip-like:21x18x25", Some(clip))] {
+        let v = Synthetic::parse(spec).unwrap().generate().unwrap();
+        let tree = BonTree::build(&v, 0, None).unwrap();
+        let s = select(&v, &tree, SelectionParams { opacity: Some(opacity.clone()), clip, ..tol(0.0, false) });
+        let (frame, [nx, ny, _]) = (v.frame(0).unwrap(), v.dims());
+        let mut cells = 0;
+        s.visit_front_to_back(&tree, frame, v.dims(), ViewOrder::Direction(Vec3::ONE), |r| {
+            if let Region::Cell { cell } = r {
+                let index = cell[0] as usize + nx * (cell[1] as usize + ny * cell[2] as usize);
+                assert!(s.drawn_cells().contains(index), "{spec}: cell {cell:?} drawn, its bit clear");
+                cells += 1;
+            }
+        });
+        assert!(cells > 0 && cells == s.counts().cells, "{spec}: {cells} cells visited");
+        assert_eq!(s.drawn_cells().count(), cells, "{spec}: bits set beyond the cells drawn");
+    }
+}
+
 /// Regions come front to back: along the view direction, no drawn region is entirely behind a later one.
 #[test]
 fn front_to_back_order_is_valid() {

@@ -6,22 +6,33 @@
 //! so the segments telescope exactly as the tree walk's do.
 
 use super::ray::{first_crossing, Frame, RayState};
+use crate::selection::DrawnCells;
 use crate::volume::Sample;
 use crate::with_samples;
 
-/// Walks every cell the ray crosses between `t0` and `t1`.
+/// Walks every cell the ray crosses between `t0` and `t1`, each skipped by its samples' range.
 pub(crate) fn walk(f: &Frame, r: &mut RayState, t0: f32, t1: f32) {
-    walk_box(f, r, [0; 3], f.cells, t0, t1);
+    with_samples!(f.samples, s => walk_samples(f, r, s, None, ([0; 3], f.cells), (t0, t1)))
 }
 
 /// Walks the cells of the box `[lo, hi)` (cell indices) that the ray crosses between `ta` and `tb`,
-/// which lie inside the box.
-pub(crate) fn walk_box(f: &Frame, r: &mut RayState, lo: [u32; 3], hi: [u32; 3], ta: f32, tb: f32) {
-    with_samples!(f.samples, s => walk_samples(f, r, s, (lo, hi), (ta, tb)))
+/// which lie inside the box and which the selection draws as cells: those it does not draw are
+/// skipped by its bit ([`crate::selection::DrawnCells`]), their samples unread.
+pub(crate) fn walk_selected(f: &Frame, r: &mut RayState, lo: [u32; 3], hi: [u32; 3], ta: f32, tb: f32) {
+    let drawn = Some(f.p.selection.drawn_cells());
+    with_samples!(f.samples, s => walk_samples(f, r, s, drawn, (lo, hi), (ta, tb)))
 }
 
-/// [`walk_box`] over the samples in their stored type; a cell's index follows its steps.
-fn walk_samples<T: Sample>(f: &Frame, r: &mut RayState, s: &[T], (lo, hi): ([u32; 3], [u32; 3]), (ta, tb): (f32, f32)) {
+/// The walk over the samples in their stored type; a cell's index follows its steps. With `drawn`,
+/// a cell is drawn when its bit says so; without, when its samples' range is not transparent.
+fn walk_samples<T: Sample>(
+    f: &Frame,
+    r: &mut RayState,
+    s: &[T],
+    drawn: Option<&DrawnCells>,
+    (lo, hi): ([u32; 3], [u32; 3]),
+    (ta, tb): (f32, f32),
+) {
     let (sy, sz) = (f.dims[0], f.dims[0] * f.dims[1]);
     let stride = [1, sy, sz];
     let mut cell = [0u32; 3];
@@ -36,9 +47,15 @@ fn walk_samples<T: Sample>(f: &Frame, r: &mut RayState, s: &[T], (lo, hi): ([u32
         let a = first_crossing(t_next);
         let t_exit = t_next[a].min(tb);
         if t_exit > t {
-            let c = &s[base..base + sz + sy + 2];
-            let corners = [0, 1, sy, sy + 1, sz, sz + 1, sz + sy, sz + sy + 1].map(|k| c[k].value());
-            r.cell_with(f, cell, corners, t, t_exit);
+            let corners = || {
+                let c = &s[base..base + sz + sy + 2];
+                [0, 1, sy, sy + 1, sz, sz + 1, sz + sy, sz + sy + 1].map(|k| c[k].value())
+            };
+            match drawn {
+                None => r.cell_with(f, cell, corners(), t, t_exit),
+                Some(d) if d.contains(base) => r.drawn_cell(f, cell, corners(), t, t_exit),
+                Some(_) => r.skipped_cell(t, t_exit),
+            }
             if r.done(f) {
                 return;
             }

@@ -194,21 +194,41 @@ impl RayState {
         self.counts.segments += 1;
     }
 
-    /// A cell: skipped when its whole range is transparent, else integrated with its 8 samples.
-    pub fn cell(&mut self, f: &Frame, c: [u32; 3], ta: f32, tb: f32) {
-        self.cell_with(f, c, f.cell_corners(c), ta, tb)
-    }
-
-    /// [`RayState::cell`] with the cell's samples at hand.
+    /// A cell of the whole grid: skipped when its samples' range is transparent, else integrated.
     #[inline]
     pub fn cell_with(&mut self, f: &Frame, c: [u32; 3], corners: [f32; 8], ta: f32, tb: f32) {
+        let (lo, hi) = corners.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        if tb > ta && f.zero.is_zero_over(lo, hi) {
+            return self.skipped_cell(ta, tb);
+        }
+        self.drawn_cell(f, c, corners, ta, tb)
+    }
+
+    /// A cell of the selection: integrated when the selection draws it, else skipped without
+    /// reading its samples.
+    #[inline]
+    pub fn selected_cell(&mut self, f: &Frame, c: [u32; 3], ta: f32, tb: f32) {
+        let index = c[0] as usize + f.dims[0] * (c[1] as usize + f.dims[1] * c[2] as usize);
+        if f.p.selection.drawn_cells().contains(index) {
+            self.drawn_cell(f, c, f.cell_corners(c), ta, tb)
+        } else {
+            self.skipped_cell(ta, tb)
+        }
+    }
+
+    /// A cell passed over (transparent or clipped).
+    #[inline]
+    pub fn skipped_cell(&mut self, ta: f32, tb: f32) {
+        self.counts.cells += 1;
+        self.leaf(ta, tb);
+    }
+
+    /// A cell known to be drawn, integrated with its 8 samples.
+    #[inline]
+    pub fn drawn_cell(&mut self, f: &Frame, c: [u32; 3], corners: [f32; 8], ta: f32, tb: f32) {
         self.counts.cells += 1;
         self.leaf(ta, tb);
         if tb <= ta {
-            return;
-        }
-        let (lo, hi) = corners.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-        if f.zero.is_zero_over(lo, hi) {
             return;
         }
         let grads = f.central_gradients.then(|| {

@@ -6,7 +6,7 @@
 //! (`(plane − o)/d`), never accumulated, and the octant the ray starts in comes from comparing the
 //! entry `t` with those crossings, so the segments of one node telescope exactly from entry to exit.
 //! Level-1 nodes are walked the same way over their cells. A node of level ≤ [`CELL_WALK_LEVEL`]
-//! that the selection draws wholly as cells is walked cell to cell instead ([`grid::walk_box`]):
+//! that the selection draws wholly as cells is walked cell to cell instead ([`grid::walk_selected`]):
 //! its transparent cells are skipped one by one rather than as nodes, which costs less than
 //! descending through up to three levels per cell (the CT head's VTK view: 2.9 M node visits for 7.3 M,
 //! 0.75× the frame).
@@ -58,11 +58,11 @@ pub(crate) fn node(f: &Frame, r: &mut RayState, i: usize, ta: f32, tb: f32) {
         }
         Decision::Cell => {
             r.counts.regions -= 1;
-            r.cell(f, n.lo(), ta, tb)
+            r.selected_cell(f, n.lo(), ta, tb)
         }
         // A small subtree drawn cell by cell: stepping from cell to cell costs less than the descent.
         Decision::Descend if n.level() <= CELL_WALK_LEVEL && f.p.selection.drawn_by_cells(i) => {
-            grid::walk_box(f, r, n.lo(), n.hi(), ta, tb)
+            grid::walk_selected(f, r, n.lo(), n.hi(), ta, tb)
         }
         Decision::Descend => descend(f, r, n, ta, tb),
     }
@@ -105,7 +105,7 @@ fn descend(f: &Frame, r: &mut RayState, n: &BonNode, ta: f32, tb: f32) {
         if t_next > t {
             if level == 1 {
                 let c = [0, 1, 2].map(|k| lo[k] + ((octant >> k) & 1));
-                r.cell(f, c, t, t_next);
+                r.selected_cell(f, c, t, t_next);
             } else {
                 let child = n.first_child() as usize + RANK[mask as usize][octant as usize] as usize;
                 if matches!(decisions[child], Decision::Empty | Decision::Clipped | Decision::Unreached) {

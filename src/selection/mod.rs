@@ -26,10 +26,13 @@
 //! the front-to-back order of a node's children in [`view_order`].
 
 mod distributed;
+mod drawn_cells;
 mod optical;
 mod view_order;
 
 use distributed::distributed_decisions;
+pub use drawn_cells::DrawnCells;
+use drawn_cells::DrawnCellsBuilder;
 use optical::optical_decisions;
 pub use view_order::ViewOrder;
 
@@ -155,6 +158,8 @@ pub struct Selection {
     /// Per node: every region drawn inside it is a cell (no constant or trilinear model below), so a
     /// ray may walk it cell by cell instead of node by node.
     by_cells: Vec<bool>,
+    /// The cells drawn one by one, for rays that walk them.
+    drawn_cells: DrawnCells,
     /// With a distributed volume: the local nodes drawn with a shared node's model (sorted by
     /// index), and one past the largest index.
     shared_fits: Vec<(u32, NodeFit)>,
@@ -182,7 +187,9 @@ impl Selection {
             }
             _ => (paper_decisions(tree, &params, exact), None, Vec::new()),
         };
-        let mut counts = tally(tree, samples, dims, &params, &decisions);
+        let marks = DrawnCellsBuilder::new(dims);
+        let mut counts = tally(tree, samples, dims, &params, &decisions, &marks);
+        let drawn_cells = marks.finish();
         let predicted_total = params.image_error.as_ref().map(|m| {
             let bound = |i: usize, model| {
                 bounds.as_ref().map_or_else(|| node_error(tree, i, model, &params, m, exact), |b| b[i])
@@ -222,6 +229,7 @@ impl Selection {
             small,
             small_fits,
             by_cells,
+            drawn_cells,
             shared_fits,
             shared_end,
             counts,
@@ -275,6 +283,12 @@ impl Selection {
     #[inline]
     pub fn drawn_by_cells(&self, i: usize) -> bool {
         self.by_cells[i]
+    }
+
+    /// The cells drawn one by one (indexed by their lower corner's sample index).
+    #[inline]
+    pub fn drawn_cells(&self) -> &DrawnCells {
+        &self.drawn_cells
     }
 
     /// Region counts by model and level.
@@ -422,6 +436,7 @@ fn tally(
     dims: [usize; 3],
     params: &SelectionParams,
     decisions: &[Decision],
+    marks: &DrawnCellsBuilder,
 ) -> SelectionCounts {
     use rayon::prelude::*;
     let nodes = tree.nodes();
@@ -430,7 +445,8 @@ fn tally(
         let by_level = (0..levels).map(|l| LevelRegions { level: l as u32, ..Default::default() }).collect();
         SelectionCounts { by_level, ..Default::default() }
     };
-    // Per node in parallel (a refined level-1 node tests each of its cells), summed per level.
+    // Per node in parallel (a refined level-1 node tests each of its cells, marking those drawn),
+    // summed per level.
     let mut counts = nodes
         .par_iter()
         .zip(decisions.par_iter())
@@ -442,10 +458,13 @@ fn tally(
             match d {
                 Decision::Constant => lvl.constant += 1,
                 Decision::Trilinear => lvl.trilinear += 1,
-                Decision::Cell => lvl.cells += 1,
+                Decision::Cell => {
+                    lvl.cells += 1;
+                    marks.mark(n.lo());
+                }
                 Decision::Empty | Decision::Clipped => lvl.skipped += 1,
                 Decision::Descend if n.level() == 1 => {
-                    let (drawn, skipped) = count_cells(n, samples, dims, params);
+                    let (drawn, skipped) = count_cells(n, samples, dims, params, marks);
                     let l0 = &mut counts.by_level[0];
                     l0.cells += drawn;
                     l0.skipped += skipped;
@@ -507,14 +526,22 @@ fn drawn_by_cells(tree: &BonTree, decisions: &[Decision]) -> Vec<bool> {
     by_cells
 }
 
-/// Drawn and skipped cells of a refined level-1 node.
-fn count_cells(n: &BonNode, samples: SampleSlice, dims: [usize; 3], params: &SelectionParams) -> (u64, u64) {
-    if params.clip.is_none() && params.opacity.is_none() {
-        return (n.cell_count(), 0);
-    }
+/// Drawn and skipped cells of a refined level-1 node; the drawn ones marked.
+fn count_cells(
+    n: &BonNode,
+    samples: SampleSlice,
+    dims: [usize; 3],
+    params: &SelectionParams,
+    marks: &DrawnCellsBuilder,
+) -> (u64, u64) {
+    let test = params.clip.is_some() || params.opacity.is_some();
     let mut skipped = 0;
     for cell in ViewOrder::Direction(Vec3::ONE).cells_in(n) {
-        skipped += u64::from(cell_skipped(cell, samples, dims, params));
+        if test && cell_skipped(cell, samples, dims, params) {
+            skipped += 1;
+        } else {
+            marks.mark(cell);
+        }
     }
     (n.cell_count() - skipped, skipped)
 }
