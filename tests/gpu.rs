@@ -283,8 +283,9 @@ fn exhausted_memory_is_a_clear_error() {
 
 /// The GLSL optical model against the Rust one, segment by segment: 10 000 random trilinear patches
 /// (turning points, breakpoint crossings), lengths from 1e−3 to 64 voxels, through random transfer
-/// functions with steps, for the accurate and the paper integrator (the GPU's `fast` is `accurate`),
-/// to 2e−6 per channel — where image bounds (5e−4 RMS) would average a wrong term away.
+/// functions with steps, for the accurate, the fast (on the device: `accurate` at
+/// [`bonvol::optics::Optics::device_tolerance`]) and the paper integrator, to 2e−6 per channel —
+/// where image bounds (5e−4 RMS) would average a wrong term away.
 #[test]
 fn each_segment_matches_the_cpu_integrator() {
     use bonvol::gpu::segment_pin::{PinSegment, SegmentPin};
@@ -301,7 +302,9 @@ fn each_segment_matches_the_cpu_integrator() {
             state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (state >> 40) as f32 / (1u64 << 24) as f32
         };
-        for (case, integrator) in [(0, Integrator::Accurate), (1, Integrator::Accurate), (2, Integrator::Paper)] {
+        let cases =
+            [(0, Integrator::Accurate), (1, Integrator::Accurate), (1, Integrator::Fast), (2, Integrator::Paper)];
+        for (case, integrator) in cases {
             // A transfer function over [0, 1] with a step and ramps of random colour and opacity.
             let mut points = vec![[0.0, rnd(), rnd(), rnd(), 0.0]];
             let step = 0.3 + 0.4 * rnd();
@@ -329,11 +332,17 @@ fn each_segment_matches_the_cpu_integrator() {
                 })
                 .collect();
             let gpu = pin.integrate(&p, &segments).unwrap();
+            // What the device computes for `fast`: the bisection at the device's tolerance.
+            let mut cpu = p.optics.clone();
+            if integrator == Integrator::Fast {
+                (cpu.integrator, cpu.tolerance) = (Integrator::Accurate, p.optics.device_tolerance());
+                assert!(cpu.tolerance > p.optics.tolerance, "fast on the device is accurate's bisection, looser");
+            }
             let mut worst = (0.0f32, 0usize);
             for (k, (seg, g)) in segments.iter().zip(&gpu).enumerate() {
                 let u0 = Vec3::new(seg.u0_length[0], seg.u0_length[1], seg.u0_length[2]);
                 let du = Vec3::new(seg.du[0], seg.du[1], seg.du[2]);
-                let c = p.optics.integrate(&Patch::new(seg.corners, u0, du, Vec3::ONE), seg.u0_length[3], Vec3::Z);
+                let c = cpu.integrate(&Patch::new(seg.corners, u0, du, Vec3::ONE), seg.u0_length[3], Vec3::Z);
                 let d = (0..3).map(|i| (c.rgb[i] - g.rgb[i]).abs()).fold((c.alpha - g.alpha).abs(), f32::max);
                 if d > worst.0 {
                     worst = (d, k);

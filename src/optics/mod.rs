@@ -32,9 +32,13 @@
 //!   it, and two-sided Blinn–Phong lighting jumps where the gradient turns edge-on to the eye, which
 //!   one midpoint would decide for a whole piece.
 //!
-//! The GLSL renderers mirror this file and tests pin them to it, with one exception: the table has
-//! no device copy yet, so the GPU integrates `fast` as `accurate` (about 1e−4 RMS from the CPU's
-//! `fast`, inside the GPU-against-CPU bounds).
+//! The GLSL renderers mirror this file and tests pin them to it, with one exception: the GPU
+//! integrates `fast` as `accurate`'s bisection, accepting a step at the fast integrator's own
+//! tolerance for halves ([`Optics::device_tolerance`]) instead of looking pieces up in the table.
+//! A table read is a gather across the lanes of a CPU driver's SIMD batch, about 40 of them per
+//! segment: the table mirrored (the branch `gpu-fast-table`) was 1.7× *slower* than `accurate` on
+//! lavapipe, while the looser bisection is 0.6× (neghip) and 0.87× (cthead) of `accurate`'s time on
+//! the VTK views, 512², within 4e−5 per channel of `accurate` there — as close as the CPU's `fast`.
 
 pub mod patch;
 mod preint;
@@ -147,6 +151,18 @@ impl Optics {
             Integrator::Paper => self.paper(patch, length, view),
             Integrator::Fast if self.shading.is_none() => self.integrate_tabulated(&patch.cubic, length, None, 1.0).0,
             Integrator::Accurate | Integrator::Fast => self.accurate(patch, length, view),
+        }
+    }
+
+    /// The tolerance the GPU's bisection accepts a step at: for unshaded `fast`, the fast
+    /// integrator's tolerance for a halved piece ([`FAST_TOLERANCE`]), since the device integrates
+    /// `fast` by bisection (see the module's last paragraph); otherwise `accurate`'s, as the CPU's
+    /// `fast` integrates shaded pieces.
+    pub fn device_tolerance(&self) -> f32 {
+        if self.integrator == Integrator::Fast && self.shading.is_none() {
+            FAST_TOLERANCE
+        } else {
+            self.tolerance
         }
     }
 
