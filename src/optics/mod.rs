@@ -40,11 +40,13 @@
 //! lavapipe, while the looser bisection is 0.6× (neghip) and 0.87× (cthead) of `accurate`'s time on
 //! the VTK views, 512², within 4e−5 per channel of `accurate` there — as close as the CPU's `fast`.
 
+mod breakpoints;
 pub mod patch;
 mod preint;
 mod segment_table;
 mod shading;
 
+use breakpoints::Breakpoints;
 pub use patch::{Cubic, Patch};
 pub use segment_table::{Lookup, SegmentTable};
 pub use shading::{GradientSource, Shading};
@@ -107,7 +109,7 @@ pub struct Optics {
     /// Stop a ray once its accumulated opacity reaches this.
     pub termination: f32,
     /// Breakpoints of the transfer function plus the shading range ends, sorted.
-    splits: Vec<f32>,
+    splits: Breakpoints,
     /// The fast integrator's running integrals of `tf`, built on first use (shared by clones).
     segment_table: std::sync::Arc<std::sync::OnceLock<SegmentTable>>,
 }
@@ -130,6 +132,7 @@ impl Optics {
         }
         splits.sort_by(f32::total_cmp);
         splits.dedup();
+        let splits = Breakpoints::new(splits);
         Optics {
             tf,
             integrator,
@@ -169,7 +172,7 @@ impl Optics {
     /// Breakpoints of the transfer function plus the shading range's ends, sorted: where the
     /// integrators cut a segment (the GPU uploads the same list).
     pub fn splits(&self) -> &[f32] {
-        &self.splits
+        self.splits.as_slice()
     }
 
     /// A constant slab: exact.
@@ -292,8 +295,8 @@ impl Optics {
             let (sa, sb) = (field.eval(ta), field.eval(tb));
             let (lo, hi) = (sa.min(sb), sa.max(sb));
             // Breakpoints strictly inside the monotone piece, in ray order.
-            let first = self.splits.partition_point(|&x| x <= lo);
-            let last = self.splits.partition_point(|&x| x < hi);
+            let first = self.splits.count_at_or_below(lo);
+            let last = self.splits.count_below(hi);
             let mut t = ta;
             for k in 0..last.saturating_sub(first) {
                 let x = if sb >= sa { self.splits[first + k] } else { self.splits[last - 1 - k] };

@@ -18,7 +18,7 @@
 //! function — which is what keeps the first moment, a small difference of large sums, meaningful for
 //! short segments. Sums are global and f64: nearby ends cancel digits, which f64 has to spare.
 
-use super::Rgba;
+use super::{Breakpoints, Rgba};
 use crate::transfer::{extinction, TransferFunction};
 
 /// Bins per non-flat transfer-function segment. The table integrates the binned transfer function
@@ -57,7 +57,7 @@ struct Piece {
 /// The transfer function's running integrals.
 #[derive(Debug, Clone)]
 pub struct SegmentTable {
-    xs: Vec<f32>,
+    xs: Breakpoints,
     pieces: Vec<Piece>,
     bins: Vec<Bin>,
 }
@@ -101,13 +101,13 @@ impl SegmentTable {
                 bins.push(bin);
             }
         }
-        SegmentTable { xs, pieces, bins }
+        SegmentTable { xs: Breakpoints::new(xs), pieces, bins }
     }
 
     /// The running sums at `s`.
     #[inline]
     pub fn lookup(&self, s: f32) -> Lookup {
-        let p = &self.pieces[self.xs.partition_point(|&x| x <= s)];
+        let p = &self.pieces[self.xs.count_at_or_below(s)];
         let s = s as f64;
         let b = (((s - p.x0) * p.inv_h).max(0.0) as usize).min(p.bins - 1);
         Lookup { value: s, bin: p.first + b }
