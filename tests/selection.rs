@@ -115,10 +115,12 @@ fn drawn_cells_are_the_cells_drawn() {
         let v = Synthetic::parse(spec).unwrap().generate().unwrap();
         let tree = BonTree::build(&v, 0, None).unwrap();
         let s = select(&v, &tree, SelectionParams { opacity: Some(opacity.clone()), clip, ..tol(0.0, false) });
-        let (frame, [nx, ny, _]) = (v.frame(0).unwrap(), v.dims());
+        let frame = v.frame(0).unwrap();
         let mut cells = 0;
         s.visit_front_to_back(&tree, frame, v.dims(), ViewOrder::Direction(Vec3::ONE), |r| {
             if let Region::Cell { cell } = r {
+                // The index by hand, not by `DrawnCells::index_of`: the test pins the layout.
+                let [nx, ny, _] = v.dims();
                 let index = cell[0] as usize + nx * (cell[1] as usize + ny * cell[2] as usize);
                 assert!(s.drawn_cells().contains(index), "{spec}: cell {cell:?} drawn, its bit clear");
                 cells += 1;

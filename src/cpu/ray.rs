@@ -6,6 +6,7 @@ use crate::camera::Ray;
 use crate::optics::{Cubic, GradientSource, Lookup, Patch, Rgba};
 use crate::piecewise::ZeroTable;
 use crate::scene::Prepared;
+use crate::selection::DrawnCells;
 use crate::volume::SampleSlice;
 use glam::Vec3;
 
@@ -208,8 +209,7 @@ impl RayState {
     /// reading its samples.
     #[inline]
     pub fn selected_cell(&mut self, f: &Frame, c: [u32; 3], ta: f32, tb: f32) {
-        let index = c[0] as usize + f.dims[0] * (c[1] as usize + f.dims[1] * c[2] as usize);
-        if f.p.selection.drawn_cells().contains(index) {
+        if f.p.selection.drawn_cells().contains(DrawnCells::index_of(f.dims, c)) {
             self.drawn_cell(f, c, f.cell_corners(c), ta, tb)
         } else {
             self.skipped_cell(ta, tb)

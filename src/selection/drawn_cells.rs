@@ -17,6 +17,12 @@ pub struct DrawnCells {
 }
 
 impl DrawnCells {
+    /// The index a cell's bit has: its lower corner's sample index over samples of `dims`.
+    #[inline]
+    pub fn index_of(dims: [usize; 3], cell: [u32; 3]) -> usize {
+        cell[0] as usize + dims[0] * (cell[1] as usize + dims[1] * cell[2] as usize)
+    }
+
     /// Whether the cell whose lower corner is sample `index` is drawn.
     #[inline]
     pub fn contains(&self, index: usize) -> bool {
@@ -50,8 +56,7 @@ impl DrawnCellsBuilder {
     /// Marks `cell` (its lower corner's sample coordinates) drawn.
     #[inline]
     pub fn mark(&self, cell: [u32; 3]) {
-        let [nx, ny, _] = self.dims;
-        let index = cell[0] as usize + nx * (cell[1] as usize + ny * cell[2] as usize);
+        let index = DrawnCells::index_of(self.dims, cell);
         self.bits[index / 64].fetch_or(1 << (index % 64), Ordering::Relaxed);
     }
 
