@@ -224,9 +224,10 @@ impl Optics {
         self.integrator == Integrator::Fast && self.shading.is_none()
     }
 
-    /// The fast integrator, unshaded: `accurate`'s pieces (monotone, inside one linear part of the
-    /// transfer function), each taken as linear between its end values and looked up in the
-    /// [`SegmentTable`], refined by [`table_piece`](Self::table_piece) where that is not enough.
+    /// The fast integrator, unshaded: the field's monotone pieces (cut where it turns, not at the
+    /// transfer function's breakpoints, which the table integrates across exactly), each taken as
+    /// linear between its end values and looked up in the [`SegmentTable`], refined by
+    /// [`table_piece`](Self::table_piece) where that is not enough.
     /// `front` is the lookup at `τ = 0` when the caller has it (the exit of the cell before, whose
     /// field is continuous with this one); the lookup at `τ = 1` is returned for the next.
     /// `visible` is the transmittance in front of the segment (1 − the ray's opacity there): an
@@ -241,14 +242,48 @@ impl Optics {
         let table = self.segment_table();
         let mut acc = Rgba::default();
         let mut front = front.unwrap_or_else(|| table.lookup(field.eval(0.0)));
-        self.for_each_piece(field, |ta, tb| {
-            let back = table.lookup(field.eval(tb));
-            let seen = visible * (1.0 - acc.alpha);
-            acc = acc.over(self.table_piece(field, (ta, tb), (front, back), length, seen, 0));
-            front = back;
+        let (ext, n_ext) = field.extrema();
+        let mut ta = 0.0;
+        for tb in ext[..n_ext].iter().copied().chain(std::iter::once(1.0)) {
+            if tb > ta {
+                let back = table.lookup(field.eval(tb));
+                let seen = visible * (1.0 - acc.alpha);
+                acc = acc.over(self.monotone_piece(field, (ta, tb), (front, back), length, seen));
+                front = back;
+            }
+            ta = tb;
+        }
+        (acc, front)
+    }
+
+    /// One monotone piece from its end lookups. Within one transfer-function segment, or across
+    /// breakpoints where one lookup's bound allows (short pieces: most cells), looked up whole;
+    /// otherwise cut at the breakpoints and each part judged by [`table_piece`](Self::table_piece).
+    fn monotone_piece(
+        &self,
+        field: &Cubic,
+        (ta, tb): (f32, f32),
+        (front, back): (Lookup, Lookup),
+        length: f32,
+        visible: f32,
+    ) -> Rgba {
+        let table = self.segment_table();
+        if !table.crosses_breakpoints(&front, &back) {
+            return self.table_piece(field, (ta, tb), (front, back), length, visible, 0);
+        }
+        let h = (tb - ta) * length;
+        let (whole, tau) = table.segment_depth(&front, &back, h);
+        if visible * table.lookup_error(&front, &back, tau, field.bend(ta, tb), h) <= REFINE {
+            return whole;
+        }
+        let (mut acc, mut near) = (Rgba::default(), front);
+        self.cut_at_breakpoints(field, (ta, tb), &mut |a, b| {
+            let far = table.lookup(field.eval(b));
+            acc = acc.over(self.table_piece(field, (a, b), (near, far), length, visible * (1.0 - acc.alpha), 0));
+            near = far;
             true
         });
-        (acc, front)
+        acc
     }
 
     /// One monotone piece `[ta, tb]` from its end lookups. Looked up whole where the estimated error
@@ -292,27 +327,39 @@ impl Optics {
         let (ext, n_ext) = field.extrema();
         let mut ta = 0.0;
         for tb in ext[..n_ext].iter().copied().chain(std::iter::once(1.0)) {
-            let (sa, sb) = (field.eval(ta), field.eval(tb));
-            let (lo, hi) = (sa.min(sb), sa.max(sb));
-            // Breakpoints strictly inside the monotone piece, in ray order.
-            let first = self.splits.count_at_or_below(lo);
-            let last = self.splits.count_below(hi);
-            let mut t = ta;
-            for k in 0..last.saturating_sub(first) {
-                let x = if sb >= sa { self.splits[first + k] } else { self.splits[last - 1 - k] };
-                let cut = field.solve_monotone(x, t, tb);
-                if cut > t {
-                    if !piece(t, cut) {
-                        return;
-                    }
-                    t = cut;
-                }
-            }
-            if tb > t && !piece(t, tb) {
+            if !self.cut_at_breakpoints(field, (ta, tb), &mut piece) {
                 return;
             }
             ta = tb;
         }
+    }
+
+    /// Calls `piece` for each part of the monotone piece `[ta, tb]` between the breakpoints and
+    /// shading-range ends inside it, in ray order; false when `piece` stopped it.
+    #[inline]
+    fn cut_at_breakpoints(
+        &self,
+        field: &Cubic,
+        (ta, tb): (f32, f32),
+        piece: &mut impl FnMut(f32, f32) -> bool,
+    ) -> bool {
+        let (sa, sb) = (field.eval(ta), field.eval(tb));
+        let (lo, hi) = (sa.min(sb), sa.max(sb));
+        // Breakpoints strictly inside the monotone piece, in ray order.
+        let first = self.splits.count_at_or_below(lo);
+        let last = self.splits.count_below(hi);
+        let mut t = ta;
+        for k in 0..last.saturating_sub(first) {
+            let x = if sb >= sa { self.splits[first + k] } else { self.splits[last - 1 - k] };
+            let cut = field.solve_monotone(x, t, tb);
+            if cut > t {
+                if !piece(t, cut) {
+                    return false;
+                }
+                t = cut;
+            }
+        }
+        tb <= t || piece(t, tb)
     }
 
     /// One piece: field monotone, transfer function linear on it.

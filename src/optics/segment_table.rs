@@ -45,13 +45,20 @@ struct Bin {
     m: [f64; 3],
 }
 
-/// One transfer-function segment: `bins` bins from `first`, `1 / width` of a bin (0 when one bin).
+/// One transfer-function segment: `bins` bins from `first`, `1 / width` of a bin (0 when one bin);
+/// what a piece of ray that crosses it may miss: the largest change of extinction or emission per
+/// unit value between its bins, and of a colour channel across it (each from the last bin of the
+/// segment below too, where the transfer function may step).
 #[derive(Debug, Clone, Copy)]
 struct Piece {
     x0: f64,
     inv_h: f64,
     bins: usize,
     first: usize,
+    slope: f64,
+    colour_change: f32,
+    step: f64,
+    colour_step: f32,
 }
 
 /// The transfer function's running integrals.
@@ -68,6 +75,7 @@ pub struct SegmentTable {
 pub struct Lookup {
     value: f64,
     bin: usize,
+    piece: usize,
 }
 
 impl Lookup {
@@ -89,9 +97,12 @@ impl SegmentTable {
         for j in 0..=n {
             let x0 = if j == 0 { xs[0] as f64 } else { xs[j - 1] as f64 };
             let x1 = if j == n { x0 } else { xs[j] as f64 };
-            let count = if tf.segment_is_flat(j) || x1 <= x0 { 1 } else { BINS };
+            // A segment transparent at both ends is transparent throughout (opacity is linear on
+            // it): its sums are constant, so one bin holds it exactly.
+            let transparent = tf.eval_segment(j, x0 as f32)[3] == 0.0 && tf.eval_segment(j, x1 as f32)[3] == 0.0;
+            let count = if tf.segment_is_flat(j) || transparent || x1 <= x0 { 1 } else { BINS };
             let h = (x1 - x0) / count as f64;
-            pieces.push(Piece { x0, inv_h: if count > 1 { 1.0 / h } else { 0.0 }, bins: count, first: bins.len() });
+            let first = bins.len();
             for b in 0..count {
                 let (kappa, kc) = if count == 1 { point(tf, j, x0) } else { average(tf, j, x0 + h * b as f64, h) };
                 let c = tf.eval_segment(j, (x0 + h * (b as f64 + 0.5)) as f32);
@@ -100,6 +111,13 @@ impl SegmentTable {
                 end = bin.sums_at(x0 + h * (b + 1) as f64);
                 bins.push(bin);
             }
+            let own = &bins[first..];
+            let slope = own.windows(2).fold(0.0f64, |m, w| m.max(change(&w[0], &w[1]) / h));
+            let colour_range = own.iter().fold(0.0f32, |m, b| m.max(colour_change(&own[0], b)));
+            let below = if first > 0 { bins[first - 1] } else { own[0] };
+            let (step, colour_step) = (change(&below, &own[0]), colour_change(&below, &own[0]));
+            let inv_h = if count > 1 { 1.0 / h } else { 0.0 };
+            pieces.push(Piece { x0, inv_h, bins: count, first, slope, colour_change: colour_range, step, colour_step });
         }
         SegmentTable { xs: Breakpoints::new(xs), pieces, bins }
     }
@@ -107,36 +125,54 @@ impl SegmentTable {
     /// The running sums at `s`.
     #[inline]
     pub fn lookup(&self, s: f32) -> Lookup {
-        let p = &self.pieces[self.xs.count_at_or_below(s)];
+        let piece = self.xs.count_at_or_below(s);
+        let p = &self.pieces[piece];
         let s = s as f64;
         let b = (((s - p.x0) * p.inv_h).max(0.0) as usize).min(p.bins - 1);
-        Lookup { value: s, bin: p.first + b }
+        Lookup { value: s, bin: p.first + b, piece }
     }
 
-    /// How fast extinction or emission changes with value between two lookups (the largest change
-    /// between their bins, per unit value; 0 within one bin).
+    /// True when a transfer-function breakpoint lies between two lookups' values.
     #[inline]
-    pub fn slope(&self, f: &Lookup, b: &Lookup) -> f32 {
-        let dv = (b.value - f.value).abs();
-        if f.bin == b.bin || dv == 0.0 {
-            return 0.0;
-        }
-        let (x, y) = (&self.bins[f.bin], &self.bins[b.bin]);
-        let d = (0..3).fold((y.kappa - x.kappa).abs(), |m, i| m.max((y.kc[i] - x.kc[i]).abs()));
-        (d / dv) as f32
+    pub fn crosses_breakpoints(&self, f: &Lookup, b: &Lookup) -> bool {
+        f.piece != b.piece
     }
 
-    /// A bound on what [`SegmentTable::segment`] gets wrong on a piece from `f` to `b` (one
-    /// transfer-function segment, the field monotone) of optical depth `tau`, `length` long, whose
-    /// field strays from its chord by up to `bend`. Two terms: extinction and emission are off by
-    /// up to the table's slope times the bend, along the piece; colour, exact in its mean and
-    /// first moment over optical depth, is off only where e^{−x} departs from its tangent — by at
-    /// most its change between the ends (linear on one segment) times 2∫₀^τ x²/2 dx = τ³/3.
+    /// How fast extinction or emission changes with value between two lookups, and how much colour
+    /// changes between them. In one transfer-function segment: the change between their bins
+    /// (per unit value; 0 within one bin) and between their colours. Across segments, where the
+    /// transfer function has kinks or steps between the ends: the largest slope of each segment
+    /// crossed, a step taken as a slope over the lookups' value change (the field's bend moves
+    /// where it is crossed by up to the bend over that slope), and the sum of the colour changes.
+    #[inline]
+    fn variation(&self, f: &Lookup, b: &Lookup) -> (f32, f32) {
+        let (x, y) = (&self.bins[f.bin], &self.bins[b.bin]);
+        let dv = (b.value - f.value).abs();
+        let slope = if f.bin == b.bin || dv == 0.0 { 0.0 } else { change(x, y) / dv };
+        if f.piece == b.piece {
+            return (slope as f32, colour_change(x, y));
+        }
+        let (lo, hi) = (f.piece.min(b.piece), f.piece.max(b.piece));
+        let (mut slope, mut colour) = (slope.max(self.pieces[lo].slope), self.pieces[lo].colour_change);
+        for p in &self.pieces[lo + 1..=hi] {
+            slope = slope.max(p.slope).max(p.step / dv);
+            colour += p.colour_step + p.colour_change;
+        }
+        (slope as f32, colour)
+    }
+
+    /// A bound on what [`SegmentTable::segment`] gets wrong on a piece from `f` to `b` (the field
+    /// monotone) of optical depth `tau`, `length` long, whose field strays from its chord by up to
+    /// `bend`. Two terms: extinction and emission are off by up to the table's slope times the
+    /// bend, along the piece; colour, exact in its mean and first moment over optical depth, is off
+    /// only where e^{−x} departs from its tangent — by at most its change over the piece times
+    /// 2∫₀^τ x²/2 dx = τ³/3. The table integrates the binned transfer function along the chord
+    /// exactly across its breakpoints, so a piece need not be cut there: crossing them only
+    /// widens the slope and the colour change ([`SegmentTable::variation`]).
     #[inline]
     pub fn lookup_error(&self, f: &Lookup, b: &Lookup, tau: f32, bend: f32, length: f32) -> f32 {
-        let (x, y) = (&self.bins[f.bin].rgb, &self.bins[b.bin].rgb);
-        let colour_change = (0..3).fold(0.0f32, |m, i| m.max((y[i] - x[i]).abs()));
-        bend * self.slope(f, b) * length + colour_change * tau.powi(3) / 3.0
+        let (slope, colour_change) = self.variation(f, b);
+        bend * slope * length + colour_change * tau.powi(3) / 3.0
     }
 
     /// The segment from front value `f` to back value `b` (value linear along it), `length` long.
@@ -193,6 +229,18 @@ impl Bin {
         }
         out
     }
+}
+
+/// The largest change of extinction or emission from bin `x` to bin `y`.
+#[inline]
+fn change(x: &Bin, y: &Bin) -> f64 {
+    (0..3).fold((y.kappa - x.kappa).abs(), |m, i| m.max((y.kc[i] - x.kc[i]).abs()))
+}
+
+/// The largest change of a colour channel from bin `x` to bin `y`.
+#[inline]
+fn colour_change(x: &Bin, y: &Bin) -> f32 {
+    (0..3).fold(0.0f32, |m, i| m.max((y.rgb[i] - x.rgb[i]).abs()))
 }
 
 /// Extinction and emission of segment `j` at `x`.
@@ -386,6 +434,46 @@ mod tests {
             });
         }
         assert!(pieces > 10000 && worst < 1e-4, "{pieces} pieces, exceeded by {worst:.2e}");
+    }
+
+    /// The bound holds across breakpoints too: on every monotone piece of random cells (cut only
+    /// where the field turns, as the fast integrator cuts), one lookup is off from the reference by
+    /// no more than the bound plus the binning's floor — on the sharp ramp and on a step.
+    #[test]
+    fn the_lookup_error_bound_holds_across_breakpoints() {
+        let stepped = TransferFunction::new(&[
+            [0.0, 1.0, 1.0, 1.0, 0.0],
+            [40.0, 1.0, 0.5, 0.2, 0.05],
+            [40.0, 0.2, 0.5, 1.0, 0.4],
+            [120.0, 0.1, 0.9, 0.3, 0.5],
+        ])
+        .unwrap();
+        for tf in [sharp(), stepped] {
+            let (exact, _) = pair(tf.clone());
+            let table = SegmentTable::new(&tf);
+            let mut rnd = Lcg(11);
+            let (mut crossing, mut worst) = (0, 0.0f32);
+            for _ in 0..5000 {
+                let c: [f32; 8] = std::array::from_fn(|_| rnd.next() * 120.0);
+                let u0 = Vec3::new(rnd.next(), rnd.next(), 0.0);
+                let du = Vec3::new(rnd.next() - u0.x, rnd.next() - u0.y, 1.0);
+                let p = Patch::new(c, u0, du, Vec3::ONE);
+                let l = 10f32.powf(rnd.next() * 2.0 - 1.0);
+                let (ext, n) = p.cubic.extrema();
+                let mut ta = 0.0;
+                for tb in ext[..n].iter().copied().chain([1.0]) {
+                    let (f, b, h) = (table.lookup(p.value(ta)), table.lookup(p.value(tb)), tb - ta);
+                    let (one, tau) = table.segment_depth(&f, &b, h * l);
+                    let piece = Patch::new(c, u0 + du * ta, du * h, Vec3::ONE);
+                    let err = one.max_diff(&exact.integrate(&piece, h * l, Vec3::Z));
+                    let bound = table.lookup_error(&f, &b, tau, p.cubic.bend(ta, tb), h * l);
+                    worst = worst.max(err - bound);
+                    crossing += usize::from(f.piece != b.piece);
+                    ta = tb;
+                }
+            }
+            assert!(crossing > 1000 && worst < 1e-4, "{crossing} crossing pieces, exceeded by {worst:.2e}");
+        }
     }
 
     /// Random cells (cubic fields, turning points, crossings of the ramp): within 1e−4 RMS and 2e−3
