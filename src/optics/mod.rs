@@ -13,9 +13,10 @@
 //!   function linear; integrate each piece adaptively until halving a step changes its RGBA by less
 //!   than `tolerance × length`. Pieces with zero opacity at both ends are exactly transparent and
 //!   skipped; pieces with a flat transfer function and no shading are integrated in closed form.
-//! - [`Integrator::Fast`], the default for `render` and `view`: `accurate`'s pieces, each looked up
-//!   in the transfer function's running integrals ([`SegmentTable`]: exact optical depth and
-//!   colour to second order for a value linear along the piece, at any length) and halved, with
+//! - [`Integrator::Fast`], the default for `render` and `view`: the field's monotone pieces (cut
+//!   where it turns; a piece crossing breakpoints is cut there only where its bound asks), each
+//!   looked up in the transfer function's running integrals ([`SegmentTable`]: exact optical depth
+//!   and colour to second order for a value linear along the piece, at any length) and halved, with
 //!   Richardson extrapolation, only where a bound on one lookup's error
 //!   ([`SegmentTable::lookup_error`]: the field's bend, and colour's change on optically thick
 //!   pieces) exceeds [`REFINE`]. Both that bound and the test of the halves are weighed by the
@@ -268,54 +269,57 @@ impl Optics {
         visible: f32,
     ) -> Rgba {
         let table = self.segment_table();
+        let whole = table.segment_depth(&front, &back, (tb - ta) * length);
         if !table.crosses_breakpoints(&front, &back) {
-            return self.table_piece(field, (ta, tb), (front, back), length, visible, 0);
+            return self.table_piece(field, (ta, tb), (front, back), whole, length, visible, 0);
         }
-        let h = (tb - ta) * length;
-        let (whole, tau) = table.segment_depth(&front, &back, h);
-        if visible * table.lookup_error(&front, &back, tau, field.bend(ta, tb), h) <= REFINE {
-            return whole;
+        if visible * table.lookup_error(&front, &back, whole.1, field.bend(ta, tb), (tb - ta) * length) <= REFINE {
+            return whole.0;
         }
         let (mut acc, mut near) = (Rgba::default(), front);
         self.cut_at_breakpoints(field, (ta, tb), &mut |a, b| {
             let far = table.lookup(field.eval(b));
-            acc = acc.over(self.table_piece(field, (a, b), (near, far), length, visible * (1.0 - acc.alpha), 0));
+            let part = table.segment_depth(&near, &far, (b - a) * length);
+            acc = acc.over(self.table_piece(field, (a, b), (near, far), part, length, visible * (1.0 - acc.alpha), 0));
             near = far;
             true
         });
         acc
     }
 
-    /// One monotone piece `[ta, tb]` from its end lookups. Looked up whole where the estimated error
-    /// of doing so is within [`REFINE`];
-    /// otherwise also as two halves, Richardson-extrapolated when the halves agree with the whole to
-    /// [`FAST_TOLERANCE`] per unit length (as `accurate` accepts a step, 20× looser), else each half
-    /// judged the same way, down to [`REFINE_DEPTH`]. Both tests weigh the error by `visible`, the
-    /// transmittance in front of the piece (the far half's includes the near half's).
+    /// One monotone piece `[ta, tb]` from its end lookups and its segment looked up whole (with
+    /// its optical depth), which is the answer where the estimated error of it is within
+    /// [`REFINE`]; otherwise the piece is also looked up as two halves, Richardson-extrapolated when
+    /// the halves agree with the whole to [`FAST_TOLERANCE`] per unit length (as `accurate` accepts
+    /// a step, 20× looser), else each half judged the same way (its lookup already made), down to
+    /// [`REFINE_DEPTH`]. Both tests weigh the error by `visible`, the transmittance in front of the
+    /// piece (the far half's includes the near half's).
+    #[allow(clippy::too_many_arguments)]
     fn table_piece(
         &self,
         field: &Cubic,
         (ta, tb): (f32, f32),
         (front, back): (Lookup, Lookup),
+        (whole, tau): (Rgba, f32),
         length: f32,
         visible: f32,
         depth: u32,
     ) -> Rgba {
         let table = self.segment_table();
         let h = tb - ta;
-        let (whole, tau) = table.segment_depth(&front, &back, h * length);
         if visible * table.lookup_error(&front, &back, tau, field.bend(ta, tb), h * length) <= REFINE {
             return whole;
         }
         let tm = 0.5 * (ta + tb);
         let mid = table.lookup(field.eval(tm));
-        let (near, far) = (table.segment(&front, &mid, 0.5 * h * length), table.segment(&mid, &back, 0.5 * h * length));
-        let halves = near.over(far);
+        let near = table.segment_depth(&front, &mid, 0.5 * h * length);
+        let far = table.segment_depth(&mid, &back, 0.5 * h * length);
+        let halves = near.0.over(far.0);
         if depth >= REFINE_DEPTH || visible * halves.max_diff(&whole) <= FAST_TOLERANCE * h * length {
             return richardson(halves, whole);
         }
-        let near = self.table_piece(field, (ta, tm), (front, mid), length, visible, depth + 1);
-        let far = self.table_piece(field, (tm, tb), (mid, back), length, visible * (1.0 - near.alpha), depth + 1);
+        let near = self.table_piece(field, (ta, tm), (front, mid), near, length, visible, depth + 1);
+        let far = self.table_piece(field, (tm, tb), (mid, back), far, length, visible * (1.0 - near.alpha), depth + 1);
         near.over(far)
     }
 

@@ -12,34 +12,49 @@
 //! "average colour × opacity" approximation misses on thick segments).
 //!
 //! Each transfer-function segment (breakpoints are bin edges, so opacity steps are exact) is cut into
-//! `BINS` uniform bins, and in each bin extinction and colour are replaced by their averages (from
-//! f64 quadrature); flat segments are one bin. The sums are exact integrals of that binned transfer
-//! function, so a lookup is one bin's closed form and both ends of a segment see one consistent
-//! function — which is what keeps the first moment, a small difference of large sums, meaningful for
-//! short segments. Sums are global and f64: nearby ends cancel digits, which f64 has to spare.
+//! `BINS` uniform bins, and in each bin extinction and emission run linearly between the segment's
+//! values at the bin's edges; flat and transparent segments are one bin. The sums are exact
+//! integrals of that binned transfer function (polynomials in the value within a bin), so a lookup
+//! is one bin's closed form and both ends of a segment see one consistent function — which is what
+//! keeps the first moment, a small difference of large sums, meaningful for short segments. Sums
+//! are global and f64: nearby ends cancel digits, which f64 has to spare; a segment inside one bin
+//! is computed from the bin's own coefficients instead, so it cancels nothing.
 
 use super::{Breakpoints, Rgba};
 use crate::transfer::{extinction, TransferFunction};
 
 /// Bins per non-flat transfer-function segment. The table integrates the binned transfer function
 /// exactly, so binning is its error floor where a ray sees little of a value range (the front of an
-/// opaque region). 512 left Marschner–Lobb drawn as one region under the derived default transfer
-/// function 1.3e−3 RMS (max 4e−3) from `accurate` at 32²; 2048: 8.4e−5 (4096: 1.4e−4, 8192: 2.8e−5
-/// — not monotone, the floor depends on where values fall in their bins), and the presets and VTK
-/// views 2–4× closer to `accurate` than at 512, for 1.11–1.13× the frame time (a larger table).
-const BINS: usize = 2048;
+/// opaque region); with extinction and emission linear in each bin that floor falls with the
+/// square of the bin's width. By how much the lookup's error bound is exceeded on random cells (the
+/// two bound tests below, worst of three transfer functions): 2048 constant bins (the table before,
+/// 1.5 MB for the CT head's transfer function) 1.4e−5; linear bins, 32: 2.4e−6, 64: 3.5e−7, 128:
+/// 4.4e−8 — and the segments' own error against `accurate` is then the integrator's, not the
+/// table's (random cubic cells 7.1e−5 RMS at every count, 7.3e−5 before). 64 bins keep a
+/// transfer function's table in a core's first-level cache (28 KB for the CT head's).
+const BINS: usize = 64;
 
-/// One bin of the binned transfer function: from `x0`, extinction `kappa` and emission `kc = c·κ`;
-/// the running sums at `x0`.
+/// One bin of the binned transfer function: from `x0`, extinction `κ = kappa + kappa_slope·(s − x0)`
+/// and emission `c·κ = kc + kc_slope·(s − x0)` (the segment's own values at the bin's edges, joined
+/// linearly); the running sums at `x0`. The coefficients are f32 and the sums are built from them,
+/// so the sums integrate exactly what a lookup evaluates.
 #[derive(Debug, Clone, Copy, Default)]
 struct Bin {
     x0: f64,
-    kappa: f64,
-    kc: [f64; 3],
+    t: f64,
+    k: [f64; 3],
+    m: [f64; 3],
+    kappa: f32,
+    kappa_slope: f32,
+    kc: [f32; 3],
+    kc_slope: [f32; 3],
     /// The transfer function's colour at the bin's centre (defined where `kappa` is 0 too).
     rgb: [f32; 3],
-    /// Emitted colour over the bin, `kc / kappa` (0 where `kappa` is).
-    mean: [f32; 3],
+}
+
+/// The running sums at one value: `T`, `K` and `M`.
+#[derive(Debug, Clone, Copy, Default)]
+struct Sums {
     t: f64,
     k: [f64; 3],
     m: [f64; 3],
@@ -47,8 +62,7 @@ struct Bin {
 
 /// One transfer-function segment: `bins` bins from `first`, `1 / width` of a bin (0 when one bin);
 /// what a piece of ray that crosses it may miss: the largest change of extinction or emission per
-/// unit value between its bins, and of a colour channel across it (each from the last bin of the
-/// segment below too, where the transfer function may step).
+/// unit value, and of a colour channel across it; and how far each steps at its lower breakpoint.
 #[derive(Debug, Clone, Copy)]
 struct Piece {
     x0: f64,
@@ -69,8 +83,8 @@ pub struct SegmentTable {
     bins: Vec<Bin>,
 }
 
-/// A value looked up: the value and the bin it fell in (the running sums there follow from the
-/// bin; kept this small because a ray carries one from cell to cell).
+/// A value looked up: the value, the bin it fell in (the running sums there follow from the bin)
+/// and its transfer-function segment; kept this small because a ray carries one from cell to cell.
 #[derive(Debug, Clone, Copy)]
 pub struct Lookup {
     value: f64,
@@ -93,7 +107,7 @@ impl SegmentTable {
         let mut pieces = Vec::with_capacity(n + 1);
         let mut bins: Vec<Bin> = Vec::new();
         // Sums are zero at the first breakpoint; piece 0 extends below it, piece n above the last.
-        let mut end = Bin { x0: xs[0] as f64, ..Default::default() };
+        let mut sums = Sums::default();
         for j in 0..=n {
             let x0 = if j == 0 { xs[0] as f64 } else { xs[j - 1] as f64 };
             let x1 = if j == n { x0 } else { xs[j] as f64 };
@@ -104,18 +118,38 @@ impl SegmentTable {
             let h = (x1 - x0) / count as f64;
             let first = bins.len();
             for b in 0..count {
-                let (kappa, kc) = if count == 1 { point(tf, j, x0) } else { average(tf, j, x0 + h * b as f64, h) };
-                let c = tf.eval_segment(j, (x0 + h * (b as f64 + 0.5)) as f32);
-                let mean = if kappa > 0.0 { kc.map(|e| (e / kappa) as f32) } else { [0.0; 3] };
-                let bin = Bin { x0: x0 + h * b as f64, kappa, kc, rgb: [c[0], c[1], c[2]], mean, ..end };
-                end = bin.sums_at(x0 + h * (b + 1) as f64);
+                let xa = x0 + h * b as f64;
+                let (ka, ea) = point(tf, j, xa);
+                // One bin is constant: flat, transparent, or the open ends below and above.
+                let (kb, eb) =
+                    if count == 1 { (ka, ea) } else { point(tf, j, if b + 1 == count { x1 } else { xa + h }) };
+                let c = tf.eval_segment(j, (xa + 0.5 * h) as f32);
+                let bin = Bin {
+                    x0: xa,
+                    t: sums.t,
+                    k: sums.k,
+                    m: sums.m,
+                    kappa: ka as f32,
+                    kappa_slope: if count == 1 { 0.0 } else { ((kb - ka) / h) as f32 },
+                    kc: ea.map(|e| e as f32),
+                    kc_slope: [0, 1, 2].map(|i| if count == 1 { 0.0 } else { ((eb[i] - ea[i]) / h) as f32 }),
+                    rgb: [c[0], c[1], c[2]],
+                };
+                sums = bin.sums_at(xa + h);
                 bins.push(bin);
             }
             let own = &bins[first..];
-            let slope = own.windows(2).fold(0.0f64, |m, w| m.max(change(&w[0], &w[1]) / h));
+            let slope = own.iter().fold(0.0f64, |m, b| m.max(b.slope()));
             let colour_range = own.iter().fold(0.0f32, |m, b| m.max(colour_change(&own[0], b)));
-            let below = if first > 0 { bins[first - 1] } else { own[0] };
-            let (step, colour_step) = (change(&below, &own[0]), colour_change(&below, &own[0]));
+            // The step at the lower breakpoint: the segment below's value there against this one's.
+            let (step, colour_step) = if j == 0 {
+                (0.0, 0.0)
+            } else {
+                let (below, here) = (point(tf, j - 1, x0), point(tf, j, x0));
+                let step = (0..3).fold((here.0 - below.0).abs(), |m, i| m.max((here.1[i] - below.1[i]).abs()));
+                let (cb, ch) = (tf.eval_segment(j - 1, x0 as f32), tf.eval_segment(j, x0 as f32));
+                (step, (0..3).fold(0.0f32, |m, i| m.max((ch[i] - cb[i]).abs())))
+            };
             let inv_h = if count > 1 { 1.0 / h } else { 0.0 };
             pieces.push(Piece { x0, inv_h, bins: count, first, slope, colour_change: colour_range, step, colour_step });
         }
@@ -139,19 +173,20 @@ impl SegmentTable {
     }
 
     /// How fast extinction or emission changes with value between two lookups, and how much colour
-    /// changes between them. In one transfer-function segment: the change between their bins
-    /// (per unit value; 0 within one bin) and between their colours. Across segments, where the
-    /// transfer function has kinks or steps between the ends: the largest slope of each segment
-    /// crossed, a step taken as a slope over the lookups' value change (the field's bend moves
-    /// where it is crossed by up to the bend over that slope), and the sum of the colour changes.
+    /// changes between them. In one transfer-function segment: the larger slope of their two bins
+    /// (extinction is convex in value on a segment, so its slope is largest at an end) and the
+    /// change between their colours. Across segments, where the transfer function has kinks or
+    /// steps between the ends: the largest slope of each segment crossed, a step taken as a slope
+    /// over the lookups' value change (the field's bend moves where it is crossed by up to the
+    /// bend over that slope), and the sum of the colour changes.
     #[inline]
     fn variation(&self, f: &Lookup, b: &Lookup) -> (f32, f32) {
         let (x, y) = (&self.bins[f.bin], &self.bins[b.bin]);
-        let dv = (b.value - f.value).abs();
-        let slope = if f.bin == b.bin || dv == 0.0 { 0.0 } else { change(x, y) / dv };
+        let slope = x.slope().max(y.slope());
         if f.piece == b.piece {
             return (slope as f32, colour_change(x, y));
         }
+        let dv = (b.value - f.value).abs();
         let (lo, hi) = (f.piece.min(b.piece), f.piece.max(b.piece));
         let (mut slope, mut colour) = (slope.max(self.pieces[lo].slope), self.pieces[lo].colour_change);
         for p in &self.pieces[lo + 1..=hi] {
@@ -185,25 +220,23 @@ impl SegmentTable {
     #[inline]
     pub fn segment_depth(&self, f: &Lookup, b: &Lookup, length: f32) -> (Rgba, f32) {
         if f.bin == b.bin {
-            let bin = &self.bins[f.bin];
-            let tau = bin.kappa as f32 * length;
-            return (Segment { tau, mean: bin.mean, slope: [0.0; 3] }.rgba(), tau);
+            return self.bins[f.bin].segment_within(f.value, b.value, length);
         }
         let length = length as f64;
-        let (f, b) = (self.bins[f.bin].sums_at(f.value), self.bins[b.bin].sums_at(b.value));
-        let dt = b.t - f.t;
+        let (sf, sb) = (self.bins[f.bin].sums_at(f.value), self.bins[b.bin].sums_at(b.value));
+        let dt = sb.t - sf.t;
         if dt == 0.0 {
             return (Rgba::default(), 0.0);
         }
-        let tau = (length * dt / (b.x0 - f.x0)).max(0.0);
+        let tau = (length * dt / (b.value - f.value)).max(0.0);
         let inv_dt = 1.0 / dt;
         let mut mean = [0.0; 3];
         let mut slope = [0.0; 3];
         for i in 0..3 {
             // The moment is a small difference of large sums: f64 up to here, f32 after.
-            let dk = b.k[i] - f.k[i];
+            let dk = sb.k[i] - sf.k[i];
             let m = dk * inv_dt;
-            let moment = (b.m[i] - f.m[i] - f.t * dk) * inv_dt * inv_dt;
+            let moment = (sb.m[i] - sf.m[i] - sf.t * dk) * inv_dt * inv_dt;
             mean[i] = m as f32;
             slope[i] = (12.0 * (moment - 0.5 * m)) as f32;
         }
@@ -213,28 +246,57 @@ impl SegmentTable {
 }
 
 impl Bin {
-    /// The running sums at `s` (in this bin, or beyond it as if the bin went on), as a bin that
-    /// starts at `s`.
+    /// The largest change of extinction or emission per unit value in this bin.
     #[inline]
-    fn sums_at(&self, s: f64) -> Bin {
+    fn slope(&self) -> f64 {
+        self.kc_slope.iter().fold(self.kappa_slope.abs(), |m, e| m.max(e.abs())) as f64
+    }
+
+    /// The running sums at `s` (in this bin, or beyond it as if the bin went on).
+    #[inline]
+    fn sums_at(&self, s: f64) -> Sums {
         let d = s - self.x0;
-        let dt = self.kappa * d;
-        let mut out = *self;
-        out.x0 = s;
-        out.t += dt;
+        let (k0, k1, t) = (self.kappa as f64, self.kappa_slope as f64, self.t);
+        let mut out = Sums { t: t + d * (k0 + 0.5 * k1 * d), k: self.k, m: self.m };
         for i in 0..3 {
-            out.k[i] += self.kc[i] * d;
-            // ∫ c·κ·T over [x0, s], with T = t + κ·(x − x0).
-            out.m[i] += self.kc[i] * (self.t * d + 0.5 * dt * d);
+            let (e0, e1) = (self.kc[i] as f64, self.kc_slope[i] as f64);
+            out.k[i] += d * (e0 + 0.5 * e1 * d);
+            // ∫ c·κ·T over [x0, s], with c·κ = e0 + e1·y and T = t + k0·y + k1·y²/2.
+            let cubic = (0.5 * e0 * k1 + e1 * k0) / 3.0 + 0.125 * e1 * k1 * d;
+            out.m[i] += d * (e0 * t + d * (0.5 * (e0 * k0 + e1 * t) + d * cubic));
         }
         out
     }
-}
 
-/// The largest change of extinction or emission from bin `x` to bin `y`.
-#[inline]
-fn change(x: &Bin, y: &Bin) -> f64 {
-    (0..3).fold((y.kappa - x.kappa).abs(), |m, i| m.max((y.kc[i] - x.kc[i]).abs()))
+    /// A segment from value `f` to value `b`, both in this bin, `length` long: from the bin's own
+    /// linear extinction and emission, relative to `f` (no running sums, so nothing cancels
+    /// however short it is). With `Δ = b − f` and the values at `f`, `κ_f` and `e_f`: `ΔT/Δ` is the
+    /// mean extinction `κ_f + κ'Δ/2`, and the moment `∫e·(T − T_f)/ΔT²` is a polynomial in `Δ`
+    /// over its square.
+    #[inline]
+    fn segment_within(&self, f: f64, b: f64, length: f32) -> (Rgba, f32) {
+        let (df, delta) = (f - self.x0, b - f);
+        let k1 = self.kappa_slope as f64;
+        let kf = self.kappa as f64 + k1 * df;
+        let kbar = kf + 0.5 * k1 * delta;
+        if kbar <= 0.0 {
+            return (Rgba::default(), 0.0);
+        }
+        let tau = (length as f64 * kbar) as f32;
+        let inv = 1.0 / kbar;
+        let mut mean = [0.0; 3];
+        let mut slope = [0.0; 3];
+        for i in 0..3 {
+            let e1 = self.kc_slope[i] as f64;
+            let ef = self.kc[i] as f64 + e1 * df;
+            let m = (ef + 0.5 * e1 * delta) * inv;
+            let moment =
+                (0.5 * ef * kf + delta * ((0.5 * ef * k1 + e1 * kf) / 3.0 + 0.125 * e1 * k1 * delta)) * inv * inv;
+            mean[i] = m as f32;
+            slope[i] = (12.0 * (moment - 0.5 * m)) as f32;
+        }
+        (Segment { tau, mean, slope }.rgba(), tau)
+    }
 }
 
 /// The largest change of a colour channel from bin `x` to bin `y`.
@@ -248,29 +310,6 @@ fn point(tf: &TransferFunction, j: usize, x: f64) -> (f64, [f64; 3]) {
     let c = tf.eval_segment(j, x as f32);
     let kappa = extinction(c[3]) as f64;
     (kappa, [0, 1, 2].map(|i| c[i] as f64 * kappa))
-}
-
-/// Average extinction and emission of segment `j` over `[x, x + h]` (composite Simpson, 8 steps: the
-/// integrands are smooth inside a segment).
-fn average(tf: &TransferFunction, j: usize, x: f64, h: f64) -> (f64, [f64; 3]) {
-    const STEPS: usize = 8;
-    let (mut kappa, mut kc) = (0.0, [0.0; 3]);
-    for k in 0..=2 * STEPS {
-        let w = if k == 0 || k == 2 * STEPS {
-            1.0
-        } else if k % 2 == 1 {
-            4.0
-        } else {
-            2.0
-        };
-        let (a, e) = point(tf, j, x + h * k as f64 / (2 * STEPS) as f64);
-        kappa += w * a;
-        for i in 0..3 {
-            kc[i] += w * e[i];
-        }
-    }
-    let norm = 1.0 / (6.0 * STEPS as f64);
-    (kappa * norm, kc.map(|e| e * norm))
 }
 
 /// A segment of optical depth `tau` whose colour runs linearly in optical depth, with mean `mean` and
@@ -410,8 +449,8 @@ mod tests {
     }
 
     /// The refinement gate's bound holds: on every piece of random cells, one lookup is off from
-    /// the reference by no more than [`SegmentTable::lookup_error`], plus the binning's floor (a
-    /// bin holds colour at its average: the 24–60 segment's 0.4 colour change over 512 bins).
+    /// the reference by no more than [`SegmentTable::lookup_error`], plus the binning's floor (see
+    /// [`BINS`]).
     #[test]
     fn the_lookup_error_bound_holds() {
         let (exact, _) = pair(sharp());
