@@ -50,6 +50,8 @@ struct Bin {
     kc_slope: [f32; 3],
     /// The transfer function's colour at the bin's centre (defined where `kappa` is 0 too).
     rgb: [f32; 3],
+    /// The bin's transfer-function segment (its index among the pieces).
+    piece: u32,
 }
 
 /// The running sums at one value: `T`, `K` and `M`.
@@ -83,13 +85,14 @@ pub struct SegmentTable {
     bins: Vec<Bin>,
 }
 
-/// A value looked up: the value, the bin it fell in (the running sums there follow from the bin)
-/// and its transfer-function segment; kept this small because a ray carries one from cell to cell.
+/// A value looked up: the value and the bin it fell in (the running sums there follow from the
+/// bin); two fields so that it is returned in registers — a larger one went back through memory,
+/// its fields stored one by one and loaded together, a load stalled behind the stores (a quarter of
+/// the integrator's own time).
 #[derive(Debug, Clone, Copy)]
 pub struct Lookup {
     value: f64,
-    bin: usize,
-    piece: usize,
+    bin: u32,
 }
 
 impl Lookup {
@@ -134,6 +137,7 @@ impl SegmentTable {
                     kc: ea.map(|e| e as f32),
                     kc_slope: [0, 1, 2].map(|i| if count == 1 { 0.0 } else { ((eb[i] - ea[i]) / h) as f32 }),
                     rgb: [c[0], c[1], c[2]],
+                    piece: j as u32,
                 };
                 sums = bin.sums_at(xa + h);
                 bins.push(bin);
@@ -163,13 +167,13 @@ impl SegmentTable {
         let p = &self.pieces[piece];
         let s = s as f64;
         let b = (((s - p.x0) * p.inv_h).max(0.0) as usize).min(p.bins - 1);
-        Lookup { value: s, bin: p.first + b, piece }
+        Lookup { value: s, bin: (p.first + b) as u32 }
     }
 
     /// True when a transfer-function breakpoint lies between two lookups' values.
     #[inline]
     pub fn crosses_breakpoints(&self, f: &Lookup, b: &Lookup) -> bool {
-        f.piece != b.piece
+        self.bins[f.bin as usize].piece != self.bins[b.bin as usize].piece
     }
 
     /// How fast extinction or emission changes with value between two lookups, and how much colour
@@ -181,13 +185,13 @@ impl SegmentTable {
     /// bend over that slope), and the sum of the colour changes.
     #[inline]
     fn variation(&self, f: &Lookup, b: &Lookup) -> (f32, f32) {
-        let (x, y) = (&self.bins[f.bin], &self.bins[b.bin]);
+        let (x, y) = (&self.bins[f.bin as usize], &self.bins[b.bin as usize]);
         let slope = x.slope().max(y.slope());
-        if f.piece == b.piece {
+        if x.piece == y.piece {
             return (slope as f32, colour_change(x, y));
         }
         let dv = (b.value - f.value).abs();
-        let (lo, hi) = (f.piece.min(b.piece), f.piece.max(b.piece));
+        let (lo, hi) = (x.piece.min(y.piece) as usize, x.piece.max(y.piece) as usize);
         let (mut slope, mut colour) = (slope.max(self.pieces[lo].slope), self.pieces[lo].colour_change);
         for p in &self.pieces[lo + 1..=hi] {
             slope = slope.max(p.slope).max(p.step / dv);
@@ -220,10 +224,10 @@ impl SegmentTable {
     #[inline]
     pub fn segment_depth(&self, f: &Lookup, b: &Lookup, length: f32) -> (Rgba, f32) {
         if f.bin == b.bin {
-            return self.bins[f.bin].segment_within(f.value, b.value, length);
+            return self.bins[f.bin as usize].segment_within(f.value, b.value, length);
         }
         let length = length as f64;
-        let (sf, sb) = (self.bins[f.bin].sums_at(f.value), self.bins[b.bin].sums_at(b.value));
+        let (sf, sb) = (self.bins[f.bin as usize].sums_at(f.value), self.bins[b.bin as usize].sums_at(b.value));
         let dt = sb.t - sf.t;
         if dt == 0.0 {
             return (Rgba::default(), 0.0);
@@ -507,7 +511,7 @@ mod tests {
                     let err = one.max_diff(&exact.integrate(&piece, h * l, Vec3::Z));
                     let bound = table.lookup_error(&f, &b, tau, p.cubic.bend(ta, tb), h * l);
                     worst = worst.max(err - bound);
-                    crossing += usize::from(f.piece != b.piece);
+                    crossing += usize::from(table.crosses_breakpoints(&f, &b));
                     ta = tb;
                 }
             }
