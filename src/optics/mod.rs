@@ -382,34 +382,41 @@ impl Optics {
         self.bisect(p, seg, Span { ta, tb, a, b, whole: step(a, b, h) }, length, view)
     }
 
-    /// Adaptive bisection of one piece, depth first with an explicit stack (the GLSL does the same):
-    /// a span is accepted, Richardson-extrapolated, when its two half steps agree with its whole step
-    /// to `tolerance × length`; otherwise its halves are pushed, the nearer on top.
+    /// Adaptive bisection of one piece, depth first, the nearer half first: a span is accepted,
+    /// Richardson-extrapolated, when its two half steps agree with its whole step to `tolerance ×
+    /// length`; otherwise its halves are judged in turn. The GLSL walks the same spans in the same
+    /// order with an explicit stack; here the recursion is the stack, which costs nothing to set up
+    /// (a zeroed 14-span array did: 3 % of an `accurate` frame).
     fn bisect(&self, p: &Patch, seg: usize, piece: Span, length: f32, view: Vec3) -> Rgba {
         let mut out = Rgba::default();
-        let mut stack = [(Span::default(), 0u32); MAX_DEPTH as usize + 2];
-        stack[0] = (piece, 0);
-        let mut sp = 1;
-        while sp > 0 {
-            sp -= 1;
-            let (s, depth) = stack[sp];
-            let tm = 0.5 * (s.ta + s.tb);
-            let m = self.state(p, seg, tm, view);
-            let h = (s.tb - s.ta) * length;
-            let (left, right) = (step(s.a, m, 0.5 * h), step(m, s.b, 0.5 * h));
-            let halves = left.over(right);
-            if depth >= MAX_DEPTH || halves.max_diff(&s.whole) <= self.tolerance * h {
-                out = out.over(richardson(halves, s.whole));
-                if out.alpha >= self.termination {
-                    break;
-                }
-            } else {
-                stack[sp] = (Span { ta: tm, tb: s.tb, a: m, b: s.b, whole: right }, depth + 1);
-                stack[sp + 1] = (Span { ta: s.ta, tb: tm, a: s.a, b: m, whole: left }, depth + 1);
-                sp += 2;
-            }
-        }
+        self.bisect_span(p, seg, piece, 0, (length, view), &mut out);
         out
+    }
+
+    /// One span of [`bisect`](Self::bisect) composited behind `out`; false once `out` is opaque
+    /// enough to stop.
+    fn bisect_span(
+        &self,
+        p: &Patch,
+        seg: usize,
+        s: Span,
+        depth: u32,
+        (length, view): (f32, Vec3),
+        out: &mut Rgba,
+    ) -> bool {
+        let tm = 0.5 * (s.ta + s.tb);
+        let m = self.state(p, seg, tm, view);
+        let h = (s.tb - s.ta) * length;
+        let (left, right) = (step(s.a, m, 0.5 * h), step(m, s.b, 0.5 * h));
+        let halves = left.over(right);
+        if depth >= MAX_DEPTH || halves.max_diff(&s.whole) <= self.tolerance * h {
+            *out = out.over(richardson(halves, s.whole));
+            return out.alpha < self.termination;
+        }
+        let near = Span { ta: s.ta, tb: tm, a: s.a, b: m, whole: left };
+        let far = Span { ta: tm, tb: s.tb, a: m, b: s.b, whole: right };
+        self.bisect_span(p, seg, near, depth + 1, (length, view), out)
+            && self.bisect_span(p, seg, far, depth + 1, (length, view), out)
     }
 }
 
