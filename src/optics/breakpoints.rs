@@ -1,6 +1,6 @@
-//! Where a value falls among sorted breakpoints, in constant time: the fast integrator asks three
-//! times a segment (the table's bin of a piece's end, and the breakpoints inside each monotone
-//! piece), and a binary search is a chain of dependent loads. A uniform grid over the breakpoints'
+//! Where a value falls among sorted breakpoints, in constant time: the fast integrator asks at
+//! every piece's end (the table's bin) and the accurate one twice a monotone piece (the
+//! breakpoints inside it), and a binary search is a chain of dependent loads. A uniform grid over the breakpoints'
 //! span remembers, per grid cell, how many breakpoints lie at or below its lower edge; a query
 //! starts there and steps over the breakpoints inside its grid cell (rarely any), so the answer is
 //! the binary search's exactly, whatever the rounding of the grid.
