@@ -1,9 +1,9 @@
 //! Where a value falls among sorted breakpoints, in constant time: the fast integrator asks at
 //! every piece's end (the table's bin) and the accurate one twice a monotone piece (the
-//! breakpoints inside it), and a binary search is a chain of dependent loads. A uniform grid over the breakpoints'
-//! span remembers, per grid cell, how many breakpoints lie at or below its lower edge; a query
-//! starts there and steps over the breakpoints inside its grid cell (rarely any), so the answer is
-//! the binary search's exactly, whatever the rounding of the grid.
+//! breakpoints inside it), and a binary search is a chain of dependent loads. A uniform grid over
+//! the breakpoints' span remembers, per grid cell, how many breakpoints lie at or below its lower
+//! edge; a query starts there and steps over the breakpoints inside its grid cell (rarely any), so
+//! the answer is the binary search's exactly, whatever the rounding of the grid.
 
 /// Grid cells over the breakpoints' span: enough that most hold no breakpoint.
 const GRID: usize = 1024;
