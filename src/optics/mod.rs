@@ -425,7 +425,7 @@ impl Optics {
 #[inline]
 pub fn segment_opacity(tau: f32) -> f32 {
     if tau < 1.0 / 64.0 {
-        tau * (1.0 - tau * 0.5 * (1.0 - tau / 3.0 * (1.0 - tau * 0.25 * (1.0 - tau * 0.2))))
+        tau * (1.0 - tau * 0.5 * (1.0 - tau * (1.0 / 3.0) * (1.0 - tau * 0.25 * (1.0 - tau * 0.2))))
     } else {
         -(-tau).exp_m1()
     }
@@ -464,7 +464,7 @@ struct Span {
 
 #[inline]
 fn richardson(fine: Rgba, coarse: Rgba) -> Rgba {
-    let r = |f: f32, c: f32| f + (f - c) / 3.0;
+    let r = |f: f32, c: f32| f + (f - c) * (1.0 / 3.0);
     Rgba {
         rgb: [0, 1, 2].map(|c| r(fine.rgb[c], coarse.rgb[c]).max(0.0)),
         alpha: r(fine.alpha, coarse.alpha).clamp(0.0, 1.0),

@@ -211,7 +211,7 @@ impl SegmentTable {
     #[inline]
     pub fn lookup_error(&self, f: &Lookup, b: &Lookup, tau: f32, bend: f32, length: f32) -> f32 {
         let (slope, colour_change) = self.variation(f, b);
-        bend * slope * length + colour_change * tau.powi(3) / 3.0
+        bend * slope * length + colour_change * tau.powi(3) * (1.0 / 3.0)
     }
 
     /// The segment from front value `f` to back value `b` (value linear along it), `length` long.
@@ -232,8 +232,10 @@ impl SegmentTable {
         if dt == 0.0 {
             return (Rgba::default(), 0.0);
         }
-        let tau = (length * dt / (b.value - f.value)).max(0.0);
-        let inv_dt = 1.0 / dt;
+        // One division for both 1/ΔT and ΔT/Δs.
+        let inv = 1.0 / (dt * (b.value - f.value));
+        let inv_dt = inv * (b.value - f.value);
+        let tau = (length * dt * dt * inv).max(0.0);
         let mut mean = [0.0; 3];
         let mut slope = [0.0; 3];
         for i in 0..3 {
@@ -266,7 +268,7 @@ impl Bin {
             let (e0, e1) = (self.kc[i] as f64, self.kc_slope[i] as f64);
             out.k[i] += d * (e0 + 0.5 * e1 * d);
             // ∫ c·κ·T over [x0, s], with c·κ = e0 + e1·y and T = t + k0·y + k1·y²/2.
-            let cubic = (0.5 * e0 * k1 + e1 * k0) / 3.0 + 0.125 * e1 * k1 * d;
+            let cubic = (0.5 * e0 * k1 + e1 * k0) * (1.0 / 3.0) + 0.125 * e1 * k1 * d;
             out.m[i] += d * (e0 * t + d * (0.5 * (e0 * k0 + e1 * t) + d * cubic));
         }
         out
@@ -294,8 +296,9 @@ impl Bin {
             let e1 = self.kc_slope[i] as f64;
             let ef = self.kc[i] as f64 + e1 * df;
             let m = (ef + 0.5 * e1 * delta) * inv;
-            let moment =
-                (0.5 * ef * kf + delta * ((0.5 * ef * k1 + e1 * kf) / 3.0 + 0.125 * e1 * k1 * delta)) * inv * inv;
+            let moment = (0.5 * ef * kf + delta * ((0.5 * ef * k1 + e1 * kf) * (1.0 / 3.0) + 0.125 * e1 * k1 * delta))
+                * inv
+                * inv;
             mean[i] = m as f32;
             slope[i] = (12.0 * (moment - 0.5 * m)) as f32;
         }
@@ -334,8 +337,8 @@ impl Segment {
         let (alpha, phi) = if tau < 1.0 / 16.0 {
             // The same series, shorter where τ is small (most segments): truncated below 2e−10.
             let t = tau;
-            let alpha = t * (1.0 - t * (1.0 / 2.0 - t * (1.0 / 6.0 - t * (1.0 / 24.0 - t / 120.0))));
-            let phi = t * t * (-1.0 / 12.0 + t * (1.0 / 24.0 + t * (-1.0 / 80.0 + t / 360.0)));
+            let alpha = t * (1.0 - t * (1.0 / 2.0 - t * (1.0 / 6.0 - t * (1.0 / 24.0 - t * (1.0 / 120.0)))));
+            let phi = t * t * (-1.0 / 12.0 + t * (1.0 / 24.0 + t * (-1.0 / 80.0 + t * (1.0 / 360.0))));
             (alpha, phi)
         } else if tau < 0.5 {
             let t = tau;
@@ -345,13 +348,14 @@ impl Segment {
                         - t * (1.0 / 6.0
                             - t * (1.0 / 24.0
                                 - t * (1.0 / 120.0
-                                    - t * (1.0 / 720.0 - t * (1.0 / 5040.0 - t * (1.0 / 40320.0 - t / 362880.0))))))));
+                                    - t * (1.0 / 720.0
+                                        - t * (1.0 / 5040.0 - t * (1.0 / 40320.0 - t * (1.0 / 362880.0)))))))));
             let phi = t
                 * t
                 * (-1.0 / 12.0
                     + t * (1.0 / 24.0
                         + t * (-1.0 / 80.0
-                            + t * (1.0 / 360.0 + t * (-1.0 / 2016.0 + t * (1.0 / 13440.0 - t / 103680.0))))));
+                            + t * (1.0 / 360.0 + t * (-1.0 / 2016.0 + t * (1.0 / 13440.0 - t * (1.0 / 103680.0)))))));
             (alpha, phi)
         } else {
             let alpha = super::segment_opacity(tau);
