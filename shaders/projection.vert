@@ -11,11 +11,10 @@
 struct Region { vec4 lo; vec4 hi; float c[8]; }; // box in sample-index space; lo.w, hi.w: first template vertex, count (bits)
 layout(std430, binding = 0) readonly buffer Regions { Region regions[]; };
 layout(std430, binding = 1) readonly buffer Templates { vec4 tv[]; }; // per vertex: front, back (unit box)
-layout(std430, binding = 2) readonly buffer TfX { float tf_x[]; };
-layout(std430, binding = 3) readonly buffer TfRgba { vec4 tf_rgba[]; };
-layout(std430, binding = 4) readonly buffer Splits { float splits[]; };
-#define PARAMS_BINDING 5
+#define PARAMS_BINDING 2
 #include "params.glsl"
+#define TF_BINDING 3
+#include "tf_block.glsl"
 #include "optics.glsl"
 
 const uint MAX_VERTICES = 16u; // src/template.rs MAX_VERTICES

@@ -8,25 +8,23 @@
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-struct Node { uvec3 lo; uint pad0; uvec3 hi; uint pad1; };
-struct Fit { float corners[8]; float mean; float vmin; float vmax; float e0; float e1; float e2; float e3; float pad; };
-
-layout(std430, binding = 0) readonly buffer Nodes { Node nodes[]; };
-layout(std430, binding = 1) readonly buffer Fits { Fit fits[]; };
-layout(std430, binding = 2) readonly buffer Decisions { uint decisions[]; };
-layout(std430, binding = 3) readonly buffer Samples { float samples[]; };
-layout(std430, binding = 4) readonly buffer TfX { float tf_x[]; };
-layout(std430, binding = 5) readonly buffer TfRgba { vec4 tf_rgba[]; };
-layout(std430, binding = 6) readonly buffer Splits { float splits[]; };
-#define PARAMS_BINDING 7
+// A coarse region as src/gpu/raycast.rs `RegionRecord` packs it (std430): its model's corners (a
+// constant region's all its mean) and its box in cells.
+struct Region { vec4 c0123; vec4 c4567; uvec4 lo; uvec4 hi; };
+layout(std430, binding = 0) readonly buffer Regions { Region coarse[]; };
+// Samples, the region per cell and the drawn flag per brick are 3-D images fetched by integer
+// coordinates, which a GPU caches in 3-D tiles (on lavapipe a fetch costs what a storage load does).
+layout(binding = 1) uniform sampler3D samples;
+#define PARAMS_BINDING 2
 #include "params.glsl"
-layout(rgba32f, binding = 8) writeonly uniform image2D out_image;
-layout(std430, binding = 9) readonly buffer Regions { uint regions[]; };
-layout(std430, binding = 10) readonly buffer Bricks { uint bricks[]; };
+#define TF_BINDING 3
+#include "tf_block.glsl"
+layout(rgba32f, binding = 6) writeonly uniform image2D out_image;
+layout(binding = 7) uniform usampler3D regions;
+layout(binding = 8) uniform usampler3D bricks;
 
 #include "optics.glsl"
 
-const uint UNREACHED = 0u, DESCEND = 1u, CONSTANT = 2u, TRILINEAR = 3u, CELL = 4u, EMPTY = 5u, CLIPPED = 6u;
 // Region ids: nothing drawn, an exact cell, FIRST_REGION + packed node of a coarse region.
 const uint UNDRAWN = 0u, EXACT_CELL = 1u, FIRST_REGION = 2u;
 const uint BRICK = 8u;
@@ -35,9 +33,11 @@ const uint BRICK = 8u;
 vec3 R_o, R_d, R_inv, R_view;
 vec4 R_acc;
 
+// Texel fetches are clamped into their image: the lanes of a CPU rasteriser that a branch has
+// masked off still fetch, at whatever cell they hold, and an image has no bounds check.
 float sample_at(uvec3 c) {
-    uvec3 l = c - P.sample_lo.xyz;
-    return samples[l.x + P.sample_dims.x * (l.y + P.sample_dims.y * l.z)];
+    ivec3 l = clamp(ivec3(c) - ivec3(P.sample_lo.xyz), ivec3(0), ivec3(P.sample_dims.xyz) - 1);
+    return texelFetch(samples, l, 0).r;
 }
 
 float t_plane(uint axis, uint plane) {
@@ -90,15 +90,14 @@ float W_open_t;
 // traversal takes them.
 uint next_segment(float t1, out uvec3 cell_out, out float sa, out float sb) {
     uvec3 cells = P.cells.xyz;
-    uvec3 bdims = (cells + uvec3(BRICK - 1u)) / BRICK;
     while (W_t < t1) {
         bool mx = W_next.x <= W_next.y && W_next.x <= W_next.z;
         bool my = !mx && W_next.y <= W_next.z;
         float te = min(min(min(W_next.x, W_next.y), W_next.z), t1);
-        uvec3 uc = uvec3(W_c);
+        uvec3 uc = uvec3(clamp(W_c, ivec3(0), ivec3(cells) - 1));
         uvec3 b = uc / BRICK;
-        bool drawn = bricks[b.x + bdims.x * (b.y + bdims.y * b.z)] != 0u;
-        uint id = drawn ? regions[uc.x + cells.x * (uc.y + cells.y * uc.z)] : UNDRAWN;
+        bool drawn = texelFetch(bricks, ivec3(b), 0).r != 0u;
+        uint id = drawn ? texelFetch(regions, ivec3(uc), 0).r : UNDRAWN;
         if (id != W_open && te > W_t) {
             uint closing = W_open;
             float from = W_open_t;
@@ -161,29 +160,26 @@ void walk(float t0, float t1) {
         float sa, sb;
         uint seg = next_segment(t1, c, sa, sb);
         if (seg == UNDRAWN) return;
-        if (seg == EXACT_CELL) {
-            float k[8];
-            for (uint i = 0u; i < 8u; i++) k[i] = sample_at(c + uvec3(i & 1u, (i >> 1u) & 1u, i >> 2u));
-            bool grads = mode(MODE_SHADING) && mode(MODE_CENTRAL);
-            if (grads) {
-                for (uint i = 0u; i < 8u; i++) PT.g[i] = central_gradient(c + uvec3(i & 1u, (i >> 1u) & 1u, i >> 2u));
-            }
-            vec3 lov = vec3(c);
-            patch_new(k, R_o + R_d * sa - lov, R_d * (sb - sa), vec3(1.0) / P.scale.xyz);
-            PT.has_grad = grads;
-        } else {
-            uint k = seg - FIRST_REGION;
-            if (decisions[k] == CONSTANT) {
-                patch_constant(fits[k].mean);
-            } else {
-                Node n = nodes[k];
-                vec3 lov = vec3(n.lo), ext = vec3(n.hi - n.lo);
-                vec3 u0 = (R_o + R_d * sa - lov) / ext;
-                vec3 u1 = (R_o + R_d * sb - lov) / ext;
-                patch_new(fits[k].corners, u0, u1 - u0, vec3(1.0) / (ext * P.scale.xyz));
-                PT.has_grad = false;
-            }
+        // One patch for both kinds of segment, its inputs selected: a CPU rasteriser runs both
+        // sides of a branch its lanes disagree on, and a GPU diverges.
+        bool exact = seg == EXACT_CELL;
+        Region r = coarse[exact ? 0u : seg - FIRST_REGION];
+        float k[8];
+        for (uint i = 0u; i < 8u; i++) {
+            float fit = i < 4u ? r.c0123[i] : r.c4567[i - 4u];
+            k[i] = exact ? sample_at(c + uvec3(i & 1u, (i >> 1u) & 1u, i >> 2u)) : fit;
         }
+        bool grads = exact && mode(MODE_SHADING) && mode(MODE_CENTRAL);
+        if (grads) {
+            for (uint i = 0u; i < 8u; i++) PT.g[i] = central_gradient(c + uvec3(i & 1u, (i >> 1u) & 1u, i >> 2u));
+        }
+        // src/cpu/ray.rs integrate_box (a cell is a box of one cell).
+        vec3 lov = exact ? vec3(c) : vec3(r.lo.xyz);
+        vec3 ext = exact ? vec3(1.0) : vec3(r.hi.xyz - r.lo.xyz);
+        vec3 u0 = (R_o + R_d * sa - lov) / ext;
+        vec3 u1 = (R_o + R_d * sb - lov) / ext;
+        patch_new(k, u0, u1 - u0, vec3(1.0) / (ext * P.scale.xyz));
+        PT.has_grad = grads;
         integrate(sa, sb);
         if (ray_done()) return;
     }

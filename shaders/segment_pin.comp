@@ -6,11 +6,10 @@
 
 layout(local_size_x = 64) in;
 
-layout(std430, binding = 0) readonly buffer TfX { float tf_x[]; };
-layout(std430, binding = 1) readonly buffer TfRgba { vec4 tf_rgba[]; };
-layout(std430, binding = 2) readonly buffer Splits { float splits[]; };
-#define PARAMS_BINDING 3
+#define PARAMS_BINDING 0
 #include "params.glsl"
+#define TF_BINDING 1
+#include "tf_block.glsl"
 
 // src/gpu/segment_pin.rs `PinSegment`: corner values, then u0 (w: length), du, 1 / extent.
 struct Segment { float c[8]; vec4 u0; vec4 du; vec4 inv_extent; };

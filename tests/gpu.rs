@@ -205,20 +205,7 @@ fn shader_constants_mirror_the_rust() {
     let max_vertices = format!("const uint MAX_VERTICES = {}u;", bonvol::template::MAX_VERTICES);
     assert!(read("projection.vert").contains(&max_vertices), "projection.vert MAX_VERTICES differs");
     assert_eq!(std::mem::size_of::<bonvol::template::TemplateVertex>(), 32);
-    // Decision codes used by raycast.comp.
     let comp = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/raycast.comp")).unwrap();
-    use bonvol::selection::Decision;
-    let codes = format!(
-        "const uint UNREACHED = {}u, DESCEND = {}u, CONSTANT = {}u, TRILINEAR = {}u, CELL = {}u, EMPTY = {}u, CLIPPED = {}u;",
-        Decision::Unreached as u32,
-        Decision::Descend as u32,
-        Decision::Constant as u32,
-        Decision::Trilinear as u32,
-        Decision::Cell as u32,
-        Decision::Empty as u32,
-        Decision::Clipped as u32
-    );
-    assert!(comp.contains(&codes), "raycast.comp decision codes differ from selection::Decision");
     use bonvol::gpu::raycast::{BRICK, EXACT_CELL, FIRST_REGION, UNDRAWN};
     let grid = format!("const uint UNDRAWN = {UNDRAWN}u, EXACT_CELL = {EXACT_CELL}u, FIRST_REGION = {FIRST_REGION}u;");
     assert!(comp.contains(&grid), "raycast.comp region ids differ from src/gpu/raycast.rs");
@@ -229,8 +216,22 @@ fn shader_constants_mirror_the_rust() {
         "const uint MODE_PERSP = {PERSP}u, MODE_ACCURATE = {ACCURATE}u, MODE_SHADING = {SHADING}u, MODE_CENTRAL = {CENTRAL}u, MODE_PATTERN = {PATTERN}u, MODE_PREINT = {PREINT}u;"
     );
     assert!(read("include/params.glsl").contains(&modes), "params.glsl mode bits differ from gpu::modes");
-    assert!(comp.contains("struct Node { uvec3 lo; uint pad0; uvec3 hi; uint pad1; };"), "raycast.comp Node differs");
-    assert_eq!(std::mem::size_of::<bonvol::tree::NodeFit>(), 64);
+    assert!(
+        comp.contains("struct Region { vec4 c0123; vec4 c4567; uvec4 lo; uvec4 hi; };"),
+        "raycast.comp Region differs"
+    );
+    assert_eq!(std::mem::size_of::<bonvol::gpu::raycast::RegionRecord>(), 64);
+    // The transfer function's uniform blocks.
+    use bonvol::gpu::{TF_POINTS_MAX, TF_SPLITS_MAX};
+    let tf = read("include/tf_block.glsl");
+    assert!(
+        tf.contains(&format!("const uint TF_POINTS_MAX = {TF_POINTS_MAX}u;")),
+        "tf_block.glsl TF_POINTS_MAX differs"
+    );
+    assert!(
+        tf.contains(&format!("const uint TF_SPLITS_MAX = {TF_SPLITS_MAX}u;")),
+        "tf_block.glsl TF_SPLITS_MAX differs"
+    );
 }
 
 /// A device that is not there is a clear error, and the CPU method still renders.

@@ -1,9 +1,9 @@
 // The optical model, mirrored line for line from src/optics/{mod,patch,shading}.rs and
 // src/transfer.rs (extinction). tests/gpu.rs pins the two together: change both or neither.
 //
-// Expects, before inclusion: buffers `tf_x[]` (breakpoints), `tf_rgba[]` (colour, opacity per voxel
-// unit), `splits[]` (breakpoints plus shading-range ends, sorted), and the `P` uniform block (see
-// raycast.comp) with counts.x = #tf points, counts.y = #splits.
+// Expects, before inclusion: include/tf_block.glsl (`tf_x(i)` breakpoints, `tf_rgba(i)` colour and
+// opacity per voxel unit, `split_at(i)` breakpoints plus shading-range ends, sorted), and the `P`
+// uniform block (see raycast.comp) with counts.x = #tf points, counts.y = #splits.
 
 #include "opacity.glsl"
 
@@ -16,19 +16,19 @@ uint tf_segment_of(float s) {
     uint lo = 0u, hi = P.counts.x;
     while (lo < hi) {
         uint mid = (lo + hi) / 2u;
-        if (tf_x[mid] <= s) lo = mid + 1u; else hi = mid;
+        if (tf_x(mid) <= s) lo = mid + 1u; else hi = mid;
     }
     return lo;
 }
 
 vec4 tf_eval_segment(uint j, float s) {
     uint n = P.counts.x;
-    if (j == 0u) return tf_rgba[0];
-    if (j >= n) return tf_rgba[n - 1u];
-    float x0 = tf_x[j - 1u], x1 = tf_x[j];
-    if (x1 <= x0) return tf_rgba[j];
+    if (j == 0u) return tf_rgba(0);
+    if (j >= n) return tf_rgba(n - 1u);
+    float x0 = tf_x(j - 1u), x1 = tf_x(j);
+    if (x1 <= x0) return tf_rgba(j);
     float t = clamp((s - x0) / (x1 - x0), 0.0, 1.0);
-    vec4 a = tf_rgba[j - 1u], b = tf_rgba[j];
+    vec4 a = tf_rgba(j - 1u), b = tf_rgba(j);
     return a + t * (b - a);
 }
 
@@ -37,15 +37,15 @@ vec4 tf_eval(float s) {
 }
 
 bool tf_segment_is_flat(uint j) {
-    return j == 0u || j >= P.counts.x || tf_rgba[j - 1u] == tf_rgba[j];
+    return j == 0u || j >= P.counts.x || tf_rgba(j - 1u) == tf_rgba(j);
 }
 
-// First split index with splits[i] > x (strict = false) or >= x (strict = true).
+// First split index i with split_at(i) > x (strict = false) or >= x (strict = true).
 uint splits_partition(float x, bool strict) {
     uint lo = 0u, hi = P.counts.y;
     while (lo < hi) {
         uint mid = (lo + hi) / 2u;
-        bool below = strict ? (splits[mid] < x) : (splits[mid] <= x);
+        bool below = strict ? (split_at(mid) < x) : (split_at(mid) <= x);
         if (below) lo = mid + 1u; else hi = mid;
     }
     return lo;
@@ -241,29 +241,56 @@ vec4 richardson(vec4 fine, vec4 coarse) {
     return vec4(max(r.rgb, vec3(0.0)), clamp(r.a, 0.0, 1.0));
 }
 
-struct Span { float ta; float tb; vec4 a; vec4 b; vec4 whole; uint depth; };
+struct Span { float ta; float tb; vec4 a; vec4 b; vec4 whole; };
 
+// Accurate's bisection (src/optics/mod.rs `bisect_span`), depth first and without a stack: a span
+// is its depth and index among the spans of that depth, its ends t0 + width · index / 2^depth, so
+// the span after an accepted one is found by climbing out of the far halves, and its far end's
+// state — a midpoint met before — is computed again. Each turn of the loop evaluates one state,
+// a midpoint or such a far end: a CPU rasteriser runs every branch of a loop's body on every
+// turn, and pays a loop over its lanes at every access to a per-lane indexed stack.
 vec4 bisect(uint seg, Span piece, float len, vec3 view) {
+    float t0 = piece.ta, width = piece.tb - piece.ta, h0 = width * len;
+    // P.optics.w: the deepest bisection allowed (the GPU integrates fast as accurate); MAX_DEPTH
+    // keeps 2^depth and the span indices exact in a float.
+    uint max_depth = min(uint(P.optics.w), MAX_DEPTH);
+    uint depth = 0u, index = 0u;
+    vec4 a = piece.a, b = piece.b, whole = piece.whole;
     vec4 outc = vec4(0.0);
-    Span stack[MAX_DEPTH + 2u];
-    stack[0] = piece;
-    uint sp = 1u;
-    while (sp > 0u) {
-        sp--;
-        Span s = stack[sp];
-        float tm = 0.5 * (s.ta + s.tb);
-        vec4 m = state(seg, tm, view);
-        float h = (s.tb - s.ta) * len;
-        vec4 left = step2(s.a, m, 0.5 * h), right = step2(m, s.b, 0.5 * h);
+    bool far_end = false; // this turn evaluates the span's far end, not its midpoint
+    for (;;) {
+        float h = ldexp(h0, -int(depth));
+        float k = far_end ? float(index + 1u) : float(2u * index + 1u);
+        vec4 m = state(seg, t0 + width * ldexp(k, -int(depth + (far_end ? 0u : 1u))), view);
+        if (far_end) {
+            b = m;
+            whole = step2(a, b, h);
+            far_end = false;
+            continue;
+        }
+        vec4 left = step2(a, m, 0.5 * h), right = step2(m, b, 0.5 * h);
         vec4 halves = over(left, right);
-        // P.optics.w: the deepest bisection allowed (MAX_DEPTH; the GPU integrates fast as accurate).
-        if (s.depth >= uint(P.optics.w) || max_diff(halves, s.whole) <= P.optics.x * h) {
-            outc = over(outc, richardson(halves, s.whole));
-            if (outc.a >= P.optics.y) break;
+        if (depth < max_depth && max_diff(halves, whole) > P.optics.x * h) {
+            depth++;
+            index *= 2u;
+            b = m;
+            whole = left;
+            continue;
+        }
+        outc = over(outc, richardson(halves, whole));
+        if (outc.a >= P.optics.y) break;
+        while ((index & 1u) == 1u) {
+            index >>= 1u;
+            depth--;
+        }
+        if (depth == 0u) break;
+        index++;
+        a = b;
+        if (index + 1u == 1u << depth) {
+            b = piece.b;
+            whole = step2(a, b, ldexp(h0, -int(depth)));
         } else {
-            stack[sp] = Span(tm, s.tb, m, s.b, right, s.depth + 1u);
-            stack[sp + 1u] = Span(s.ta, tm, s.a, m, left, s.depth + 1u);
-            sp += 2u;
+            far_end = true;
         }
     }
     return outc;
@@ -276,7 +303,7 @@ vec4 piece(float ta, float tb, float len, vec3 view) {
     float h = (tb - ta) * len;
     if (a.w == 0.0 && b.w == 0.0) return vec4(0.0);
     if (!shading_on() && tf_segment_is_flat(seg)) return constant_slab(a.rgb, a.w, h);
-    return bisect(seg, Span(ta, tb, a, b, step2(a, b, h), 0u), len, view);
+    return bisect(seg, Span(ta, tb, a, b, step2(a, b, h)), len, view);
 }
 
 vec4 accurate(float len, vec3 view) {
@@ -300,7 +327,7 @@ vec4 accurate(float len, vec3 view) {
             if (k == count) {
                 t_next = tb;
             } else {
-                float x = sb >= sa ? splits[first + k] : splits[last - 1u - k];
+                float x = sb >= sa ? split_at(first + k) : split_at(last - 1u - k);
                 t_next = cubic_solve_monotone(PT.cubic, x, t_prev, tb);
             }
             if (t_next > t_prev) {

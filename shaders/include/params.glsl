@@ -1,5 +1,6 @@
 // The parameter block shared by raycast.comp and projection.vert: src/gpu/optics_data.rs `Params`
-// (std140). Define PARAMS_BINDING before including.
+// (std140). Define PARAMS_BINDING before including. It must be the stage's first uniform block
+// (the lowest binding of one): lavapipe 22.3 crashes at dispatch when it is not.
 layout(std140, binding = PARAMS_BINDING) uniform Params {
     vec4 eye; vec4 forward; vec4 right; vec4 up;
     vec4 scale; vec4 origin;

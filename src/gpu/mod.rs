@@ -13,7 +13,7 @@ pub mod shaders;
 pub mod slicing;
 
 pub use driver::{Context, ContextOptions, DeviceInfo};
-pub use optics_data::modes;
+pub use optics_data::{modes, TF_POINTS_MAX, TF_SPLITS_MAX};
 
 use ash::vk;
 use thiserror::Error;

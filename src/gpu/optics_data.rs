@@ -111,8 +111,14 @@ impl Params {
     }
 }
 
-/// The transfer function as `optics.glsl` reads it: breakpoints, colour and opacity at them, and the
-/// integrator's split points (breakpoints plus the shading range's ends).
+/// The most transfer-function points and split points the shaders' uniform blocks hold
+/// (`shaders/include/tf_block.glsl`; each block within the 16 KiB every device allows).
+pub const TF_POINTS_MAX: usize = 1024;
+pub const TF_SPLITS_MAX: usize = 1028;
+
+/// The transfer function as `optics.glsl` reads it (`shaders/include/tf_block.glsl`): breakpoints,
+/// colour and opacity at them, and the integrator's split points (breakpoints plus the shading
+/// range's ends), each a device-local uniform buffer of the block's full size.
 pub(super) struct TfBuffers {
     pub x: Buffer,
     pub rgba: Buffer,
@@ -124,12 +130,29 @@ pub(super) struct TfBuffers {
 impl TfBuffers {
     pub fn new(dev: &Arc<Device>, p: &Prepared) -> Result<TfBuffers, GpuError> {
         let tf = &p.optics.tf;
-        let xs: Vec<f32> = tf.breakpoints().to_vec();
-        let rgba: Vec<[f32; 4]> = tf.points().iter().map(|q| [q[1], q[2], q[3], q[4]]).collect();
         let splits = p.optics.splits();
-        let data = [(as_bytes(&xs), "tf x"), (as_bytes(&rgba), "tf rgba"), (as_bytes(splits), "splits")];
-        let [x, rgba, splits_buf]: [Buffer; 3] =
-            Buffer::device_storage(dev, &data)?.try_into().unwrap_or_else(|_| unreachable!("three buffers"));
-        Ok(TfBuffers { points: xs.len() as u32, splits_len: splits.len() as u32, x, rgba, splits: splits_buf })
+        let (points, splits_len) = (tf.breakpoints().len(), splits.len());
+        if points > TF_POINTS_MAX || splits_len > TF_SPLITS_MAX {
+            return Err(GpuError::Unsupported(format!(
+                "the transfer function has {points} points; the GPU methods take at most {TF_POINTS_MAX}, use --method cpu"
+            )));
+        }
+        let mut xs = vec![0.0f32; TF_POINTS_MAX];
+        xs[..points].copy_from_slice(tf.breakpoints());
+        let mut rgba = vec![[0.0f32; 4]; TF_POINTS_MAX];
+        for (slot, q) in rgba.iter_mut().zip(tf.points()) {
+            *slot = [q[1], q[2], q[3], q[4]];
+        }
+        let mut split_block = vec![0.0f32; TF_SPLITS_MAX];
+        split_block[..splits_len].copy_from_slice(splits);
+        let data = [(as_bytes(&xs), "tf x"), (as_bytes(&rgba), "tf rgba"), (as_bytes(&split_block), "splits")];
+        let [x, rgba, splits]: [Buffer; 3] =
+            Buffer::device_uniform(dev, &data)?.try_into().unwrap_or_else(|_| unreachable!("three buffers"));
+        Ok(TfBuffers { points: points as u32, splits_len: splits_len as u32, x, rgba, splits })
+    }
+
+    /// The three blocks' bindings, in order.
+    pub fn bindings(&self) -> [super::driver::Binding<'_>; 3] {
+        [&self.x, &self.rgba, &self.splits].map(super::driver::Binding::Uniform)
     }
 }

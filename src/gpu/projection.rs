@@ -84,10 +84,10 @@ pub struct ProjectionTimes {
 const BINDINGS: [vk::DescriptorType; 7] = [
     vk::DescriptorType::STORAGE_BUFFER, // regions
     vk::DescriptorType::STORAGE_BUFFER, // template vertices
-    vk::DescriptorType::STORAGE_BUFFER, // tf x
-    vk::DescriptorType::STORAGE_BUFFER, // tf rgba
-    vk::DescriptorType::STORAGE_BUFFER, // splits
     vk::DescriptorType::UNIFORM_BUFFER, // params
+    vk::DescriptorType::UNIFORM_BUFFER, // tf x
+    vk::DescriptorType::UNIFORM_BUFFER, // tf rgba
+    vk::DescriptorType::UNIFORM_BUFFER, // splits
     vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
 ];
 
@@ -211,14 +211,16 @@ impl Projector {
                 &dev,
                 pipeline.set_layout,
                 &[
-                    Binding::Storage(&bufs.instances),
-                    Binding::Storage(&bufs.vertices),
-                    Binding::Storage(&optics.buffers.x),
-                    Binding::Storage(&optics.buffers.rgba),
-                    Binding::Storage(&optics.buffers.splits),
-                    Binding::Uniform(&self.params),
-                    Binding::Sampled(&optics.table, &self.sampler),
-                ],
+                    [
+                        Binding::Storage(&bufs.instances),
+                        Binding::Storage(&bufs.vertices),
+                        Binding::Uniform(&self.params),
+                    ]
+                    .as_slice(),
+                    &optics.buffers.bindings(),
+                    &[Binding::Sampled(&optics.table, &self.sampler)],
+                ]
+                .concat(),
             )?;
             bufs.set = Some((key, optics.generation, set));
         }

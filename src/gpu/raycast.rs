@@ -1,19 +1,24 @@
 //! `--method gpu`: the compute ray caster (`shaders/raycast.comp`).
 //!
-//! Uploads, once per selection and transfer function and into device-local buffers, what the
-//! selection draws: the nodes it decided on (re-indexed), their fits and decisions, the block of
-//! samples the drawn cells need (plus a one-sample border for central differences), and the
-//! selection flattened for a GPU to step through: per cell, the region that draws it (0 where
-//! nothing does, 1 for an exact cell, 2 + node for a coarse region), and per brick of
-//! [`BRICK`]³ cells whether any cell in it is drawn. A ray walks cells front to back (a 3-D DDA,
-//! its plane crossings computed from integer planes as the CPU's are), skips undrawn bricks cell
-//! by cell with one load each, integrates each exact cell, and integrates a coarse region once,
-//! from the cell where it enters it to the cell where it leaves — the CPU traversal's segments,
-//! with no stack: nothing can overflow. The image is an RGBA32F storage image read back into a
-//! [`Framebuffer`].
+//! Uploads, once per selection and transfer function and into device-local memory, what the
+//! selection draws: a record per coarse region (its model's corners — a constant region's all its
+//! mean — and its box), the block of samples the drawn cells need (plus a one-sample border for
+//! central differences) as a 3-D image, and the selection flattened for a GPU to step through, as
+//! two more 3-D images: per cell, the region that draws it (0 where nothing does, 1 for an exact
+//! cell, 2 + record for a coarse region), and per brick of [`BRICK`]³ cells whether any cell in it
+//! is drawn. A ray walks cells front to back (a 3-D DDA, its plane crossings computed from integer
+//! planes as the CPU's are), crosses undrawn bricks in one step, integrates each exact cell, and
+//! integrates a coarse region once, from the cell where it enters it to the cell where it leaves —
+//! the CPU traversal's segments, with no stack: nothing can overflow. The image is an RGBA32F
+//! storage image read back into a [`Framebuffer`].
+//!
+//! The shader is written for a CPU rasteriser as much as for a GPU: lavapipe runs every branch of
+//! a loop's body on every turn for all its lanes, so both kinds of segment build one patch from
+//! selected inputs, and the transfer function sits in uniform blocks, which it loads at per-lane
+//! indices with one gather where a storage buffer costs a loop over the lanes.
 
 use super::driver::{
-    as_bytes, Binding, Buffer, Commands, ComputePipeline, Context, DescriptorSet, Device, Image, Readback,
+    as_bytes, Binding, Buffer, Commands, ComputePipeline, Context, DescriptorSet, Device, Image, Readback, Sampler,
 };
 use super::optics_data::modes::PATTERN;
 use super::optics_data::{Params, TfBuffers};
@@ -22,7 +27,6 @@ use crate::framebuffer::Framebuffer;
 use crate::scene::Prepared;
 use crate::selection::{cell_skipped, Decision};
 use crate::transfer::TransferFunction;
-use crate::tree::NodeFit;
 use ash::vk;
 use std::cell::{Cell, RefCell};
 use std::sync::Arc;
@@ -37,18 +41,16 @@ pub const UNDRAWN: u32 = 0;
 pub const EXACT_CELL: u32 = 1;
 pub const FIRST_REGION: u32 = 2;
 
-const BINDINGS: [vk::DescriptorType; 11] = [
-    vk::DescriptorType::STORAGE_BUFFER, // nodes
-    vk::DescriptorType::STORAGE_BUFFER, // fits
-    vk::DescriptorType::STORAGE_BUFFER, // decisions
-    vk::DescriptorType::STORAGE_BUFFER, // samples
-    vk::DescriptorType::STORAGE_BUFFER, // tf x
-    vk::DescriptorType::STORAGE_BUFFER, // tf rgba
-    vk::DescriptorType::STORAGE_BUFFER, // splits
-    vk::DescriptorType::UNIFORM_BUFFER, // params
-    vk::DescriptorType::STORAGE_IMAGE,  // output
-    vk::DescriptorType::STORAGE_BUFFER, // region per cell
-    vk::DescriptorType::STORAGE_BUFFER, // drawn bricks
+const BINDINGS: [vk::DescriptorType; 9] = [
+    vk::DescriptorType::STORAGE_BUFFER,         // coarse regions
+    vk::DescriptorType::COMBINED_IMAGE_SAMPLER, // samples
+    vk::DescriptorType::UNIFORM_BUFFER,         // params
+    vk::DescriptorType::UNIFORM_BUFFER,         // tf x
+    vk::DescriptorType::UNIFORM_BUFFER,         // tf rgba
+    vk::DescriptorType::UNIFORM_BUFFER,         // splits
+    vk::DescriptorType::STORAGE_IMAGE,          // output
+    vk::DescriptorType::COMBINED_IMAGE_SAMPLER, // region per cell
+    vk::DescriptorType::COMBINED_IMAGE_SAMPLER, // drawn bricks
 ];
 
 /// The compute ray caster: its pipelines, made once per context and combination of modes, and what
@@ -96,10 +98,13 @@ impl SceneKey {
 /// The scene's device buffers.
 struct SceneBuffers {
     key: SceneKey,
-    /// Nodes, fits, decisions, samples.
-    bufs: [Buffer; 4],
-    /// Region per cell, drawn flag per brick.
-    grid: [Buffer; 2],
+    /// The coarse regions' records.
+    coarse: Buffer,
+    /// Samples, region per cell, drawn flag per brick: 3-D images the shader fetches texels of.
+    samples: Image,
+    grid: [Image; 2],
+    /// Nearest filtering; the shader only fetches texels by integer coordinates.
+    sampler: Sampler,
     tf: TfBuffers,
     /// The uploaded sample block.
     sample_lo: [u32; 3],
@@ -114,27 +119,27 @@ struct Target {
     params: Buffer,
 }
 
-/// A reached node's box as the shader reads it (`struct Node` in raycast.comp, std430).
+/// A coarse region as the shader reads it (`struct Region` in raycast.comp, std430): the corners
+/// of its model, a constant region's all its mean (the same cubic along any ray, with no branch for
+/// the shader to take), and its box in cells.
 #[repr(C)]
-#[derive(Clone, Copy)]
-struct RegionBox {
-    lo: [u32; 3],
-    _pad0: u32,
-    hi: [u32; 3],
-    _pad1: u32,
+#[derive(Clone, Copy, Default)]
+pub struct RegionRecord {
+    pub corners: [f32; 8],
+    pub lo: [u32; 4],
+    pub hi: [u32; 4],
 }
 
 /// The selection, packed for upload.
 struct Packed {
-    nodes: Vec<RegionBox>,
-    fits: Vec<NodeFit>,
-    decisions: Vec<u32>,
+    /// Indexed by region id − `FIRST_REGION`; never empty (a shader binding needs a buffer).
+    coarse: Vec<RegionRecord>,
     samples: Vec<f32>,
     sample_lo: [u32; 3],
     sample_dims: [u32; 3],
     /// Region id per cell (x fastest) and drawn flag per brick.
     regions: Vec<u32>,
-    bricks: Vec<u32>,
+    bricks: Vec<u8>,
 }
 
 impl GpuRaycaster {
@@ -227,11 +232,11 @@ impl GpuRaycaster {
         let pipeline = &pipelines[index].1;
         let mut set = self.set.borrow_mut();
         if set.as_ref().is_none_or(|(m, _)| *m != modes) {
-            let mut bindings: Vec<Binding> = scene.bufs.iter().map(Binding::Storage).collect();
-            bindings.extend([&scene.tf.x, &scene.tf.rgba, &scene.tf.splits].map(Binding::Storage));
+            let mut bindings = vec![Binding::Storage(&scene.coarse), Binding::Sampled(&scene.samples, &scene.sampler)];
             bindings.push(Binding::Uniform(&target.params));
+            bindings.extend(scene.tf.bindings());
             bindings.push(Binding::StorageImage(&target.image));
-            bindings.extend(scene.grid.iter().map(Binding::Storage));
+            bindings.extend(scene.grid.iter().map(|g| Binding::Sampled(g, &scene.sampler)));
             *set = Some((modes, DescriptorSet::new(dev, pipeline.set_layout, &bindings)?));
         }
         let set = &set.as_ref().expect("just made").1;
@@ -266,20 +271,22 @@ impl GpuRaycaster {
 impl SceneBuffers {
     fn new(dev: &Arc<Device>, p: &Prepared, key: SceneKey) -> Result<SceneBuffers, GpuError> {
         let packed = pack(p);
-        let data = [
-            (as_bytes(&packed.nodes), "nodes"),
-            (as_bytes(&packed.fits), "fits"),
-            (as_bytes(&packed.decisions), "decisions"),
-            (as_bytes(&packed.samples), "samples"),
-            (as_bytes(&packed.regions), "region per cell"),
-            (as_bytes(&packed.bricks), "drawn bricks"),
-        ];
-        let [nodes, fits, decisions, samples, regions, bricks]: [Buffer; 6] =
-            Buffer::device_storage(dev, &data)?.try_into().unwrap_or_else(|_| unreachable!("six buffers"));
+        let coarse = Buffer::device_storage(dev, &[(as_bytes(&packed.coarse), "coarse regions")])?.remove(0);
+        let cells = p.tree.cells();
+        let brick_dims = cells.map(|c| c.div_ceil(BRICK));
+        let samples = Image::texels_3d(dev, packed.sample_dims, vk::Format::R32_SFLOAT, "samples")?;
+        let regions = Image::texels_3d(dev, cells, vk::Format::R32_UINT, "region per cell")?;
+        let bricks = Image::texels_3d(dev, brick_dims, vk::Format::R8_UINT, "drawn bricks")?;
+        Image::upload_all(
+            dev,
+            &[(&samples, as_bytes(&packed.samples)), (&regions, as_bytes(&packed.regions)), (&bricks, &packed.bricks)],
+        )?;
         Ok(SceneBuffers {
             key,
-            bufs: [nodes, fits, decisions, samples],
+            coarse,
+            samples,
             grid: [regions, bricks],
+            sampler: Sampler::new(dev, vk::Filter::NEAREST, "raycast texels")?,
             tf: TfBuffers::new(dev, p)?,
             sample_lo: packed.sample_lo,
             sample_dims: packed.sample_dims,
@@ -308,43 +315,39 @@ impl Target {
     }
 }
 
-/// The reached nodes (re-indexed), and the block of samples the drawn cells read.
+/// The coarse regions (numbered in node order), and the block of samples the drawn cells read.
 fn pack(p: &Prepared) -> Packed {
     let tree = &p.tree;
     let decisions = p.selection.decisions();
-    let mut remap = vec![u32::MAX; decisions.len()];
-    let mut n = 0u32;
-    for (i, d) in decisions.iter().enumerate() {
-        if *d != Decision::Unreached {
-            remap[i] = n;
-            n += 1;
-        }
-    }
+    let mut number = vec![u32::MAX; decisions.len()];
+    let mut coarse = Vec::new();
     let (mut lo, mut hi) = ([u32::MAX; 3], [0u32; 3]);
-    let mut nodes = Vec::with_capacity(n as usize);
-    let mut fits = Vec::with_capacity(n as usize);
-    let mut decs = Vec::with_capacity(n as usize);
     for (i, d) in decisions.iter().enumerate() {
-        if *d == Decision::Unreached {
-            continue;
-        }
         let node = tree.nodes()[i];
-        let reads_cells = (*d == Decision::Descend && node.level() == 1) || *d == Decision::Cell;
+        if matches!(d, Decision::Constant | Decision::Trilinear) {
+            let fit = p.selection.fit(tree, i);
+            let corners = if *d == Decision::Constant { [fit.mean; 8] } else { fit.corners };
+            let [lx, ly, lz] = node.lo();
+            let [hx, hy, hz] = node.hi();
+            number[i] = coarse.len() as u32;
+            coarse.push(RegionRecord { corners, lo: [lx, ly, lz, 0], hi: [hx, hy, hz, 0] });
+        }
+        let reads_cells = *d == Decision::Cell || (*d == Decision::Descend && node.level() == 1);
         if reads_cells {
             for a in 0..3 {
                 lo[a] = lo[a].min(node.lo()[a]);
                 hi[a] = hi[a].max(node.hi()[a]);
             }
         }
-        nodes.push(RegionBox { lo: node.lo(), _pad0: 0, hi: node.hi(), _pad1: 0 });
-        fits.push(p.selection.fit(tree, i));
-        decs.push(*d as u32);
     }
-    let (regions, bricks) = flatten(p, &remap);
+    let (regions, bricks) = flatten(p, &number);
+    if coarse.is_empty() {
+        coarse.push(RegionRecord::default());
+    }
     let dims = p.volume.dims();
     if lo[0] == u32::MAX {
         let (samples, sample_lo, sample_dims) = (vec![0.0], [0; 3], [1; 3]);
-        return Packed { nodes, fits, decisions: decs, samples, sample_lo, sample_dims, regions, bricks };
+        return Packed { coarse, samples, sample_lo, sample_dims, regions, bricks };
     }
     // Samples lo..=hi of the cells, plus one on each side for central differences.
     let lo = [0, 1, 2].map(|a| lo[a].saturating_sub(1));
@@ -358,13 +361,13 @@ fn pack(p: &Prepared) -> Packed {
             frame.sub(row..row + sd[0] as usize).append_to(&mut samples);
         }
     }
-    Packed { nodes, fits, decisions: decs, samples, sample_lo: lo, sample_dims: sd, regions, bricks }
+    Packed { coarse, samples, sample_lo: lo, sample_dims: sd, regions, bricks }
 }
 
 /// The selection as a region id per cell and a drawn flag per brick (see the module doc). A cell
 /// the selection counts as skipped (transparent over its 8 samples' range, or clipped) is
 /// undrawn, so bricks of such cells are skipped whole.
-fn flatten(p: &Prepared, remap: &[u32]) -> (Vec<u32>, Vec<u32>) {
+fn flatten(p: &Prepared, number: &[u32]) -> (Vec<u32>, Vec<u8>) {
     let cells = p.tree.cells();
     let n = cells.map(|c| c as usize);
     let mut regions = vec![UNDRAWN; n[0] * n[1] * n[2]];
@@ -384,14 +387,14 @@ fn flatten(p: &Prepared, remap: &[u32]) -> (Vec<u32>, Vec<u32>) {
     for (i, d) in p.selection.decisions().iter().enumerate() {
         let node = &tree.nodes()[i];
         match d {
-            Decision::Constant | Decision::Trilinear => fill(node.lo(), node.hi(), &|_| FIRST_REGION + remap[i]),
+            Decision::Constant | Decision::Trilinear => fill(node.lo(), node.hi(), &|_| FIRST_REGION + number[i]),
             Decision::Cell => fill(node.lo(), node.hi(), &exact),
             Decision::Descend if node.level() == 1 => fill(node.lo(), node.hi(), &exact),
             _ => {}
         }
     }
     let b = cells.map(|c| c.div_ceil(BRICK) as usize);
-    let mut bricks = vec![0u32; b[0] * b[1] * b[2]];
+    let mut bricks = vec![0u8; b[0] * b[1] * b[2]];
     for z in 0..n[2] {
         for y in 0..n[1] {
             for x in 0..n[0] {

@@ -11,10 +11,10 @@ use ash::vk;
 use std::sync::Arc;
 
 const BINDINGS: [vk::DescriptorType; 6] = [
-    vk::DescriptorType::STORAGE_BUFFER, // tf x
-    vk::DescriptorType::STORAGE_BUFFER, // tf rgba
-    vk::DescriptorType::STORAGE_BUFFER, // splits
     vk::DescriptorType::UNIFORM_BUFFER, // params
+    vk::DescriptorType::UNIFORM_BUFFER, // tf x
+    vk::DescriptorType::UNIFORM_BUFFER, // tf rgba
+    vk::DescriptorType::UNIFORM_BUFFER, // splits
     vk::DescriptorType::STORAGE_BUFFER, // segments
     vk::DescriptorType::STORAGE_BUFFER, // results
 ];
@@ -54,11 +54,12 @@ impl SegmentPin {
         let ubo = Buffer::uniform(dev, &params, "params")?;
         let input = Buffer::storage(dev, segments, "segments")?;
         let output = Buffer::storage(dev, &vec![[0.0f32; 4]; segments.len()], "results")?;
-        let bindings = [&tf.x, &tf.rgba, &tf.splits]
-            .map(Binding::Storage)
-            .into_iter()
-            .chain([Binding::Uniform(&ubo), Binding::Storage(&input), Binding::Storage(&output)])
-            .collect::<Vec<_>>();
+        let bindings = [
+            [Binding::Uniform(&ubo)].as_slice(),
+            &tf.bindings(),
+            &[Binding::Storage(&input), Binding::Storage(&output)],
+        ]
+        .concat();
         let set = DescriptorSet::new(dev, self.pipeline.set_layout, &bindings)?;
         let mut cmds = Commands::new(dev)?;
         let to_host = vk::MemoryBarrier::default()

@@ -80,11 +80,34 @@ impl Buffer {
     /// staging buffers in one submission and made visible to the shaders: for what they read frame
     /// after frame, which host-visible memory would serve across the bus on a discrete GPU.
     pub fn device_storage(device: &Arc<Device>, data: &[(&[u8], &str)]) -> Result<Vec<Buffer>, GpuError> {
+        for (bytes, name) in data {
+            storage_fits(device, bytes.len(), name)?;
+        }
+        Buffer::device_local(device, data, vk::BufferUsageFlags::STORAGE_BUFFER)
+    }
+
+    /// Device-local uniform buffers holding `data`, as [`Buffer::device_storage`] makes storage
+    /// buffers; each no larger than one uniform binding may be (`maxUniformBufferRange`).
+    pub fn device_uniform(device: &Arc<Device>, data: &[(&[u8], &str)]) -> Result<Vec<Buffer>, GpuError> {
+        let limit = device.limits.max_uniform_buffer_range as usize;
+        if let Some((bytes, name)) = data.iter().find(|(b, _)| b.len() > limit) {
+            return Err(GpuError::Unsupported(format!(
+                "{name} is {} bytes, more than a uniform buffer may hold here (maxUniformBufferRange {limit})",
+                bytes.len()
+            )));
+        }
+        Buffer::device_local(device, data, vk::BufferUsageFlags::UNIFORM_BUFFER)
+    }
+
+    fn device_local(
+        device: &Arc<Device>,
+        data: &[(&[u8], &str)],
+        kind: vk::BufferUsageFlags,
+    ) -> Result<Vec<Buffer>, GpuError> {
         let mut out = Vec::with_capacity(data.len());
         let mut staging = Vec::with_capacity(data.len());
         for (bytes, name) in data {
-            storage_fits(device, bytes.len(), name)?;
-            let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST;
+            let usage = kind | vk::BufferUsageFlags::TRANSFER_DST;
             out.push(Buffer::new(device, bytes.len() as u64, usage, MemoryLocation::GpuOnly, name)?);
             staging.push(Buffer::staging(device, bytes, name)?);
         }

@@ -6,6 +6,7 @@ use ash::vk;
 use std::sync::Arc;
 
 /// One binding of a set, with the resource bound there.
+#[derive(Clone, Copy)]
 pub enum Binding<'a> {
     Storage(&'a Buffer),
     Uniform(&'a Buffer),

@@ -113,6 +113,37 @@ impl Image {
         Image::new(device, ty, extent, format, usage, name)
     }
 
+    /// A 3-D image of `dims` single-channel texels that shaders fetch by integer coordinates (no
+    /// filtering), checked against the format's features and `maxImageDimension3D`.
+    pub fn texels_3d(device: &Arc<Device>, dims: [u32; 3], format: vk::Format, name: &str) -> Result<Image, GpuError> {
+        use vk::FormatFeatureFlags as F;
+        device.require_format(format, F::SAMPLED_IMAGE | F::TRANSFER_DST, name)?;
+        let limit = device.limits.max_image_dimension3_d;
+        if dims.iter().any(|&d| d > limit) {
+            return Err(GpuError::Unsupported(format!(
+                "{name} is {}x{}x{}, more than a 3-D image may be here (maxImageDimension3D {limit}); use --method cpu",
+                dims[0], dims[1], dims[2]
+            )));
+        }
+        let extent = vk::Extent3D { width: dims[0], height: dims[1], depth: dims[2] };
+        let usage = vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST;
+        Image::new(device, vk::ImageType::TYPE_3D, extent, format, usage, name)
+    }
+
+    /// Uploads each image's tightly packed texels through a staging buffer, all in one submission,
+    /// leaving the images in `SHADER_READ_ONLY_OPTIMAL`.
+    pub fn upload_all(device: &Arc<Device>, uploads: &[(&Image, &[u8])]) -> Result<(), GpuError> {
+        let staging: Vec<super::Buffer> = uploads
+            .iter()
+            .map(|(_, bytes)| super::Buffer::staging(device, bytes, "image staging"))
+            .collect::<Result<_, _>>()?;
+        let mut cmds = super::Commands::new(device)?;
+        for ((img, _), s) in uploads.iter().zip(&staging) {
+            img.record_upload(cmds.cmd, s);
+        }
+        cmds.submit_and_wait()
+    }
+
     /// Records the upload of `staging` (tightly packed texels) into the whole image, leaving it in
     /// `SHADER_READ_ONLY_OPTIMAL` for sampling.
     pub fn record_upload(&self, cmd: vk::CommandBuffer, staging: &super::Buffer) {
