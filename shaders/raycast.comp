@@ -8,10 +8,11 @@
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-// A coarse region as src/gpu/raycast.rs `RegionRecord` packs it (std430): its model's corners (a
-// constant region's all its mean) and its box in cells.
-struct Region { vec4 c0123; vec4 c4567; uvec4 lo; uvec4 hi; };
-layout(std430, binding = 0) readonly buffer Regions { Region coarse[]; };
+// The coarse regions as src/gpu/raycast.rs `RegionRecord` packs them: three texels each (the bits
+// of the model's corners, a constant region's all its mean; the box in cells, 16 bits a number),
+// P.counts.z to a row. An image, not a storage buffer: lavapipe loads a storage buffer at per-lane
+// addresses with a loop over its lanes, and every segment fetches a record.
+layout(binding = 0) uniform usampler2D coarse;
 // Samples, the region per cell and the drawn flag per brick are 3-D images fetched by integer
 // coordinates, which a GPU caches in 3-D tiles (on lavapipe a fetch costs what a storage load does).
 layout(binding = 1) uniform sampler3D samples;
@@ -163,10 +164,16 @@ void walk(float t0, float t1) {
         // One patch for both kinds of segment, its inputs selected: a CPU rasteriser runs both
         // sides of a branch its lanes disagree on, and a GPU diverges.
         bool exact = seg == EXACT_CELL;
-        Region r = coarse[exact ? 0u : seg - FIRST_REGION];
+        uint record = exact ? 0u : seg - FIRST_REGION;
+        ivec2 at = ivec2(3u * (record % P.counts.z), record / P.counts.z);
+        vec4 c0123 = uintBitsToFloat(texelFetch(coarse, at, 0));
+        vec4 c4567 = uintBitsToFloat(texelFetch(coarse, at + ivec2(1, 0), 0));
+        uvec3 box = texelFetch(coarse, at + ivec2(2, 0), 0).xyz;
+        uvec3 lo = uvec3(box.x & 0xffffu, box.x >> 16u, box.y & 0xffffu);
+        uvec3 hi = uvec3(box.y >> 16u, box.z & 0xffffu, box.z >> 16u);
         float k[8];
         for (uint i = 0u; i < 8u; i++) {
-            float fit = i < 4u ? r.c0123[i] : r.c4567[i - 4u];
+            float fit = i < 4u ? c0123[i] : c4567[i - 4u];
             k[i] = exact ? sample_at(c + uvec3(i & 1u, (i >> 1u) & 1u, i >> 2u)) : fit;
         }
         bool grads = exact && mode(MODE_SHADING) && mode(MODE_CENTRAL);
@@ -174,8 +181,8 @@ void walk(float t0, float t1) {
             for (uint i = 0u; i < 8u; i++) PT.g[i] = central_gradient(c + uvec3(i & 1u, (i >> 1u) & 1u, i >> 2u));
         }
         // src/cpu/ray.rs integrate_box (a cell is a box of one cell).
-        vec3 lov = exact ? vec3(c) : vec3(r.lo.xyz);
-        vec3 ext = exact ? vec3(1.0) : vec3(r.hi.xyz - r.lo.xyz);
+        vec3 lov = exact ? vec3(c) : vec3(lo);
+        vec3 ext = exact ? vec3(1.0) : vec3(hi - lo);
         vec3 u0 = (R_o + R_d * sa - lov) / ext;
         vec3 u1 = (R_o + R_d * sb - lov) / ext;
         patch_new(k, u0, u1 - u0, vec3(1.0) / (ext * P.scale.xyz));

@@ -216,11 +216,6 @@ fn shader_constants_mirror_the_rust() {
         "const uint MODE_PERSP = {PERSP}u, MODE_ACCURATE = {ACCURATE}u, MODE_SHADING = {SHADING}u, MODE_CENTRAL = {CENTRAL}u, MODE_PATTERN = {PATTERN}u, MODE_PREINT = {PREINT}u;"
     );
     assert!(read("include/params.glsl").contains(&modes), "params.glsl mode bits differ from gpu::modes");
-    assert!(
-        comp.contains("struct Region { vec4 c0123; vec4 c4567; uvec4 lo; uvec4 hi; };"),
-        "raycast.comp Region differs"
-    );
-    assert_eq!(std::mem::size_of::<bonvol::gpu::raycast::RegionRecord>(), 64);
     // The transfer function's uniform blocks.
     use bonvol::gpu::{TF_POINTS_MAX, TF_SPLITS_MAX};
     let tf = read("include/tf_block.glsl");

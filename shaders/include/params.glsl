@@ -15,7 +15,7 @@ layout(std140, binding = PARAMS_BINDING) uniform Params {
     uvec4 cells;
     uvec4 sample_lo;   // first uploaded sample
     uvec4 sample_dims; // uploaded block
-    uvec4 counts; // tf points, splits, unused, flags (1 persp, 2 accurate, 4 shading, 8 central differences, 16 test pattern)
+    uvec4 counts; // tf points, splits, coarse regions per row (the ray caster), flags (1 persp, 2 accurate, 4 shading, 8 central differences, 16 test pattern)
     uvec4 size;
     mat4 view_proj; // world to Vulkan clip space (the raster methods)
 } P;

@@ -42,7 +42,7 @@ pub const EXACT_CELL: u32 = 1;
 pub const FIRST_REGION: u32 = 2;
 
 const BINDINGS: [vk::DescriptorType; 9] = [
-    vk::DescriptorType::STORAGE_BUFFER,         // coarse regions
+    vk::DescriptorType::COMBINED_IMAGE_SAMPLER, // coarse regions
     vk::DescriptorType::COMBINED_IMAGE_SAMPLER, // samples
     vk::DescriptorType::UNIFORM_BUFFER,         // params
     vk::DescriptorType::UNIFORM_BUFFER,         // tf x
@@ -99,13 +99,15 @@ impl SceneKey {
 struct SceneBuffers {
     key: SceneKey,
     /// The coarse regions' records.
-    coarse: Buffer,
+    coarse: Image,
     /// Samples, region per cell, drawn flag per brick: 3-D images the shader fetches texels of.
     samples: Image,
     grid: [Image; 2],
     /// Nearest filtering; the shader only fetches texels by integer coordinates.
     sampler: Sampler,
     tf: TfBuffers,
+    /// Coarse regions per row of their image.
+    regions_per_row: u32,
     /// The uploaded sample block.
     sample_lo: [u32; 3],
     sample_dims: [u32; 3],
@@ -119,21 +121,36 @@ struct Target {
     params: Buffer,
 }
 
-/// A coarse region as the shader reads it (`struct Region` in raycast.comp, std430): the corners
-/// of its model, a constant region's all its mean (the same cubic along any ray, with no branch for
-/// the shader to take), and its box in cells.
-#[repr(C)]
+/// The most coarse regions a row of their image holds (the shader reads the count in `counts.z`).
+const MAX_REGIONS_PER_ROW: usize = 1024;
+
+/// A coarse region as the shader fetches it: three RGBA32UI texels, the bits of its model's eight
+/// corners (a constant region's all its mean: the same cubic along any ray, with no branch for the
+/// shader to take), then its box in cells as six 16-bit numbers (lo x, y, z, hi x, y, z).
 #[derive(Clone, Copy, Default)]
-pub struct RegionRecord {
-    pub corners: [f32; 8],
-    pub lo: [u32; 4],
-    pub hi: [u32; 4],
+#[repr(C)]
+struct RegionRecord([u32; 12]);
+
+impl RegionRecord {
+    fn new(corners: [f32; 8], lo: [u32; 3], hi: [u32; 3]) -> RegionRecord {
+        let mut r = [0u32; 12];
+        for (slot, c) in r.iter_mut().zip(corners) {
+            *slot = c.to_bits();
+        }
+        let b = [lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]];
+        for k in 0..3 {
+            r[8 + k] = b[2 * k] | (b[2 * k + 1] << 16);
+        }
+        RegionRecord(r)
+    }
 }
 
 /// The selection, packed for upload.
 struct Packed {
-    /// Indexed by region id − `FIRST_REGION`; never empty (a shader binding needs a buffer).
+    /// Indexed by region id − `FIRST_REGION`; never empty (the shader fetches one for every
+    /// segment); a whole number of rows of `regions_per_row`.
     coarse: Vec<RegionRecord>,
+    regions_per_row: u32,
     samples: Vec<f32>,
     sample_lo: [u32; 3],
     sample_dims: [u32; 3],
@@ -220,6 +237,7 @@ impl GpuRaycaster {
         let mut params = Params::new(p, &scene.tf);
         params.sample_lo = [scene.sample_lo[0], scene.sample_lo[1], scene.sample_lo[2], 0];
         params.sample_dims = [scene.sample_dims[0], scene.sample_dims[1], scene.sample_dims[2], 0];
+        params.counts[2] = scene.regions_per_row;
         params.counts[3] |= extra_flags;
         target.params.write(as_bytes(std::slice::from_ref(&params)))?;
 
@@ -232,7 +250,8 @@ impl GpuRaycaster {
         let pipeline = &pipelines[index].1;
         let mut set = self.set.borrow_mut();
         if set.as_ref().is_none_or(|(m, _)| *m != modes) {
-            let mut bindings = vec![Binding::Storage(&scene.coarse), Binding::Sampled(&scene.samples, &scene.sampler)];
+            let mut bindings =
+                vec![Binding::Sampled(&scene.coarse, &scene.sampler), Binding::Sampled(&scene.samples, &scene.sampler)];
             bindings.push(Binding::Uniform(&target.params));
             bindings.extend(scene.tf.bindings());
             bindings.push(Binding::StorageImage(&target.image));
@@ -271,15 +290,21 @@ impl GpuRaycaster {
 impl SceneBuffers {
     fn new(dev: &Arc<Device>, p: &Prepared, key: SceneKey) -> Result<SceneBuffers, GpuError> {
         let packed = pack(p);
-        let coarse = Buffer::device_storage(dev, &[(as_bytes(&packed.coarse), "coarse regions")])?.remove(0);
+        let (per_row, rows) = (packed.regions_per_row, packed.coarse.len() as u32 / packed.regions_per_row);
+        let coarse = Image::texels(dev, true, [3 * per_row, rows, 1], vk::Format::R32G32B32A32_UINT, "coarse regions")?;
         let cells = p.tree.cells();
         let brick_dims = cells.map(|c| c.div_ceil(BRICK));
-        let samples = Image::texels_3d(dev, packed.sample_dims, vk::Format::R32_SFLOAT, "samples")?;
-        let regions = Image::texels_3d(dev, cells, vk::Format::R32_UINT, "region per cell")?;
-        let bricks = Image::texels_3d(dev, brick_dims, vk::Format::R8_UINT, "drawn bricks")?;
+        let samples = Image::texels(dev, false, packed.sample_dims, vk::Format::R32_SFLOAT, "samples")?;
+        let regions = Image::texels(dev, false, cells, vk::Format::R32_UINT, "region per cell")?;
+        let bricks = Image::texels(dev, false, brick_dims, vk::Format::R8_UINT, "drawn bricks")?;
         Image::upload_all(
             dev,
-            &[(&samples, as_bytes(&packed.samples)), (&regions, as_bytes(&packed.regions)), (&bricks, &packed.bricks)],
+            &[
+                (&coarse, as_bytes(&packed.coarse)),
+                (&samples, as_bytes(&packed.samples)),
+                (&regions, as_bytes(&packed.regions)),
+                (&bricks, &packed.bricks),
+            ],
         )?;
         Ok(SceneBuffers {
             key,
@@ -288,6 +313,7 @@ impl SceneBuffers {
             grid: [regions, bricks],
             sampler: Sampler::new(dev, vk::Filter::NEAREST, "raycast texels")?,
             tf: TfBuffers::new(dev, p)?,
+            regions_per_row: packed.regions_per_row,
             sample_lo: packed.sample_lo,
             sample_dims: packed.sample_dims,
         })
@@ -327,10 +353,8 @@ fn pack(p: &Prepared) -> Packed {
         if matches!(d, Decision::Constant | Decision::Trilinear) {
             let fit = p.selection.fit(tree, i);
             let corners = if *d == Decision::Constant { [fit.mean; 8] } else { fit.corners };
-            let [lx, ly, lz] = node.lo();
-            let [hx, hy, hz] = node.hi();
             number[i] = coarse.len() as u32;
-            coarse.push(RegionRecord { corners, lo: [lx, ly, lz, 0], hi: [hx, hy, hz, 0] });
+            coarse.push(RegionRecord::new(corners, node.lo(), node.hi()));
         }
         let reads_cells = *d == Decision::Cell || (*d == Decision::Descend && node.level() == 1);
         if reads_cells {
@@ -341,13 +365,13 @@ fn pack(p: &Prepared) -> Packed {
         }
     }
     let (regions, bricks) = flatten(p, &number);
-    if coarse.is_empty() {
-        coarse.push(RegionRecord::default());
-    }
+    let per_row = coarse.len().clamp(1, MAX_REGIONS_PER_ROW);
+    coarse.resize(coarse.len().max(1).div_ceil(per_row) * per_row, RegionRecord::default());
+    let regions_per_row = per_row as u32;
     let dims = p.volume.dims();
     if lo[0] == u32::MAX {
         let (samples, sample_lo, sample_dims) = (vec![0.0], [0; 3], [1; 3]);
-        return Packed { coarse, samples, sample_lo, sample_dims, regions, bricks };
+        return Packed { coarse, regions_per_row, samples, sample_lo, sample_dims, regions, bricks };
     }
     // Samples lo..=hi of the cells, plus one on each side for central differences.
     let lo = [0, 1, 2].map(|a| lo[a].saturating_sub(1));
@@ -361,7 +385,7 @@ fn pack(p: &Prepared) -> Packed {
             frame.sub(row..row + sd[0] as usize).append_to(&mut samples);
         }
     }
-    Packed { coarse, samples, sample_lo: lo, sample_dims: sd, regions, bricks }
+    Packed { coarse, regions_per_row, samples, sample_lo: lo, sample_dims: sd, regions, bricks }
 }
 
 /// The selection as a region id per cell and a drawn flag per brick (see the module doc). A cell

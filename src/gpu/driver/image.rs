@@ -113,21 +113,31 @@ impl Image {
         Image::new(device, ty, extent, format, usage, name)
     }
 
-    /// A 3-D image of `dims` single-channel texels that shaders fetch by integer coordinates (no
-    /// filtering), checked against the format's features and `maxImageDimension3D`.
-    pub fn texels_3d(device: &Arc<Device>, dims: [u32; 3], format: vk::Format, name: &str) -> Result<Image, GpuError> {
+    /// A 2-D (`dims[2] == 1` and `two_d`) or 3-D image of `dims` texels that shaders fetch by
+    /// integer coordinates (no filtering), checked against the format's features and the device's
+    /// largest image of that kind.
+    pub fn texels(
+        device: &Arc<Device>,
+        two_d: bool,
+        dims: [u32; 3],
+        format: vk::Format,
+        name: &str,
+    ) -> Result<Image, GpuError> {
         use vk::FormatFeatureFlags as F;
         device.require_format(format, F::SAMPLED_IMAGE | F::TRANSFER_DST, name)?;
-        let limit = device.limits.max_image_dimension3_d;
-        if dims.iter().any(|&d| d > limit) {
+        let (ty, limit, kind) = match two_d {
+            true => (vk::ImageType::TYPE_2D, device.limits.max_image_dimension2_d, "maxImageDimension2D"),
+            false => (vk::ImageType::TYPE_3D, device.limits.max_image_dimension3_d, "maxImageDimension3D"),
+        };
+        if dims.iter().any(|&d| d > limit) || (two_d && dims[2] != 1) {
             return Err(GpuError::Unsupported(format!(
-                "{name} is {}x{}x{}, more than a 3-D image may be here (maxImageDimension3D {limit}); use --method cpu",
+                "{name} is {}x{}x{} texels, more than an image may hold here ({kind} {limit}); use --method cpu",
                 dims[0], dims[1], dims[2]
             )));
         }
         let extent = vk::Extent3D { width: dims[0], height: dims[1], depth: dims[2] };
         let usage = vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST;
-        Image::new(device, vk::ImageType::TYPE_3D, extent, format, usage, name)
+        Image::new(device, ty, extent, format, usage, name)
     }
 
     /// Uploads each image's tightly packed texels through a staging buffer, all in one submission,
