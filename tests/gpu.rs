@@ -11,7 +11,7 @@ use bonvol::cpu::{render, CpuMethod};
 use bonvol::gpu::raycast::GpuRaycaster;
 use bonvol::gpu::{Context, ContextOptions};
 use bonvol::optics::Integrator;
-use bonvol::scene::{ImportanceSpec, Scene};
+use bonvol::scene::{ImportanceSpec, Scene, TransferSpec};
 
 /// Runs `f` with a validated context, then checks that validation stayed silent.
 fn with_gpu(f: impl FnOnce(&GpuRaycaster)) {
@@ -275,6 +275,24 @@ fn exhausted_memory_is_a_clear_error() {
     }
     drop(ctx);
     assert_eq!(messages.count(), 0, "{:#?}", messages.texts());
+}
+
+/// A transfer function with more points than the shaders' uniform blocks hold is a clear error
+/// that suggests the CPU method, and the caster still renders the next scene.
+#[test]
+fn too_many_transfer_function_points_are_a_clear_error() {
+    with_gpu(|g| {
+        let mut s = scene("sphere:8", 8);
+        let n = bonvol::gpu::TF_POINTS_MAX + 1;
+        let points = (0..n).map(|i| {
+            let x = i as f32 / (n - 1) as f32;
+            [x, x, 0.5, 1.0 - x, 0.2 * x]
+        });
+        s.transfer = Some(TransferSpec { points: points.collect(), normalized: true });
+        let e = g.render(&s.prepare().unwrap()).unwrap_err().to_string();
+        assert!(e.contains(&format!("{n} points")) && e.contains("--method cpu"), "{e}");
+        g.render(&scene("sphere:8", 8).prepare().unwrap()).unwrap();
+    });
 }
 
 /// The GLSL optical model against the Rust one, segment by segment: 10 000 random trilinear patches

@@ -579,12 +579,7 @@ impl Tables {
         let lut_img = Image::table_1d(dev, lut.len() as u32, "lut")?;
         let extent = vk::Extent3D { width: n, height: n, depth: 1 };
         let preint = Image::new(dev, vk::ImageType::TYPE_2D, extent, vk::Format::R32G32B32A32_SFLOAT, usage, "preint")?;
-        let (lut_staging, table_staging) =
-            (Buffer::staging(dev, &lut, "lut staging")?, Buffer::staging(dev, &table, "table staging")?);
-        let mut cmds = Commands::new(dev)?;
-        lut_img.record_upload(cmds.cmd, &lut_staging);
-        preint.record_upload(cmds.cmd, &table_staging);
-        cmds.submit_and_wait()?;
+        Image::upload_all(dev, &[(&lut_img, as_bytes(&lut)), (&preint, as_bytes(&table))])?;
         Ok(Tables { key, lut: lut_img, preint, generation })
     }
 }
