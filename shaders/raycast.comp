@@ -3,8 +3,7 @@
 // The GPU compute ray caster: one invocation per pixel, the same selection as the CPU ray caster,
 // flattened to a region id per cell (src/gpu/raycast.rs `flatten`) and walked front to back cell
 // by cell (a 3-D DDA): no stack, so nothing can overflow. Mirrors src/cpu/{mod,ray}.rs and the
-// segments of src/cpu/traverse.rs; the optical model is include/optics.glsl. Node and fit layouts
-// are src/tree/mod.rs's #[repr(C)] structs.
+// segments of src/cpu/traverse.rs; the optical model is include/optics.glsl.
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -26,7 +25,7 @@ layout(binding = 8) uniform usampler3D bricks;
 
 #include "optics.glsl"
 
-// Region ids: nothing drawn, an exact cell, FIRST_REGION + packed node of a coarse region.
+// Region ids: nothing drawn, an exact cell, FIRST_REGION + the record of a coarse region.
 const uint UNDRAWN = 0u, EXACT_CELL = 1u, FIRST_REGION = 2u;
 const uint BRICK = 8u;
 
@@ -39,11 +38,6 @@ vec4 R_acc;
 float sample_at(uvec3 c) {
     ivec3 l = clamp(ivec3(c) - ivec3(P.sample_lo.xyz), ivec3(0), ivec3(P.sample_dims.xyz) - 1);
     return texelFetch(samples, l, 0).r;
-}
-
-float t_plane(uint axis, uint plane) {
-    if (R_d[axis] == 0.0) return 1.0 / 0.0;
-    return (float(plane) - R_o[axis]) * R_inv[axis];
 }
 
 bool ray_done() { return R_acc.a >= P.optics.y; }

@@ -134,13 +134,6 @@ void patch_new(float c[8], vec3 u0, vec3 du, vec3 inv_extent) {
     PT.cubic = vec4(f[0].x + d.x * pz, f[0].y + d.x * qz + d.y * pz, f[0].z + d.y * qz + d.z * pz, d.z * qz);
 }
 
-void patch_constant(float v) {
-    for (int k = 0; k < 8; k++) PT.c[k] = v;
-    PT.u0 = vec3(0.0); PT.du = vec3(0.0); PT.inv_extent = vec3(0.0);
-    PT.cubic = vec4(v, 0.0, 0.0, 0.0);
-    PT.has_grad = false;
-}
-
 float trilinear8(float c[8], vec3 u) {
     float x00 = mix(c[0], c[1], u.x), x10 = mix(c[2], c[3], u.x);
     float x01 = mix(c[4], c[5], u.x), x11 = mix(c[6], c[7], u.x);

@@ -126,7 +126,8 @@ const MAX_REGIONS_PER_ROW: usize = 1024;
 
 /// A coarse region as the shader fetches it: three RGBA32UI texels, the bits of its model's eight
 /// corners (a constant region's all its mean: the same cubic along any ray, with no branch for the
-/// shader to take), then its box in cells as six 16-bit numbers (lo x, y, z, hi x, y, z).
+/// shader to take), then its box in cells as six 16-bit numbers (lo x, y, z, hi x, y, z: the tree's
+/// boxes are `u16` already).
 #[derive(Clone, Copy, Default)]
 #[repr(C)]
 struct RegionRecord([u32; 12]);
@@ -291,12 +292,19 @@ impl SceneBuffers {
     fn new(dev: &Arc<Device>, p: &Prepared, key: SceneKey) -> Result<SceneBuffers, GpuError> {
         let packed = pack(p);
         let (per_row, rows) = (packed.regions_per_row, packed.coarse.len() as u32 / packed.regions_per_row);
-        let coarse = Image::texels(dev, true, [3 * per_row, rows, 1], vk::Format::R32G32B32A32_UINT, "coarse regions")?;
+        let coarse = Image::texels(
+            dev,
+            vk::ImageType::TYPE_2D,
+            [3 * per_row, rows, 1],
+            vk::Format::R32G32B32A32_UINT,
+            "coarse regions",
+        )?;
         let cells = p.tree.cells();
         let brick_dims = cells.map(|c| c.div_ceil(BRICK));
-        let samples = Image::texels(dev, false, packed.sample_dims, vk::Format::R32_SFLOAT, "samples")?;
-        let regions = Image::texels(dev, false, cells, vk::Format::R32_UINT, "region per cell")?;
-        let bricks = Image::texels(dev, false, brick_dims, vk::Format::R8_UINT, "drawn bricks")?;
+        let samples =
+            Image::texels(dev, vk::ImageType::TYPE_3D, packed.sample_dims, vk::Format::R32_SFLOAT, "samples")?;
+        let regions = Image::texels(dev, vk::ImageType::TYPE_3D, cells, vk::Format::R32_UINT, "region per cell")?;
+        let bricks = Image::texels(dev, vk::ImageType::TYPE_3D, brick_dims, vk::Format::R8_UINT, "drawn bricks")?;
         Image::upload_all(
             dev,
             &[

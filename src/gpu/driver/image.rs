@@ -113,25 +113,25 @@ impl Image {
         Image::new(device, ty, extent, format, usage, name)
     }
 
-    /// A 2-D (`dims[2] == 1` and `two_d`) or 3-D image of `dims` texels that shaders fetch by
-    /// integer coordinates (no filtering), checked against the format's features and the device's
-    /// largest image of that kind.
+    /// A 2-D (`dims[2] == 1`) or 3-D image of `dims` texels that shaders fetch by integer
+    /// coordinates (no filtering), checked against the format's features and the device's largest
+    /// image of that type.
     pub fn texels(
         device: &Arc<Device>,
-        two_d: bool,
+        ty: vk::ImageType,
         dims: [u32; 3],
         format: vk::Format,
         name: &str,
     ) -> Result<Image, GpuError> {
         use vk::FormatFeatureFlags as F;
         device.require_format(format, F::SAMPLED_IMAGE | F::TRANSFER_DST, name)?;
-        let (ty, limit, kind) = match two_d {
-            true => (vk::ImageType::TYPE_2D, device.limits.max_image_dimension2_d, "maxImageDimension2D"),
-            false => (vk::ImageType::TYPE_3D, device.limits.max_image_dimension3_d, "maxImageDimension3D"),
+        let (limit, what) = match ty {
+            vk::ImageType::TYPE_2D => (device.limits.max_image_dimension2_d, "maxImageDimension2D"),
+            _ => (device.limits.max_image_dimension3_d, "maxImageDimension3D"),
         };
-        if dims.iter().any(|&d| d > limit) || (two_d && dims[2] != 1) {
+        if dims.iter().any(|&d| d > limit) || (ty == vk::ImageType::TYPE_2D && dims[2] != 1) {
             return Err(GpuError::Unsupported(format!(
-                "{name} is {}x{}x{} texels, more than an image may hold here ({kind} {limit}); use --method cpu",
+                "{name} is {}x{}x{} texels, more than an image may hold here ({what} {limit}); use --method cpu",
                 dims[0], dims[1], dims[2]
             )));
         }
