@@ -385,8 +385,8 @@ impl Optics {
     /// Adaptive bisection of one piece, depth first, the nearer half first: a span is accepted,
     /// Richardson-extrapolated, when its two half steps agree with its whole step to `tolerance ×
     /// length`; otherwise its halves are judged in turn. The GLSL walks the same spans in the same
-    /// order with an explicit stack; here the recursion is the stack, which costs nothing to set up
-    /// (a zeroed 14-span array did: 3 % of an `accurate` frame).
+    /// order without a stack (a span is its depth and index there); here the recursion is the
+    /// stack, which costs nothing to set up (a zeroed 14-span array did: 3 % of an `accurate` frame).
     fn bisect(&self, p: &Patch, seg: usize, piece: Span, length: f32, view: Vec3) -> Rgba {
         let mut out = Rgba::default();
         self.bisect_span(p, seg, piece, 0, (length, view), &mut out);
