@@ -34,24 +34,62 @@ use crate::transfer::{extinction, TransferFunction};
 /// transfer function's table in a core's first-level cache (28 KB for the CT head's).
 const BINS: usize = 64;
 
-/// One bin of the binned transfer function: from `x0`, extinction `κ = kappa + kappa_slope·(s − x0)`
-/// and emission `c·κ = kc + kc_slope·(s − x0)` (the segment's own values at the bin's edges, joined
-/// linearly); the running sums at `x0`. The coefficients are f32 and the sums are built from them,
-/// so the sums integrate exactly what a lookup evaluates.
+/// One bin of the binned transfer function: from `x0`, extinction `κ = κ₀ + κ₁·(s − x0)` and
+/// emission `c·κ = e₀ + e₁·(s − x0)` (the segment's own values at the bin's edges, joined linearly,
+/// rounded to f32); the running sums at `x0` and their polynomials in `s − x0`. The sums are built
+/// from the f32 coefficients, so they integrate exactly what a lookup evaluates.
 #[derive(Debug, Clone, Copy, Default)]
 struct Bin {
     x0: f64,
-    t: f64,
-    k: [f64; 3],
-    m: [f64; 3],
-    kappa: f32,
-    kappa_slope: f32,
-    kc: [f32; 3],
-    kc_slope: [f32; 3],
-    /// The transfer function's colour at the bin's centre (defined where `kappa` is 0 too).
+    sums: Sums,
+    poly: Poly,
+    /// The transfer function's colour at the bin's centre (defined where `κ` is 0 too).
     rgb: [f32; 3],
     /// The bin's transfer-function segment (its index among the pieces).
     piece: u32,
+}
+
+/// The running sums' growth over a bin as polynomials in `d = s − x0`, each coefficient worked out
+/// once from the bin's f32 `κ₀, κ₁, e₀, e₁` (exact in f64) in the order a lookup would multiply
+/// them, so a lookup is a few Horner steps and gives bit for bit what evaluating the integrals
+/// from the coefficients gives (half the segment formula's arithmetic, which was a fifth of a frame):
+/// `T = t + d·(κ₀ + d·κ₁/2)`, `K = k + d·(e₀ + d·e₁/2)`, and, with `T` inside,
+/// `M = m + d·(e₀t + d·((e₀κ₀ + e₁t)/2 + d·((e₀κ₁/2 + e₁κ₀)/3 + d·e₁κ₁/8)))`.
+#[derive(Debug, Clone, Copy, Default)]
+struct Poly {
+    /// `κ₀, κ₁/2`.
+    t: [f64; 2],
+    /// Per channel `e₀, e₁/2`.
+    k: [[f64; 2]; 3],
+    /// Per channel the four coefficients of `M`'s growth, lowest first.
+    m: [[f64; 4]; 3],
+}
+
+impl Poly {
+    fn new(kappa: f32, kappa_slope: f32, kc: [f32; 3], kc_slope: [f32; 3], t: f64) -> Poly {
+        let (k0, k1) = (kappa as f64, kappa_slope as f64);
+        let mut p = Poly { t: [k0, 0.5 * k1], ..Default::default() };
+        for i in 0..3 {
+            let (e0, e1) = (kc[i] as f64, kc_slope[i] as f64);
+            p.k[i] = [e0, 0.5 * e1];
+            p.m[i] = [e0 * t, 0.5 * (e0 * k0 + e1 * t), (0.5 * e0 * k1 + e1 * k0) * (1.0 / 3.0), 0.125 * e1 * k1];
+        }
+        p
+    }
+
+    /// Extinction at `d`, and its slope.
+    #[inline]
+    fn kappa(&self, d: f64) -> (f64, f64) {
+        let k1 = 2.0 * self.t[1];
+        (self.t[0] + k1 * d, k1)
+    }
+
+    /// Emission of channel `i` at `d`, and its slope.
+    #[inline]
+    fn emission(&self, i: usize, d: f64) -> (f64, f64) {
+        let e1 = 2.0 * self.k[i][1];
+        (self.k[i][0] + e1 * d, e1)
+    }
 }
 
 /// The running sums at one value: `T`, `K` and `M`.
@@ -127,18 +165,14 @@ impl SegmentTable {
                 let (kb, eb) =
                     if count == 1 { (ka, ea) } else { point(tf, j, if b + 1 == count { x1 } else { xa + h }) };
                 let c = tf.eval_segment(j, (xa + 0.5 * h) as f32);
-                let bin = Bin {
-                    x0: xa,
-                    t: sums.t,
-                    k: sums.k,
-                    m: sums.m,
-                    kappa: ka as f32,
-                    kappa_slope: if count == 1 { 0.0 } else { ((kb - ka) / h) as f32 },
-                    kc: ea.map(|e| e as f32),
-                    kc_slope: [0, 1, 2].map(|i| if count == 1 { 0.0 } else { ((eb[i] - ea[i]) / h) as f32 }),
-                    rgb: [c[0], c[1], c[2]],
-                    piece: j as u32,
-                };
+                let poly = Poly::new(
+                    ka as f32,
+                    if count == 1 { 0.0 } else { ((kb - ka) / h) as f32 },
+                    ea.map(|e| e as f32),
+                    [0, 1, 2].map(|i| if count == 1 { 0.0 } else { ((eb[i] - ea[i]) / h) as f32 }),
+                    sums.t,
+                );
+                let bin = Bin { x0: xa, sums, poly, rgb: [c[0], c[1], c[2]], piece: j as u32 };
                 sums = bin.sums_at(xa + h);
                 bins.push(bin);
             }
@@ -255,21 +289,18 @@ impl Bin {
     /// The largest change of extinction or emission per unit value in this bin.
     #[inline]
     fn slope(&self) -> f64 {
-        self.kc_slope.iter().fold(self.kappa_slope.abs(), |m, e| m.max(e.abs())) as f64
+        self.poly.k.iter().fold(self.poly.t[1].abs(), |m, e| m.max(e[1].abs())) * 2.0
     }
 
     /// The running sums at `s` (in this bin, or beyond it as if the bin went on).
     #[inline]
     fn sums_at(&self, s: f64) -> Sums {
-        let d = s - self.x0;
-        let (k0, k1, t) = (self.kappa as f64, self.kappa_slope as f64, self.t);
-        let mut out = Sums { t: t + d * (k0 + 0.5 * k1 * d), k: self.k, m: self.m };
+        let (d, p, at) = (s - self.x0, &self.poly, &self.sums);
+        let mut out = Sums { t: at.t + d * (p.t[0] + p.t[1] * d), ..*at };
         for i in 0..3 {
-            let (e0, e1) = (self.kc[i] as f64, self.kc_slope[i] as f64);
-            out.k[i] += d * (e0 + 0.5 * e1 * d);
-            // ∫ c·κ·T over [x0, s], with c·κ = e0 + e1·y and T = t + k0·y + k1·y²/2.
-            let cubic = (0.5 * e0 * k1 + e1 * k0) * (1.0 / 3.0) + 0.125 * e1 * k1 * d;
-            out.m[i] += d * (e0 * t + d * (0.5 * (e0 * k0 + e1 * t) + d * cubic));
+            let (k, m) = (&p.k[i], &p.m[i]);
+            out.k[i] += d * (k[0] + k[1] * d);
+            out.m[i] += d * (m[0] + d * (m[1] + d * (m[2] + m[3] * d)));
         }
         out
     }
@@ -282,8 +313,7 @@ impl Bin {
     #[inline]
     fn segment_within(&self, f: f64, b: f64, length: f32) -> (Rgba, f32) {
         let (df, delta) = (f - self.x0, b - f);
-        let k1 = self.kappa_slope as f64;
-        let kf = self.kappa as f64 + k1 * df;
+        let (kf, k1) = self.poly.kappa(df);
         let kbar = kf + 0.5 * k1 * delta;
         if kbar <= 0.0 {
             return (Rgba::default(), 0.0);
@@ -293,8 +323,7 @@ impl Bin {
         let mut mean = [0.0; 3];
         let mut slope = [0.0; 3];
         for i in 0..3 {
-            let e1 = self.kc_slope[i] as f64;
-            let ef = self.kc[i] as f64 + e1 * df;
+            let (ef, e1) = self.poly.emission(i, df);
             let m = (ef + 0.5 * e1 * delta) * inv;
             let moment = (0.5 * ef * kf + delta * ((0.5 * ef * k1 + e1 * kf) * (1.0 / 3.0) + 0.125 * e1 * k1 * delta))
                 * inv
