@@ -31,7 +31,9 @@ use crate::transfer::{extinction, TransferFunction};
 /// 1.5 MB for the CT head's transfer function) 1.4e−5; linear bins, 32: 2.4e−6, 64: 3.5e−7, 128:
 /// 4.4e−8 — and the segments' own error against `accurate` is then the integrator's, not the
 /// table's (random cubic cells 7.1e−5 RMS at every count, 7.3e−5 before). 64 bins keep a
-/// transfer function's table in a core's first-level cache (28 KB for the CT head's).
+/// transfer function's table within a core's second-level cache and the few bins a ray is using in
+/// its first (260 bins for the CT head's, 240 bytes each with their [`Poly`]: 62 KB, where it was
+/// 28 KB without; the polynomials took the frame to 0.93× all the same).
 const BINS: usize = 64;
 
 /// One bin of the binned transfer function: from `x0`, extinction `κ = κ₀ + κ₁·(s − x0)` and
