@@ -45,6 +45,8 @@ struct Bin {
     x0: f64,
     sums: Sums,
     poly: Poly,
+    /// The largest change of extinction or emission per unit value in the bin (`|κ₁|`, `|e₁|`).
+    slope: f32,
     /// The transfer function's colour at the bin's centre (defined where `κ` is 0 too).
     rgb: [f32; 3],
     /// The bin's transfer-function segment (its index among the pieces).
@@ -167,19 +169,16 @@ impl SegmentTable {
                 let (kb, eb) =
                     if count == 1 { (ka, ea) } else { point(tf, j, if b + 1 == count { x1 } else { xa + h }) };
                 let c = tf.eval_segment(j, (xa + 0.5 * h) as f32);
-                let poly = Poly::new(
-                    ka as f32,
-                    if count == 1 { 0.0 } else { ((kb - ka) / h) as f32 },
-                    ea.map(|e| e as f32),
-                    [0, 1, 2].map(|i| if count == 1 { 0.0 } else { ((eb[i] - ea[i]) / h) as f32 }),
-                    sums.t,
-                );
-                let bin = Bin { x0: xa, sums, poly, rgb: [c[0], c[1], c[2]], piece: j as u32 };
+                let kappa_slope = if count == 1 { 0.0 } else { ((kb - ka) / h) as f32 };
+                let kc_slope = [0, 1, 2].map(|i| if count == 1 { 0.0 } else { ((eb[i] - ea[i]) / h) as f32 });
+                let poly = Poly::new(ka as f32, kappa_slope, ea.map(|e| e as f32), kc_slope, sums.t);
+                let slope = kc_slope.iter().fold(kappa_slope.abs(), |m, e| m.max(e.abs()));
+                let bin = Bin { x0: xa, sums, poly, slope, rgb: [c[0], c[1], c[2]], piece: j as u32 };
                 sums = bin.sums_at(xa + h);
                 bins.push(bin);
             }
             let own = &bins[first..];
-            let slope = own.iter().fold(0.0f64, |m, b| m.max(b.slope()));
+            let slope = own.iter().fold(0.0f64, |m, b| m.max(b.slope as f64));
             let colour_range = own.iter().fold(0.0f32, |m, b| m.max(colour_change(&own[0], b)));
             // The step at the lower breakpoint: the segment below's value there against this one's.
             let (step, colour_step) = if j == 0 {
@@ -222,7 +221,7 @@ impl SegmentTable {
     #[inline]
     fn variation(&self, f: &Lookup, b: &Lookup) -> (f32, f32) {
         let (x, y) = (&self.bins[f.bin as usize], &self.bins[b.bin as usize]);
-        let slope = x.slope().max(y.slope());
+        let slope = x.slope.max(y.slope) as f64;
         if x.piece == y.piece {
             return (slope as f32, colour_change(x, y));
         }
@@ -288,12 +287,6 @@ impl SegmentTable {
 }
 
 impl Bin {
-    /// The largest change of extinction or emission per unit value in this bin.
-    #[inline]
-    fn slope(&self) -> f64 {
-        self.poly.k.iter().fold(self.poly.t[1].abs(), |m, e| m.max(e[1].abs())) * 2.0
-    }
-
     /// The running sums at `s` (in this bin, or beyond it as if the bin went on).
     #[inline]
     fn sums_at(&self, s: f64) -> Sums {
