@@ -149,22 +149,31 @@ fn accurate_integrator_converges() {
     assert!(compare(&a, &draw(&s, CpuMethod::Tree)).unwrap().rms > 1e-3);
 }
 
-/// The fast integrator (table lookups per piece, unshaded) stays within 2e−4 RMS of the accurate one
-/// and is not the accurate one — except shaded, where it bisects as accurate does.
+/// The fast integrator stays within 2e−4 RMS of the accurate one and is not the accurate one:
+/// table lookups per piece unshaded; shaded, accurate's bisection at the fast integrator's
+/// tolerance for halves — exactly `accurate` run at that tolerance.
 #[test]
 fn fast_integrator_is_close_to_accurate() {
-    for (name, shaded) in [("neghip", false), ("hipip", true), ("cthead-bone", false)] {
+    for (name, shaded) in [("neghip", false), ("hipip", true), ("neghip", true), ("cthead-bone", false)] {
         let mut s = common::preset(name, 96);
         s.shading.enabled = shaded;
         s.render.integrator = Integrator::Accurate;
         let exact = draw(&s, CpuMethod::Tree);
         s.render.integrator = Integrator::Fast;
-        let m = compare(&exact, &draw(&s, CpuMethod::Tree)).unwrap();
+        let fast = draw(&s, CpuMethod::Tree);
+        let m = compare(&exact, &fast).unwrap();
         eprintln!("{name} shaded {shaded}: fast vs accurate rms {:.1e} max {:.1e}", m.rms, m.max);
+        assert!(m.rms > 0.0 && m.rms < 2e-4, "{name} shaded {shaded}: rms {}", m.rms);
         if shaded {
-            assert_eq!(m.rms, 0.0, "{name}: shaded segments are bisected");
-        } else {
-            assert!(m.rms > 0.0 && m.rms < 2e-4, "{name}: rms {}", m.rms);
+            let tolerance = s.prepare().unwrap().optics.bisection_tolerance();
+            assert!(tolerance > s.render.tolerance, "{name}: fast bisects looser than accurate");
+            s.render.integrator = Integrator::Accurate;
+            s.render.tolerance = tolerance;
+            assert_eq!(
+                compare(&draw(&s, CpuMethod::Tree), &fast).unwrap().max,
+                0.0,
+                "{name}: shaded fast is accurate at {tolerance}"
+            );
         }
     }
 }

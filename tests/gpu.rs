@@ -298,7 +298,7 @@ fn too_many_transfer_function_points_are_a_clear_error() {
 /// The GLSL optical model against the Rust one, segment by segment: 10 000 random trilinear patches
 /// (turning points, breakpoint crossings), lengths from 1e−3 to 64 voxels, through random transfer
 /// functions with steps, for the accurate, the fast (on the device: `accurate` at
-/// [`bonvol::optics::Optics::device_tolerance`]) and the paper integrator, to 2e−6 per channel —
+/// [`bonvol::optics::Optics::bisection_tolerance`]) and the paper integrator, to 2e−6 per channel —
 /// where image bounds (5e−4 RMS) would average a wrong term away.
 #[test]
 fn each_segment_matches_the_cpu_integrator() {
@@ -349,7 +349,7 @@ fn each_segment_matches_the_cpu_integrator() {
             // What the device computes for `fast`: the bisection at the device's tolerance.
             let mut cpu = p.optics.clone();
             if integrator == Integrator::Fast {
-                (cpu.integrator, cpu.tolerance) = (Integrator::Accurate, p.optics.device_tolerance());
+                (cpu.integrator, cpu.tolerance) = (Integrator::Accurate, p.optics.bisection_tolerance());
                 assert!(cpu.tolerance > p.optics.tolerance, "fast on the device is accurate's bisection, looser");
             }
             let mut worst = (0.0f32, 0usize);

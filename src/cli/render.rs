@@ -134,7 +134,7 @@ pub enum ErrorModelArg {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum IntegratorArg {
     /// The default: `accurate`'s pieces looked up in the transfer function's running integrals
-    /// (within ~1e−4 of `accurate`; shaded segments integrate as `accurate`).
+    /// (within ~1e−4 of `accurate`; shaded segments by `accurate`'s bisection at a looser tolerance, within ~3e−4).
     Fast,
     /// The reference: each piece bisected until it converges.
     Accurate,

@@ -84,7 +84,7 @@ impl Params {
             background: [p.background[0], p.background[1], p.background[2], 0.0],
             cam: [c.half_height, c.near, c.far, c.width as f32 / c.height.max(1) as f32],
             optics: [
-                p.optics.device_tolerance(),
+                p.optics.bisection_tolerance(),
                 p.optics.termination,
                 p.scene.render.depth_cue,
                 crate::optics::MAX_DEPTH as f32,

@@ -29,13 +29,20 @@
 //!   and about the same time on the VTK comparison views (`../shared/peers`, 6e−5 from exact); the
 //!   bound took another 0.94× and 0.82–0.84× off those. Never halving is 1.5× faster on smooth
 //!   transfer functions but 1.2e−3 off on the sharp one. Shaded segments are
-//!   integrated as `accurate` does: lighting follows the gradient, not the value, so no table holds
-//!   it, and two-sided Blinn–Phong lighting jumps where the gradient turns edge-on to the eye, which
-//!   one midpoint would decide for a whole piece.
+//!   integrated by `accurate`'s bisection, accepting a step at the fast integrator's tolerance for
+//!   halves ([`Optics::bisection_tolerance`]), as the GPU integrates every `fast` segment: lighting
+//!   follows the gradient, not the value, so no table holds it. On the VTK views shaded (512²,
+//!   termination off) that is 0.67× (neghip) and 0.50× (CT head) `accurate`'s frame at 5.8e−5 and
+//!   3.0e−4 RMS from it (2.0e−4 on the oblique CT head). Tried and not kept: the table seen through
+//!   the lighting (Blinn–Phong is affine in the reflectivity, so a piece's colour maps in closed
+//!   form from the lighting at its ends), judged by its halves: as fast (0.57×) at 4.4e−4, but a
+//!   highlight or an edge-on turn between the points it looks at goes unseen (random shaded cells:
+//!   9e−2 worst against 3e−3 for the bisection); halving it wherever the normals turn by more than
+//!   11° made it no faster than `accurate` (0.88×, neghip 1.1×).
 //!
 //! The GLSL renderers mirror this file and tests pin them to it, with one exception: the GPU
 //! integrates `fast` as `accurate`'s bisection, accepting a step at the fast integrator's own
-//! tolerance for halves ([`Optics::device_tolerance`]) instead of looking pieces up in the table.
+//! tolerance for halves ([`Optics::bisection_tolerance`]) instead of looking pieces up in the table.
 //! A table read is a gather across the lanes of a CPU driver's SIMD batch, about 40 of them per
 //! segment: the table mirrored (the branch `gpu-fast-table`) was 1.7× *slower* than `accurate` on
 //! lavapipe, while the looser bisection is 0.6× (neghip) and 0.87× (cthead) of `accurate`'s time on
@@ -158,12 +165,11 @@ impl Optics {
         }
     }
 
-    /// The tolerance the GPU's bisection accepts a step at: for unshaded `fast`, the fast
-    /// integrator's tolerance for a halved piece ([`FAST_TOLERANCE`]), since the device integrates
-    /// `fast` by bisection (see the module's last paragraph); otherwise `accurate`'s, as the CPU's
-    /// `fast` integrates shaded pieces.
-    pub fn device_tolerance(&self) -> f32 {
-        if self.integrator == Integrator::Fast && self.shading.is_none() {
+    /// The tolerance `accurate`'s bisection accepts a step at, here and on the GPU: for `fast`
+    /// (which bisects shaded pieces here, and every piece on the device; see the module's doc) the
+    /// fast integrator's tolerance for a halved piece ([`FAST_TOLERANCE`]); otherwise `accurate`'s.
+    pub fn bisection_tolerance(&self) -> f32 {
+        if self.integrator == Integrator::Fast {
             FAST_TOLERANCE
         } else {
             self.tolerance
@@ -409,7 +415,7 @@ impl Optics {
         let h = (s.tb - s.ta) * length;
         let (left, right) = (step(s.a, m, 0.5 * h), step(m, s.b, 0.5 * h));
         let halves = left.over(right);
-        if depth >= MAX_DEPTH || halves.max_diff(&s.whole) <= self.tolerance * h {
+        if depth >= MAX_DEPTH || halves.max_diff(&s.whole) <= self.bisection_tolerance() * h {
             *out = out.over(richardson(halves, s.whole));
             return out.alpha < self.termination;
         }
