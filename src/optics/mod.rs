@@ -31,9 +31,9 @@
 //!   transfer functions but 1.2e−3 off on the sharp one. Shaded segments are
 //!   integrated by `accurate`'s bisection, accepting a step at the fast integrator's tolerance for
 //!   halves ([`Optics::bisection_tolerance`]), as the GPU integrates every `fast` segment: lighting
-//!   follows the gradient, not the value, so no table holds it. On the VTK views shaded (512²,
-//!   termination off) that is 0.67× (neghip) and 0.50× (CT head) `accurate`'s frame at 5.8e−5 and
-//!   3.0e−4 RMS from it (2.0e−4 on the oblique CT head). Tried and not kept: the table seen through
+//!   follows the gradient, not the value, so no table holds it. On the VTK views shaded (512²)
+//!   that is 0.62× (neghip) and 0.52× (CT head) `accurate`'s frame, 0.45× on the oblique CT head,
+//!   at 5.8e−5, 3.0e−4 and 2.0e−4 RMS from it with termination off. Tried and not kept: the table seen through
 //!   the lighting (Blinn–Phong is affine in the reflectivity, so a piece's colour maps in closed
 //!   form from the lighting at its ends), judged by its halves: as fast (0.57×) at 4.4e−4, but a
 //!   highlight or an edge-on turn between the points it looks at goes unseen (random shaded cells:
