@@ -37,8 +37,8 @@
 //!   the lighting (Blinn–Phong is affine in the reflectivity, so a piece's colour maps in closed
 //!   form from the lighting at its ends), judged by its halves: as fast (0.57×) at 4.4e−4, but a
 //!   highlight or an edge-on turn between the points it looks at goes unseen (random shaded cells:
-//!   9e−2 worst against 3e−3 for the bisection); halving it wherever the normals turn by more than
-//!   11° made it no faster than `accurate` (0.88×, neghip 1.1×).
+//!   9e−2 worst from a tight `accurate`); halving it wherever the normals turn by more than 11° (3e−3
+//!   worst then) made it no faster than `accurate` (0.88×, neghip 1.1×).
 //!
 //! The GLSL renderers mirror this file and tests pin them to it, with one exception: the GPU
 //! integrates `fast` as `accurate`'s bisection, accepting a step at the fast integrator's own
