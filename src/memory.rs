@@ -12,7 +12,7 @@
 //! `MemAvailable`; `BONVOL_MEMORY` (bytes, or with a K/M/G suffix) overrides it.
 
 use crate::tree::layout::bon_nodes_per_level;
-use crate::tree::{BonNode, NodeErrors, NodeFit};
+use crate::tree::{BonNode, NodeFit};
 use crate::volume::VolumeError;
 
 /// Selection state per node while a selection is made (decision, accepted bound, trilinear bound,
@@ -38,16 +38,12 @@ fn tree_bytes(dims: [usize; 3]) -> u64 {
     let nodes: u64 = per_level.iter().sum();
     let kept_fits: u64 = per_level.iter().skip(2).sum();
     let per_node = std::mem::size_of::<BonNode>() as u64 + SELECTION_BYTES_PER_NODE;
-    // The nodes below level 2 keep their range and errors instead of a fit.
+    // The nodes below level 2 keep their two errors (8 bytes) instead of a fit.
     let refitted = nodes - kept_fits;
     // The fit index: 12 bytes per 64 nodes; the selection's drawn cells, a bit per sample.
     let index = nodes.div_ceil(64) * 12;
     let drawn_cells = dims.iter().map(|&n| n as u64).product::<u64>().div_ceil(64) * 8;
-    nodes * per_node
-        + drawn_cells
-        + kept_fits * std::mem::size_of::<NodeFit>() as u64
-        + refitted * std::mem::size_of::<NodeErrors>() as u64
-        + index
+    nodes * per_node + drawn_cells + kept_fits * std::mem::size_of::<NodeFit>() as u64 + refitted * 8 + index
 }
 
 /// Whether a copy of the volume fits in memory as it is, scratch files aside (a question: it turns
@@ -245,12 +241,12 @@ mod tests {
         }
     }
 
-    /// A 1024³ byte volume needs at most about 13.4 GB while it renders: 4.3 GB of samples were they
-    /// f32, 5.7 GB of nodes and selection state, 1.2 GB of kept fits and 2.1 GB of the others'
-    /// errors (a byte volume narrows to 1.1 GB: 10.3 GB measured, README).
+    /// A 1024³ byte volume needs at most about 12.3 GB while it renders: 4.3 GB of samples were they
+    /// f32, 5.7 GB of nodes and selection state, 1.2 GB of kept fits and 1.1 GB of the others'
+    /// errors (a byte volume's samples narrow to 1.1 GB).
     #[test]
     fn a_gigavoxel_needs_its_gigabytes() {
         let need = needed([1024; 3], 1, 1) as f64 / 1e9;
-        assert!((13.0..14.0).contains(&need), "{need} GB");
+        assert!((12.0..12.7).contains(&need), "{need} GB");
     }
 }

@@ -73,11 +73,14 @@ pub(super) fn distributed_decisions(
     // regions against each other, which the ranks cannot do apart ([`crate::distributed`] refuses it).
     let optical = params.max_error.is_some() && params.image_error.is_some();
     let rule = |node: &BonNode, e: &(NodeErrors, [f32; 2]), corners: &dyn Fn() -> [f32; 8], p: &SelectionParams| {
-        fixed_decision(node, &e.0, p).unwrap_or_else(|| match (&p.image_error, optical) {
+        fixed_decision(node, || (e.0.min, e.0.max), p).unwrap_or_else(|| match (&p.image_error, optical) {
             (Some(m), true) => {
                 exact_optical_rule(|model| region_error((node.lo(), node.hi()), e, corners, model, p, m, exact))
             }
-            _ => paper_rule(node.cell_count() as f64 / total_cells, e, tau_sigma, p, exact),
+            _ => {
+                let fit_errors = ([e.0.err_constant, e.0.err_trilinear], e.1);
+                paper_rule(node.cell_count() as f64 / total_cells, fit_errors, tau_sigma, p, exact)
+            }
         })
     };
     let nodes = tree.nodes();

@@ -338,10 +338,13 @@ impl Selection {
 }
 
 /// The decision no error rule is needed for: clipped, transparent, or a lone cell.
-fn fixed_decision(n: &BonNode, e: &NodeErrors, params: &SelectionParams) -> Option<Decision> {
+fn fixed_decision(n: &BonNode, range: impl FnOnce() -> (f32, f32), params: &SelectionParams) -> Option<Decision> {
     if params.clip.as_ref().is_some_and(|c| c.misses(n.lo(), n.hi())) {
         Some(Decision::Clipped)
-    } else if params.opacity.as_ref().is_some_and(|o| o.is_zero_over(e.min, e.max)) {
+    } else if params.opacity.as_ref().is_some_and(|o| {
+        let (lo, hi) = range();
+        o.is_zero_over(lo, hi)
+    }) {
         Some(Decision::Empty)
     } else if n.level() == 0 {
         Some(Decision::Cell)
@@ -351,9 +354,9 @@ fn fixed_decision(n: &BonNode, e: &NodeErrors, params: &SelectionParams) -> Opti
 }
 
 /// A node's RMS errors `(constant, trilinear)` as the rule sees them (from
-/// [`BonTree::errors`]); fits exact up to `f32` rounding count as exact.
-fn fit_errors((e, weighted): &(NodeErrors, [f32; 2]), use_importance: bool, exact: f32) -> (f32, f32) {
-    let (c, l) = if use_importance { (weighted[0], weighted[1]) } else { (e.err_constant, e.err_trilinear) };
+/// [`BonTree::fit_errors`]: plain and weighted); fits exact up to `f32` rounding count as exact.
+fn rule_errors((plain, weighted): ([f32; 2], [f32; 2]), use_importance: bool, exact: f32) -> (f32, f32) {
+    let [c, l] = if use_importance { weighted } else { plain };
     let zero_if_exact = |e: f32| if e <= exact { 0.0 } else { e };
     (zero_if_exact(c), zero_if_exact(l))
 }
@@ -374,9 +377,11 @@ fn paper_decisions(tree: &BonTree, params: &SelectionParams, exact: f32) -> Vec<
     let mut decisions = vec![Decision::Unreached; nodes.len()];
     let mut stack = vec![0usize];
     while let Some(i) = stack.pop() {
-        let (n, e) = (&nodes[i], tree.errors(i));
-        decisions[i] = fixed_decision(n, &e.0, params)
-            .unwrap_or_else(|| paper_rule(n.cell_count() as f64 / total_cells, &e, tau_sigma, params, exact));
+        let n = &nodes[i];
+        // The range only where the transfer function asks: a small node's is a pass over its samples.
+        decisions[i] = fixed_decision(n, || tree.range(i), params).unwrap_or_else(|| {
+            paper_rule(n.cell_count() as f64 / total_cells, tree.fit_errors(i), tau_sigma, params, exact)
+        });
         if decisions[i] == Decision::Descend {
             stack.extend(tree.children(i));
         }
@@ -385,9 +390,9 @@ fn paper_decisions(tree: &BonTree, params: &SelectionParams, exact: f32) -> Vec<
 }
 
 /// The paper's rule for a node covering the fraction `f` of the cells, with errors `e`.
-fn paper_rule(f: f64, e: &(NodeErrors, [f32; 2]), tau_sigma: f64, params: &SelectionParams, exact: f32) -> Decision {
+fn paper_rule(f: f64, e: ([f32; 2], [f32; 2]), tau_sigma: f64, params: &SelectionParams, exact: f32) -> Decision {
     let thr = ((tau_sigma * f.sqrt()) as f32).max(exact);
-    let (ec, el) = fit_errors(e, params.use_importance, exact);
+    let (ec, el) = rule_errors(e, params.use_importance, exact);
     if ec <= thr {
         Decision::Constant
     } else if el <= thr {
@@ -407,7 +412,7 @@ fn node_error(tree: &BonTree, i: usize, model: Model, p: &SelectionParams, m: &I
 
 /// [`node_error`] of the box of cells `[lo, hi)` with errors `e` and, for the trilinear model, the
 /// corners `corners` gives.
-fn region_error(
+pub(super) fn region_error(
     (lo, hi): ([u32; 3], [u32; 3]),
     e: &(NodeErrors, [f32; 2]),
     corners: impl FnOnce() -> [f32; 8],
@@ -416,7 +421,7 @@ fn region_error(
     m: &ImageErrorModel,
     exact: f32,
 ) -> f64 {
-    let (ec, el) = fit_errors(e, p.use_importance, exact);
+    let (ec, el) = rule_errors(([e.0.err_constant, e.0.err_trilinear], e.1), p.use_importance, exact);
     match model {
         Model::Constant => m.region(lo, hi, ec, e.0.min, e.0.max),
         Model::Trilinear => {

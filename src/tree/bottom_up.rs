@@ -16,8 +16,8 @@
 //! variation, not its mean; the residuals come from the same identities (the tests hold the two
 //! paths to each other).
 
-use super::fit::{add_row, fit_unweighted, Grid, Sums};
-use super::{BonNode, NodeErrors, NodeFit};
+use super::fit::{add_row, fit_unweighted, range_of, Grid, Sums};
+use super::{BonNode, NodeFit};
 use rayon::prelude::*;
 
 /// Sums over a set of samples of `g = f − f0` times `X^a·Y^b·Z^c` (bit 0 of the index = X, bit 1 = Y,
@@ -159,15 +159,12 @@ fn closed_fit(g: &Grid, n: &BonNode, half: &Moments, min: f32, max: f32) -> Node
     Sums { mom: centred.s, sq: centred.sq, min, max }.fit(n.lo(), n.hi(), f0)
 }
 
-/// The unweighted fits of the nodes of level 2 and up and the ranges and errors of the others, each
-/// in node order (breadth first, children contiguous), bottom-up, written where they stay: a layer
-/// at a time, deepest first, holding only the layer below's slots and moments besides. The level-1
-/// fits, seven in eight of all, keep only their range and errors.
-pub(crate) fn fit_tree(
-    g: &Grid,
-    nodes: &[BonNode],
-    fitted: &(dyn Fn(usize) + Sync),
-) -> (Vec<NodeFit>, Vec<NodeErrors>) {
+/// The unweighted fits of the nodes of level 2 and up and the errors `[constant, trilinear]` of the
+/// others, each in node order (breadth first, children contiguous), bottom-up, written where they
+/// stay: a layer at a time, deepest first, holding only the layer below's slots and moments besides.
+/// The level-1 fits, seven in eight of all, keep only their errors; a parent reads such a child's
+/// range from its samples again (at most 27 of them) rather than hold every child's range.
+pub(crate) fn fit_tree(g: &Grid, nodes: &[BonNode], fitted: &(dyn Fn(usize) + Sync)) -> (Vec<NodeFit>, Vec<[f32; 2]>) {
     let layers = layers(nodes);
     // Each layer's first slot among the kept fits and among the others' errors.
     let mut starts = Vec::with_capacity(layers.len());
@@ -178,7 +175,7 @@ pub(crate) fn fit_tree(
         (kept, others) = (kept + k, others + layer.len() - k);
     }
     let mut fits = vec![NodeFit::default(); kept];
-    let mut errors = vec![NodeErrors::default(); others];
+    let mut errors = vec![[0.0f32; 2]; others];
     // The layer below: its first index, each node's slot among its kind there, and its kept nodes'
     // half-open moments.
     let mut below: (usize, Vec<u32>, Vec<Moments>) = (nodes.len(), Vec::new(), Vec::new());
@@ -189,11 +186,12 @@ pub(crate) fn fit_tree(
             slot.push(list.len() as u32);
             list.push(i);
         }
-        let (here, deeper) = errors[e0..].split_at_mut(small.len());
+        let here = &mut errors[e0..e0 + small.len()];
         // In chunks, each told to `fitted` once: the bulk of a build, where a progress display looks.
         here.par_chunks_mut(1 << 12).zip(small.par_chunks(1 << 12)).for_each(|(out, chunk)| {
             for (out, &i) in out.iter_mut().zip(chunk) {
-                *out = NodeErrors::of(&fit_unweighted(g, nodes[i].lo(), nodes[i].hi()));
+                let f = fit_unweighted(g, nodes[i].lo(), nodes[i].hi());
+                *out = [f.err_constant, f.err_trilinear];
             }
             fitted(chunk.len());
         });
@@ -203,7 +201,10 @@ pub(crate) fn fit_tree(
             let s = below.1[c - below.0] as usize;
             match nodes[c].keeps_fit() {
                 true => (fits_deeper[s].min, fits_deeper[s].max, Some(&below.2[s])),
-                false => (deeper[s].min, deeper[s].max, None),
+                false => {
+                    let (min, max) = range_of(g, nodes[c].lo(), nodes[c].hi());
+                    (min, max, None)
+                }
             }
         };
         let moments: Vec<Moments> = fits_here
@@ -213,14 +214,14 @@ pub(crate) fn fit_tree(
             .map(|(out, &i)| {
                 let n = &nodes[i];
                 let first = n.first_child() as usize;
-                let children = (first..first + n.child_count()).map(|c| (c, child(c)));
                 let (half, min, max) = if n.level() == 2 {
-                    // Its level-1 children's boxes are small: read its own half-open box.
-                    let (min, max) = children
-                        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), (_, (lo, hi, _))| (a.min(lo), b.max(hi)));
+                    // Its children's boxes are small (level 1 and below, none keeping a fit): read its
+                    // own half-open box, and its closed box's range, which is theirs together.
+                    let (min, max) = range_of(g, n.lo(), n.hi());
                     (half_open(g, n.lo(), n.hi()), min, max)
                 } else {
                     let mut merged_children = [const { None }; 8];
+                    let children = (first..first + n.child_count()).map(|c| (c, child(c)));
                     for (slot, (c, (min, max, kept))) in merged_children.iter_mut().zip(children) {
                         let (lo, hi) = (nodes[c].lo(), nodes[c].hi());
                         let moments = kept.copied().unwrap_or_else(|| half_open(g, lo, hi));

@@ -56,6 +56,27 @@ fn sum_sq(n: usize) -> f64 {
     n * (n * n - 1.0) / 12.0
 }
 
+/// The least and the greatest sample of the box of cells `[lo, hi)` (its samples `lo..=hi`, as a
+/// fit's `min` and `max` are taken).
+pub(crate) fn range_of(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> (f32, f32) {
+    let (sy, sz) = (g.dims[0], g.dims[0] * g.dims[1]);
+    let (x0, x1) = (lo[0] as usize, hi[0] as usize);
+    with_samples!(g.samples, s => {
+        let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+        for z in lo[2] as usize..=hi[2] as usize {
+            for y in lo[1] as usize..=hi[1] as usize {
+                let start = sy * y + sz * z;
+                for v in &s[start + x0..=start + x1] {
+                    let f = v.value();
+                    min = if f < min { f } else { min };
+                    max = if f > max { f } else { max };
+                }
+            }
+        }
+        (min, max)
+    })
+}
+
 /// Fits the samples of the box of cells `[lo, hi)`.
 pub(crate) fn fit_box(g: &Grid, lo: [u32; 3], hi: [u32; 3]) -> NodeFit {
     match g.weights {

@@ -6,12 +6,13 @@
 //! lone cell under a higher node is stored as a level-0 node). Each node has a [`NodeFit`] (trilinear
 //! fit as 8 corner values, mean, min/max, RMS errors plain and importance-weighted; `#[repr(C)]`, the
 //! GPU renderers upload it as it is), which [`BonTree::fit`] returns. Only nodes of level 2 and up keep
-//! theirs; the rest — seven in eight of all nodes, a box of at most 2×2×2 cells — keep their range and
-//! errors ([`NodeErrors`], 16 bytes, what the selection decides on) and refit their model from their
-//! at most 27 samples, which the tree shares with its volume, when asked. Kept, those fits took 9 of
-//! the 13.7 bytes per sample the tree needed. A refit costs about 100 ns, about five times reading
-//! the record; only the optical rule's trilinear bound and the regions a selection draws ask for one
-//! (the selection keeps those).
+//! theirs; the rest — seven in eight of all nodes, a box of at most 2×2×2 cells — keep only their two
+//! fit errors (8 bytes) and read their range (with the errors, [`NodeErrors`], what the selection
+//! decides on) and refit their model from their at most 27 samples, which the tree shares with its
+//! volume, when asked. Kept, those fits took 9 of the 13.7 bytes per sample the tree needed, and
+//! their ranges another byte. A refit costs about 100 ns, about five times reading the record; only
+//! the optical rule's trilinear bound and the regions a selection draws ask for one (the selection
+//! keeps those); a range is a pass over the 27 samples.
 //!
 //! The split rule is in [`layout`], the fits in [`fit`]. Without importance, fits are computed
 //! bottom-up from the children's moments ([`bottom_up`]), a breadth-first layer at a time in
@@ -161,9 +162,10 @@ pub struct BonTree {
     /// The fits of the nodes of level 2 and up, in node order.
     fits: Vec<NodeFit>,
     kept: NodeSubset,
-    /// The range and errors of the other nodes, in node order (their slot is `i − kept.rank(i)`):
-    /// what the selection decides on, so it refits only the nodes whose corners it needs.
-    refitted: Vec<NodeErrors>,
+    /// The fit errors `[constant, trilinear]` of the other nodes, in node order (their slot is
+    /// `i − kept.rank(i)`): what the selection decides on besides their range, which is read from
+    /// their samples, so it refits only the nodes whose corners it needs.
+    refitted: Vec<[f32; 2]>,
     /// Their importance-weighted errors `[constant, trilinear]`, with an importance function.
     refitted_weighted: Option<Vec<[f32; 2]>>,
     /// The volume's samples (shared with it) and the range of them that is this time step, which
@@ -229,7 +231,7 @@ impl BonTree {
                 .filter(|n| !n.keeps_fit())
                 .map(|n| {
                     let f = fit(n);
-                    (NodeErrors::of(&f), [f.werr_constant, f.werr_trilinear])
+                    ([f.err_constant, f.err_trilinear], [f.werr_constant, f.werr_trilinear])
                 })
                 .unzip();
             (self.refitted, self.refitted_weighted) = (plain, Some(weighted));
@@ -243,14 +245,35 @@ impl BonTree {
     /// importance function; else the plain ones again): everything of its fit but the model.
     #[inline]
     pub fn errors(&self, i: usize) -> (NodeErrors, [f32; 2]) {
+        let ([err_constant, err_trilinear], weighted) = self.fit_errors(i);
+        let (min, max) = self.range(i);
+        (NodeErrors { min, max, err_constant, err_trilinear }, weighted)
+    }
+
+    /// Node `i`'s fit errors `[constant, trilinear]`, plain and importance-weighted (the plain ones
+    /// again without an importance function): [`BonTree::errors`] without the range.
+    #[inline]
+    pub fn fit_errors(&self, i: usize) -> ([f32; 2], [f32; 2]) {
         if self.nodes[i].keeps_fit() {
             let f = &self.fits[self.kept.rank(i)];
-            return (NodeErrors::of(f), [f.werr_constant, f.werr_trilinear]);
+            return ([f.err_constant, f.err_trilinear], [f.werr_constant, f.werr_trilinear]);
         }
         let slot = i - self.kept.rank(i);
-        let e = self.refitted[slot];
-        let weighted = self.refitted_weighted.as_ref().map_or([e.err_constant, e.err_trilinear], |w| w[slot]);
-        (e, weighted)
+        let plain = self.refitted[slot];
+        (plain, self.refitted_weighted.as_ref().map_or(plain, |w| w[slot]))
+    }
+
+    /// Node `i`'s value range over its samples (its closed box): kept with the fit for levels 2 and
+    /// up, read from the at most 27 samples below.
+    #[inline]
+    pub fn range(&self, i: usize) -> (f32, f32) {
+        let n = &self.nodes[i];
+        if n.keeps_fit() {
+            let f = &self.fits[self.kept.rank(i)];
+            return (f.min, f.max);
+        }
+        let grid = fit::Grid { samples: self.frame(), weights: None, dims: self.dims };
+        fit::range_of(&grid, n.lo(), n.hi())
     }
 
     /// Node `i`'s fit: kept for levels 2 and up, refitted from the node's samples below (its
@@ -263,7 +286,7 @@ impl BonTree {
         }
         let grid = fit::Grid { samples: self.frame(), weights: None, dims: self.dims };
         let mut f = fit::fit_box(&grid, n.lo(), n.hi());
-        [f.werr_constant, f.werr_trilinear] = self.errors(i).1;
+        [f.werr_constant, f.werr_trilinear] = self.fit_errors(i).1;
         f
     }
 
@@ -350,7 +373,7 @@ impl BonTree {
         self.nodes.len() * std::mem::size_of::<BonNode>()
             + self.fits.len() * std::mem::size_of::<NodeFit>()
             + self.kept.bytes()
-            + self.refitted.len() * std::mem::size_of::<NodeErrors>()
+            + self.refitted.len() * 8
             + self.refitted_weighted.as_ref().map_or(0, |w| w.len() * 8)
     }
 }
