@@ -16,7 +16,8 @@ use crate::tree::{BonNode, NodeFit};
 use crate::volume::VolumeError;
 
 /// Selection state per node while a selection is made (decision, accepted bound, trilinear bound,
-/// queue position, whether drawn cell by cell), bytes.
+/// queue position, whether drawn cell by cell), bytes: the optical rule's at a target above zero,
+/// the most any rule holds (at a zero target it keeps no bounds, 2 bytes a node).
 const SELECTION_BYTES_PER_NODE: u64 = 22;
 
 /// Bytes holding a volume of `dims × time_steps` samples needs, read from a file that stores

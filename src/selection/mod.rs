@@ -33,7 +33,7 @@ mod view_order;
 use distributed::distributed_decisions;
 pub use drawn_cells::DrawnCells;
 use drawn_cells::DrawnCellsBuilder;
-use optical::optical_decisions;
+use optical::{optical_decisions, FoundBounds};
 pub use view_order::ViewOrder;
 
 use crate::distributed::shared::SharedTop;
@@ -175,7 +175,8 @@ impl Selection {
     pub fn new(tree: &BonTree, samples: SampleSlice, dims: [usize; 3], params: SelectionParams) -> Selection {
         let stats = params.part.as_ref().map_or(tree.stats(), |p| p.stats);
         let exact = EXACT_EPS * stats.min.abs().max(stats.max.abs());
-        // The optical rule has every drawn region's bound already; the paper's gets them here.
+        // The optical rule has every drawn region's bound already (each, or all zero); the paper's
+        // gets them here.
         let (decisions, bounds, shared) = match (&params.part, params.max_error, &params.image_error) {
             (Some(part), _, _) => {
                 let (d, shared) = distributed_decisions(tree, part, &params, exact);
@@ -183,7 +184,7 @@ impl Selection {
             }
             (None, Some(target), Some(model)) => {
                 let (d, b) = optical_decisions(tree, &params, model, target, exact);
-                (d, b, Vec::new())
+                (d, Some(b), Vec::new())
             }
             _ => (paper_decisions(tree, &params, exact), None, Vec::new()),
         };
@@ -191,8 +192,10 @@ impl Selection {
         let mut counts = tally(tree, samples, dims, &params, &decisions, &marks);
         let drawn_cells = marks.finish();
         let predicted_total = params.image_error.as_ref().map(|m| {
-            let bound = |i: usize, model| {
-                bounds.as_ref().map_or_else(|| node_error(tree, i, model, &params, m, exact), |b| b[i])
+            let bound = |i: usize, model| match &bounds {
+                Some(FoundBounds::Each(b)) => b[i],
+                Some(FoundBounds::Zero) => 0.0,
+                None => node_error(tree, i, model, &params, m, exact),
             };
             let drawn = |i: usize| shared.binary_search_by_key(&(i as u32), |s| s.local).is_err();
             let local: f64 = (0..decisions.len())

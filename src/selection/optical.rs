@@ -7,7 +7,7 @@ use crate::error_model::ImageErrorModel;
 use crate::tree::BonTree;
 
 /// The optical rule at a zero target for one node: the coarsest model whose bound is zero, which is
-/// what refining every region with a bound makes ([`refine_to`]'s sweep).
+/// what refining every region with a bound makes ([`zero_budget_decisions`]).
 pub(super) fn exact_optical_rule(bound: impl Fn(Model) -> f64) -> Decision {
     if bound(Model::Constant) <= 0.0 {
         Decision::Constant
@@ -25,31 +25,74 @@ pub(super) fn exact_optical_rule(bound: impl Fn(Model) -> f64) -> Decision {
 /// each target stops at the first point where the sum is within it, so a smaller target refines a
 /// superset: the selection is monotone. Returns the decisions and each drawn region's bound.
 ///
-/// A budget of zero refines every region with a bound, in whatever order: there the nodes are swept
-/// in the tree's order instead (parents before children), which makes the same cut reading each node
-/// once, in storage order — the largest-first order reads them all over the tree, which a tree
-/// paged from scratch files ([`crate::scratch_heap`]) cannot afford.
+/// A budget of zero refines every region with a bound, in whatever order: there each node is decided
+/// alone instead ([`zero_budget_decisions`]), which makes the same cut with no bounds kept.
 pub(super) fn optical_decisions(
     tree: &BonTree,
     params: &SelectionParams,
     model: &ImageErrorModel,
     target: f32,
     exact: f32,
-) -> (Vec<Decision>, Option<Vec<f64>>) {
+) -> (Vec<Decision>, FoundBounds) {
     let budget = model.budget(target);
-    refine_to(tree, params, model, budget, exact, budget <= 0.0)
+    if budget <= 0.0 {
+        return (zero_budget_decisions(tree, params, model, exact), FoundBounds::Zero);
+    }
+    let (decisions, bounds) = refine_to(tree, params, model, budget, exact);
+    (decisions, FoundBounds::Each(bounds))
 }
 
-/// [`optical_decisions`] to `budget`, swept in the tree's order (`sweep`, for a zero budget) or
-/// largest bound first.
+/// The bounds of the drawn regions as the rule found them: each node's (0 where not drawn), or zero
+/// for every one.
+pub(super) enum FoundBounds {
+    Each(Vec<f64>),
+    Zero,
+}
+
+/// The cut at a zero budget: every node reached decided by [`exact_optical_rule`], swept in the
+/// tree's order (parents before children, a node's children when it descends), so each node is read
+/// once and in storage order — the largest-first order reads them all over the tree, which a tree
+/// paged from scratch files ([`crate::scratch_heap`]) cannot afford — keeping no bounds: the
+/// largest-first refinement holds 16 bytes a node for them, and zero is the default target.
+fn zero_budget_decisions(
+    tree: &BonTree,
+    params: &SelectionParams,
+    model: &ImageErrorModel,
+    exact: f32,
+) -> Vec<Decision> {
+    let nodes = tree.nodes();
+    let decide = |i: usize| {
+        let (n, e) = (&nodes[i], tree.errors(i));
+        fixed_decision(n, || (e.0.min, e.0.max), params).unwrap_or_else(|| {
+            let corners = || tree.fit(i).corners;
+            exact_optical_rule(|m| region_error((n.lo(), n.hi()), &e, corners, m, params, model, exact))
+        })
+    };
+    let mut decisions = vec![Decision::Unreached; nodes.len()];
+    let Some(first) = decisions.first_mut() else { return decisions };
+    *first = decide(0);
+    let progress = crate::progress::Task::start(crate::progress::Step::Select, nodes.len());
+    for i in 0..nodes.len() {
+        if decisions[i] == Decision::Descend {
+            for c in tree.children(i) {
+                decisions[c] = decide(c);
+            }
+        }
+        if i % (1 << 16) == 0 {
+            progress.advance((1 << 16).min(nodes.len() - i));
+        }
+    }
+    decisions
+}
+
+/// [`optical_decisions`] to `budget`, largest bound first; the decisions and each node's bound.
 fn refine_to(
     tree: &BonTree,
     params: &SelectionParams,
     model: &ImageErrorModel,
     budget: f64,
     exact: f32,
-    sweep: bool,
-) -> (Vec<Decision>, Option<Vec<f64>>) {
+) -> (Vec<Decision>, Vec<f64>) {
     let mut r = Refinement {
         tree,
         params,
@@ -58,29 +101,16 @@ fn refine_to(
         decisions: vec![Decision::Unreached; tree.nodes().len()],
         errors: vec![0.0; tree.nodes().len()],
         trilinear: vec![0.0; tree.nodes().len()],
-        queue: (!sweep).then(RefinementQueue::new),
+        queue: RefinementQueue::new(),
         total: 0.0,
         open: 0,
     };
     r.reach(0);
-    if sweep {
-        let n = tree.nodes().len();
-        let progress = crate::progress::Task::start(crate::progress::Step::Select, n);
-        for i in 0..n {
-            while r.errors[i] > 0.0 && matches!(r.decisions[i], Decision::Constant | Decision::Trilinear) {
-                r.refine(i);
-            }
-            if i % (1 << 16) == 0 {
-                progress.advance((1 << 16).min(n - i));
-            }
-        }
-    } else {
-        while r.open > 0 && r.total > budget {
-            let Some(i) = r.queue.as_mut().and_then(RefinementQueue::pop) else { break };
-            r.refine(i);
-        }
+    while r.open > 0 && r.total > budget {
+        let Some(i) = r.queue.pop() else { break };
+        r.refine(i);
     }
-    (r.decisions, Some(r.errors))
+    (r.decisions, r.errors)
 }
 
 /// The regions waiting for refinement, largest bound first — to within a quarter of an octave: a
@@ -131,8 +161,8 @@ struct Refinement<'a> {
     /// reached together, read their samples together (later, in the queue's order, each would miss
     /// the cache on its own).
     trilinear: Vec<f64>,
-    /// The regions waiting, largest bound first (none in a sweep).
-    queue: Option<RefinementQueue>,
+    /// The regions waiting, largest bound first.
+    queue: RefinementQueue,
     total: f64,
     /// Regions of the cut with a non-zero bound (the sum is exactly zero when there are none).
     open: usize,
@@ -163,9 +193,7 @@ impl Refinement<'_> {
         if q > 0.0 {
             self.total += q;
             self.open += 1;
-            if let Some(queue) = &mut self.queue {
-                queue.push(q, i);
-            }
+            self.queue.push(q, i);
         }
     }
 
@@ -195,7 +223,7 @@ mod tests {
     use super::*;
 
     /// At a zero budget, the sweep in the tree's order makes the cut that largest-first refinement
-    /// makes, bound for bound — over smooth, odd-sized and opaque volumes, oblique views.
+    /// makes, every drawn region's bound zero — over smooth, odd-sized and opaque volumes, oblique views.
     #[test]
     fn a_zero_budget_sweep_makes_the_largest_first_cut() {
         for spec in ["hipip-like:33", "odd:17x6x11", "sphere:24"] {
@@ -207,10 +235,11 @@ mod tests {
             let model = params.image_error.as_ref().unwrap();
             let stats = tree.stats();
             let exact = EXACT_EPS * stats.min.abs().max(stats.max.abs());
-            let (swept, swept_bounds) = refine_to(tree, params, model, 0.0, exact, true);
-            let (queued, queued_bounds) = refine_to(tree, params, model, 0.0, exact, false);
+            let swept = zero_budget_decisions(tree, params, model, exact);
+            let (queued, queued_bounds) = refine_to(tree, params, model, 0.0, exact);
             assert_eq!(swept, queued, "{spec}");
-            assert_eq!(swept_bounds, queued_bounds, "{spec}");
+            // What `FoundBounds::Zero` says of the sweep's regions.
+            assert!(queued_bounds.iter().all(|&q| q == 0.0), "{spec}: a region drawn with a bound");
             let descended = swept.iter().filter(|d| **d == Decision::Descend).count();
             assert!(descended > 10, "{spec}: the cut refines ({descended} nodes descended)");
         }
