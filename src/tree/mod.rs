@@ -7,12 +7,12 @@
 //! fit as 8 corner values, mean, min/max, RMS errors plain and importance-weighted; `#[repr(C)]`, the
 //! GPU renderers upload it as it is), which [`BonTree::fit`] returns. Only nodes of level 2 and up keep
 //! theirs; the rest — seven in eight of all nodes, a box of at most 2×2×2 cells — keep only their two
-//! fit errors (8 bytes) and read their range (with the errors, [`NodeErrors`], what the selection
-//! decides on) and refit their model from their at most 27 samples, which the tree shares with its
+//! fit errors (8 bytes). Their range (with the errors, the [`NodeErrors`] the selection decides on)
+//! is read, and their model refitted, from their at most 27 samples, which the tree shares with its
 //! volume, when asked. Kept, those fits took 9 of the 13.7 bytes per sample the tree needed, and
 //! their ranges another byte. A refit costs about 100 ns, about five times reading the record; only
 //! the optical rule's trilinear bound and the regions a selection draws ask for one (the selection
-//! keeps those); a range is a pass over the 27 samples.
+//! keeps those); a range is one pass over the samples.
 //!
 //! The split rule is in [`layout`], the fits in [`fit`]. Without importance, fits are computed
 //! bottom-up from the children's moments ([`bottom_up`]), a breadth-first layer at a time in
