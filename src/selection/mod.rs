@@ -195,7 +195,7 @@ impl Selection {
             let bound = |i: usize, model| match &bounds {
                 Some(FoundBounds::Each(b)) => b[i],
                 Some(FoundBounds::Zero) => 0.0,
-                None => node_error(tree, i, model, &params, m, exact),
+                None => node_error(tree, i, &tree.errors(i), model, (&params, m, exact)),
             };
             let drawn = |i: usize| shared.binary_search_by_key(&(i as u32), |s| s.local).is_err();
             let local: f64 = (0..decisions.len())
@@ -406,16 +406,24 @@ fn paper_rule(f: f64, e: ([f32; 2], [f32; 2]), tau_sigma: f64, params: &Selectio
 }
 
 /// Node `i`'s bound on integrated squared image error when drawn with `model` (see
-/// [`crate::error_model`]): its value range covers the data and the model's values (the trilinear
-/// model's corners: the one part of the fit the bound needs that a refitted node does not keep).
-fn node_error(tree: &BonTree, i: usize, model: Model, p: &SelectionParams, m: &ImageErrorModel, exact: f32) -> f64 {
+/// [`crate::error_model`]), from its errors `e` ([`BonTree::errors`], which callers read once per
+/// node: a small node's range is a pass over its samples): its value range covers the data and the
+/// model's values (the trilinear model's corners: the one part of the fit the bound needs that a
+/// refitted node does not keep).
+fn node_error(
+    tree: &BonTree,
+    i: usize,
+    e: &(NodeErrors, [f32; 2]),
+    model: Model,
+    (p, m, exact): (&SelectionParams, &ImageErrorModel, f32),
+) -> f64 {
     let n = &tree.nodes()[i];
-    region_error((n.lo(), n.hi()), &tree.errors(i), || tree.fit(i).corners, model, p, m, exact)
+    region_error((n.lo(), n.hi()), e, || tree.fit(i).corners, model, p, m, exact)
 }
 
 /// [`node_error`] of the box of cells `[lo, hi)` with errors `e` and, for the trilinear model, the
 /// corners `corners` gives.
-pub(super) fn region_error(
+fn region_error(
     (lo, hi): ([u32; 3], [u32; 3]),
     e: &(NodeErrors, [f32; 2]),
     corners: impl FnOnce() -> [f32; 8],

@@ -2,7 +2,7 @@
 //! sum to the target's budget (or, at a zero budget, a sweep in the tree's order), and the rule
 //! for one node at a zero target.
 
-use super::{fixed_decision, region_error, Decision, Model, SelectionParams};
+use super::{fixed_decision, node_error, Decision, Model, SelectionParams};
 use crate::error_model::ImageErrorModel;
 use crate::tree::BonTree;
 
@@ -62,11 +62,9 @@ fn zero_budget_decisions(
 ) -> Vec<Decision> {
     let nodes = tree.nodes();
     let decide = |i: usize| {
-        let (n, e) = (&nodes[i], tree.errors(i));
-        fixed_decision(n, || (e.0.min, e.0.max), params).unwrap_or_else(|| {
-            let corners = || tree.fit(i).corners;
-            exact_optical_rule(|m| region_error((n.lo(), n.hi()), &e, corners, m, params, model, exact))
-        })
+        let e = tree.errors(i);
+        fixed_decision(&nodes[i], || (e.0.min, e.0.max), params)
+            .unwrap_or_else(|| exact_optical_rule(|m| node_error(tree, i, &e, m, (params, model, exact))))
     };
     let mut decisions = vec![Decision::Unreached; nodes.len()];
     let Some(first) = decisions.first_mut() else { return decisions };
@@ -170,14 +168,11 @@ struct Refinement<'a> {
 
 impl Refinement<'_> {
     fn reach(&mut self, i: usize) {
-        // Read once: a small node's range is a pass over its samples.
-        let (n, e) = (&self.tree.nodes()[i], self.tree.errors(i));
-        match fixed_decision(n, || (e.0.min, e.0.max), self.params) {
+        let e = self.tree.errors(i);
+        match fixed_decision(&self.tree.nodes()[i], || (e.0.min, e.0.max), self.params) {
             Some(d) => self.decisions[i] = d,
             None => {
-                let corners = || self.tree.fit(i).corners;
-                let bound =
-                    |model| region_error((n.lo(), n.hi()), &e, corners, model, self.params, self.model, self.exact);
+                let bound = |model| node_error(self.tree, i, &e, model, (self.params, self.model, self.exact));
                 let constant = bound(Model::Constant);
                 // Only a region with an error is refined.
                 self.trilinear[i] = if constant > 0.0 { bound(Model::Trilinear) } else { 0.0 };
