@@ -87,7 +87,9 @@ fn walk_samples<T: Sample>(
 #[inline]
 fn entry_cell(r: &RayState, axis: usize, lo: u32, hi: u32, t: f32) -> u32 {
     let x = r.o[axis] + r.d[axis] * t;
-    let mut c = (x.floor().max(lo as f32) as u32).clamp(lo, hi - 1);
+    // Truncation is the floor at or above `lo` (≥ 0), and below it the clamp decides; `floor` is a
+    // library call on the baseline x86-64 target.
+    let mut c = (x.max(lo as f32) as u32).clamp(lo, hi - 1);
     if r.d[axis] > 0.0 {
         // In cell c when t(c) ≤ t < t(c + 1).
         while c + 1 < hi && r.t_plane(axis, c + 1) <= t {

@@ -20,6 +20,10 @@ pub(crate) struct Frame<'a> {
     pub central_gradients: bool,
     /// Segments go through the optics' table (the fast integrator, unshaded).
     pub tabulated: bool,
+    /// The optics' early-termination opacity and the scene's depth cue, read per cell and per
+    /// segment: kept here, one load away, rather than behind the scene's pointers.
+    termination: f32,
+    depth_cue: f32,
 }
 
 impl<'a> Frame<'a> {
@@ -30,7 +34,17 @@ impl<'a> Frame<'a> {
         let central_gradients =
             p.optics.shading.as_ref().is_some_and(|s| s.gradient == GradientSource::CentralDifference);
         let tabulated = p.optics.tabulates();
-        Frame { p, samples, dims: p.volume.dims(), cells: p.tree.cells(), zero, central_gradients, tabulated }
+        Frame {
+            p,
+            samples,
+            dims: p.volume.dims(),
+            cells: p.tree.cells(),
+            zero,
+            central_gradients,
+            tabulated,
+            termination: p.optics.termination,
+            depth_cue: p.scene.render.depth_cue,
+        }
     }
 
     #[inline]
@@ -140,7 +154,7 @@ impl RayState {
     }
 
     pub fn done(&self, f: &Frame) -> bool {
-        self.acc.alpha >= f.p.optics.termination
+        self.acc.alpha >= f.termination
     }
 
     /// Integrates the model `corners` over the box `[lo, hi]` (cells) between `ta` and `tb`.
@@ -184,7 +198,7 @@ impl RayState {
     /// Composites a segment's own colour behind what is there, with the depth cue.
     #[inline]
     fn composite(&mut self, f: &Frame, mut seg: Rgba, ta: f32, tb: f32) {
-        let cue = f.p.scene.render.depth_cue;
+        let cue = f.depth_cue;
         if cue > 0.0 {
             let cam = &f.p.camera;
             let rel = (0.5 * (ta + tb) - cam.near) / (cam.far - cam.near);

@@ -45,8 +45,9 @@ impl Breakpoints {
         if s.is_nan() || s < self.lo || self.xs.is_empty() {
             return 0;
         }
-        // `as` saturates: +∞ lands in the last cell.
-        let g = (((s - self.lo) * self.inv_width) as usize).min(GRID - 1);
+        // +∞ lands in the last cell. Capped as a float (the same cell), the conversion is to i32,
+        // which x86-64 has an instruction for where it has none to usize.
+        let g = ((s - self.lo) * self.inv_width).min((GRID - 1) as f32) as i32 as usize;
         self.start[g] as usize
     }
 

@@ -250,12 +250,18 @@ impl Optics {
         let mut acc = Rgba::default();
         let mut front = front.unwrap_or_else(|| table.lookup(field.eval(0.0)));
         let (ext, n_ext) = field.extrema();
+        if n_ext == 0 {
+            // Monotone over the whole segment (most cells): one piece, without the loop's
+            // compositing onto an empty colour, which gives the piece itself bit for bit.
+            let back = table.lookup(field.eval(1.0));
+            return (self.monotone_piece(table, field, (0.0, 1.0), (front, back), length, visible), back);
+        }
         let mut ta = 0.0;
         for tb in ext[..n_ext].iter().copied().chain(std::iter::once(1.0)) {
             if tb > ta {
                 let back = table.lookup(field.eval(tb));
                 let seen = visible * (1.0 - acc.alpha);
-                acc = acc.over(self.monotone_piece(field, (ta, tb), (front, back), length, seen));
+                acc = acc.over(self.monotone_piece(table, field, (ta, tb), (front, back), length, seen));
                 front = back;
             }
             ta = tb;
@@ -266,18 +272,19 @@ impl Optics {
     /// One monotone piece from its end lookups. Within one transfer-function segment, or across
     /// breakpoints where one lookup's bound allows (short pieces: most cells), looked up whole;
     /// otherwise cut at the breakpoints and each part judged by [`table_piece`](Self::table_piece).
+    #[inline]
     fn monotone_piece(
         &self,
+        table: &SegmentTable,
         field: &Cubic,
         (ta, tb): (f32, f32),
         (front, back): (Lookup, Lookup),
         length: f32,
         visible: f32,
     ) -> Rgba {
-        let table = self.segment_table();
         let whole = table.segment_depth(&front, &back, (tb - ta) * length);
         if !table.crosses_breakpoints(&front, &back) {
-            return self.table_piece(field, (ta, tb), (front, back), whole, length, visible, 0);
+            return self.table_piece(table, field, (ta, tb), (front, back), whole, length, visible, 0);
         }
         if visible * table.lookup_error(&front, &back, whole.1, field.bend(ta, tb), (tb - ta) * length) <= REFINE {
             return whole.0;
@@ -286,7 +293,16 @@ impl Optics {
         self.cut_at_breakpoints(field, (ta, tb), &mut |a, b| {
             let far = table.lookup(field.eval(b));
             let part = table.segment_depth(&near, &far, (b - a) * length);
-            acc = acc.over(self.table_piece(field, (a, b), (near, far), part, length, visible * (1.0 - acc.alpha), 0));
+            acc = acc.over(self.table_piece(
+                table,
+                field,
+                (a, b),
+                (near, far),
+                part,
+                length,
+                visible * (1.0 - acc.alpha),
+                0,
+            ));
             near = far;
             true
         });
@@ -301,8 +317,10 @@ impl Optics {
     /// [`REFINE_DEPTH`]. Both tests weigh the error by `visible`, the transmittance in front of the
     /// piece (the far half's includes the near half's).
     #[allow(clippy::too_many_arguments)]
+    #[inline]
     fn table_piece(
         &self,
+        table: &SegmentTable,
         field: &Cubic,
         (ta, tb): (f32, f32),
         (front, back): (Lookup, Lookup),
@@ -311,11 +329,28 @@ impl Optics {
         visible: f32,
         depth: u32,
     ) -> Rgba {
-        let table = self.segment_table();
-        let h = tb - ta;
-        if visible * table.lookup_error(&front, &back, tau, field.bend(ta, tb), h * length) <= REFINE {
+        if visible * table.lookup_error(&front, &back, tau, field.bend(ta, tb), (tb - ta) * length) <= REFINE {
             return whole;
         }
+        self.refined_piece(table, field, (ta, tb), (front, back), whole, length, visible, depth)
+    }
+
+    /// [`table_piece`](Self::table_piece) where one lookup is not enough: the piece's halves,
+    /// apart from the test, which most pieces pass, so that the test is inlined where it is made.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(never)]
+    fn refined_piece(
+        &self,
+        table: &SegmentTable,
+        field: &Cubic,
+        (ta, tb): (f32, f32),
+        (front, back): (Lookup, Lookup),
+        whole: Rgba,
+        length: f32,
+        visible: f32,
+        depth: u32,
+    ) -> Rgba {
+        let h = tb - ta;
         let tm = 0.5 * (ta + tb);
         let mid = table.lookup(field.eval(tm));
         let near = table.segment_depth(&front, &mid, 0.5 * h * length);
@@ -324,8 +359,9 @@ impl Optics {
         if depth >= REFINE_DEPTH || visible * halves.max_diff(&whole) <= FAST_TOLERANCE * h * length {
             return richardson(halves, whole);
         }
-        let near = self.table_piece(field, (ta, tm), (front, mid), near, length, visible, depth + 1);
-        let far = self.table_piece(field, (tm, tb), (mid, back), far, length, visible * (1.0 - near.alpha), depth + 1);
+        let near = self.table_piece(table, field, (ta, tm), (front, mid), near, length, visible, depth + 1);
+        let far =
+            self.table_piece(table, field, (tm, tb), (mid, back), far, length, visible * (1.0 - near.alpha), depth + 1);
         near.over(far)
     }
 

@@ -59,24 +59,28 @@ struct Bin {
 /// from the coefficients gives (half the segment formula's arithmetic, which was a fifth of a frame):
 /// `T = t + d·(κ₀ + d·κ₁/2)`, `K = k + d·(e₀ + d·e₁/2)`, and, with `T` inside,
 /// `M = m + d·(e₀t + d·((e₀κ₀ + e₁t)/2 + d·((e₀κ₁/2 + e₁κ₀)/3 + d·e₁κ₁/8)))`.
+/// Stored a power at a time across the sums (`K`'s channels with `T`, `M`'s channels with a zero),
+/// so that a lookup evaluates them side by side in vector registers.
 #[derive(Debug, Clone, Copy, Default)]
 struct Poly {
-    /// `κ₀, κ₁/2`.
-    t: [f64; 2],
-    /// Per channel `e₀, e₁/2`.
-    k: [[f64; 2]; 3],
-    /// Per channel the four coefficients of `M`'s growth, lowest first.
-    m: [[f64; 4]; 3],
+    /// Per channel `e₀` and `κ₀`, then per channel `e₁/2` and `κ₁/2`.
+    tk: [[f64; 4]; 2],
+    /// The four coefficients of `M`'s growth, lowest first, per channel.
+    m: [[f64; 4]; 4],
 }
 
 impl Poly {
     fn new(kappa: f32, kappa_slope: f32, kc: [f32; 3], kc_slope: [f32; 3], t: f64) -> Poly {
         let (k0, k1) = (kappa as f64, kappa_slope as f64);
-        let mut p = Poly { t: [k0, 0.5 * k1], ..Default::default() };
+        let mut p = Poly::default();
+        (p.tk[0][3], p.tk[1][3]) = (k0, 0.5 * k1);
         for i in 0..3 {
             let (e0, e1) = (kc[i] as f64, kc_slope[i] as f64);
-            p.k[i] = [e0, 0.5 * e1];
-            p.m[i] = [e0 * t, 0.5 * (e0 * k0 + e1 * t), (0.5 * e0 * k1 + e1 * k0) * (1.0 / 3.0), 0.125 * e1 * k1];
+            (p.tk[0][i], p.tk[1][i]) = (e0, 0.5 * e1);
+            let m = [e0 * t, 0.5 * (e0 * k0 + e1 * t), (0.5 * e0 * k1 + e1 * k0) * (1.0 / 3.0), 0.125 * e1 * k1];
+            for (j, c) in m.into_iter().enumerate() {
+                p.m[j][i] = c;
+            }
         }
         p
     }
@@ -84,24 +88,25 @@ impl Poly {
     /// Extinction at `d`, and its slope.
     #[inline]
     fn kappa(&self, d: f64) -> (f64, f64) {
-        let k1 = 2.0 * self.t[1];
-        (self.t[0] + k1 * d, k1)
+        let k1 = 2.0 * self.tk[1][3];
+        (self.tk[0][3] + k1 * d, k1)
     }
 
     /// Emission of channel `i` at `d`, and its slope.
     #[inline]
     fn emission(&self, i: usize, d: f64) -> (f64, f64) {
-        let e1 = 2.0 * self.k[i][1];
-        (self.k[i][0] + e1 * d, e1)
+        let e1 = 2.0 * self.tk[1][i];
+        (self.tk[0][i] + e1 * d, e1)
     }
 }
 
 /// The running sums at one value: `T`, `K` and `M`.
 #[derive(Debug, Clone, Copy, Default)]
 struct Sums {
-    t: f64,
-    k: [f64; 3],
-    m: [f64; 3],
+    /// `K` per channel, then `T`.
+    tk: [f64; 4],
+    /// `M` per channel, and a zero.
+    m: [f64; 4],
 }
 
 /// One transfer-function segment: `bins` bins from `first`, `1 / width` of a bin (0 when one bin);
@@ -171,7 +176,7 @@ impl SegmentTable {
                 let c = tf.eval_segment(j, (xa + 0.5 * h) as f32);
                 let kappa_slope = if count == 1 { 0.0 } else { ((kb - ka) / h) as f32 };
                 let kc_slope = [0, 1, 2].map(|i| if count == 1 { 0.0 } else { ((eb[i] - ea[i]) / h) as f32 });
-                let poly = Poly::new(ka as f32, kappa_slope, ea.map(|e| e as f32), kc_slope, sums.t);
+                let poly = Poly::new(ka as f32, kappa_slope, ea.map(|e| e as f32), kc_slope, sums.tk[3]);
                 let slope = kc_slope.iter().fold(kappa_slope.abs(), |m, e| m.max(e.abs()));
                 let bin = Bin { x0: xa, sums, poly, slope, rgb: [c[0], c[1], c[2]], piece: j as u32 };
                 sums = bin.sums_at(xa + h);
@@ -201,7 +206,8 @@ impl SegmentTable {
         let piece = self.xs.count_at_or_below(s);
         let p = &self.pieces[piece];
         let s = s as f64;
-        let b = (((s - p.x0) * p.inv_h).max(0.0) as usize).min(p.bins - 1);
+        // Capped as a float (the same bin), converted to i32 (one instruction, unlike usize).
+        let b = ((s - p.x0) * p.inv_h).max(0.0).min((p.bins - 1) as f64) as i32 as usize;
         Lookup { value: s, bin: (p.first + b) as u32 }
     }
 
@@ -263,7 +269,7 @@ impl SegmentTable {
         }
         let length = length as f64;
         let (sf, sb) = (self.bins[f.bin as usize].sums_at(f.value), self.bins[b.bin as usize].sums_at(b.value));
-        let dt = sb.t - sf.t;
+        let dt = sb.tk[3] - sf.tk[3];
         if dt == 0.0 {
             return (Rgba::default(), 0.0);
         }
@@ -275,9 +281,9 @@ impl SegmentTable {
         let mut slope = [0.0; 3];
         for i in 0..3 {
             // The moment is a small difference of large sums: f64 up to here, f32 after.
-            let dk = sb.k[i] - sf.k[i];
+            let dk = sb.tk[i] - sf.tk[i];
             let m = dk * inv_dt;
-            let moment = (sb.m[i] - sf.m[i] - sf.t * dk) * inv_dt * inv_dt;
+            let moment = (sb.m[i] - sf.m[i] - sf.tk[3] * dk) * inv_dt * inv_dt;
             mean[i] = m as f32;
             slope[i] = (12.0 * (moment - 0.5 * m)) as f32;
         }
@@ -291,11 +297,10 @@ impl Bin {
     #[inline]
     fn sums_at(&self, s: f64) -> Sums {
         let (d, p, at) = (s - self.x0, &self.poly, &self.sums);
-        let mut out = Sums { t: at.t + d * (p.t[0] + p.t[1] * d), ..*at };
-        for i in 0..3 {
-            let (k, m) = (&p.k[i], &p.m[i]);
-            out.k[i] += d * (k[0] + k[1] * d);
-            out.m[i] += d * (m[0] + d * (m[1] + d * (m[2] + m[3] * d)));
+        let mut out = Sums::default();
+        for l in 0..4 {
+            out.tk[l] = at.tk[l] + d * (p.tk[0][l] + p.tk[1][l] * d);
+            out.m[l] = at.m[l] + d * (p.m[0][l] + d * (p.m[1][l] + d * (p.m[2][l] + p.m[3][l] * d)));
         }
         out
     }
@@ -333,7 +338,15 @@ impl Bin {
 /// The largest change of a colour channel from bin `x` to bin `y`.
 #[inline]
 fn colour_change(x: &Bin, y: &Bin) -> f32 {
-    (0..3).fold(0.0f32, |m, i| m.max((y.rgb[i] - x.rgb[i]).abs()))
+    // A comparison, not `f32::max`, whose care for NaN costs instructions: colours are never NaN.
+    (0..3).fold(0.0f32, |m, i| {
+        let d = (y.rgb[i] - x.rgb[i]).abs();
+        if d > m {
+            d
+        } else {
+            m
+        }
+    })
 }
 
 /// Extinction and emission of segment `j` at `x`.
