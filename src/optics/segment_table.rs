@@ -32,8 +32,9 @@ use crate::transfer::{extinction, TransferFunction};
 /// 4.4e−8 — and the segments' own error against `accurate` is then the integrator's, not the
 /// table's (random cubic cells 7.1e−5 RMS at every count, 7.3e−5 before). 64 bins keep a
 /// transfer function's table within a core's second-level cache and the few bins a ray is using in
-/// its first (260 bins for the CT head's, 240 bytes each with their [`Poly`]: 62 KB, where it was
-/// 28 KB without; the polynomials took the frame to 0.93× all the same).
+/// its first (260 bins for the CT head's, 288 bytes each with their [`Poly`] laid out for vector
+/// registers: 75 KB, where it was 28 KB without polynomials and 62 KB with them a channel at a
+/// time; each step took instructions off the frame all the same).
 const BINS: usize = 64;
 
 /// One bin of the binned transfer function: from `x0`, extinction `κ = κ₀ + κ₁·(s − x0)` and
