@@ -443,6 +443,43 @@ mod tests {
         }
     }
 
+    /// A lookup's bin is one of its value's transfer-function segment, and the one that holds the
+    /// value (to the rounding of its edges): the first or the last where the value lies below or
+    /// above the segment's bins, and the first for NaN — at and one ulp beside every breakpoint,
+    /// at random values over and beyond the range, and at the infinities and the largest floats.
+    #[test]
+    fn a_lookup_falls_in_the_bin_that_holds_its_value() {
+        let tf = sharp();
+        let t = SegmentTable::new(&tf);
+        let mut rnd = Lcg(11);
+        let mut values = vec![f32::NEG_INFINITY, f32::INFINITY, f32::NAN, f32::MAX, -f32::MAX, -1e-30];
+        for &x in tf.breakpoints() {
+            values.extend([x, x.next_down(), x.next_up()]);
+        }
+        values.extend((0..20_000).map(|_| rnd.next() * 400.0 - 60.0));
+        for s in values {
+            let l = t.lookup(s);
+            let bin = &t.bins[l.bin as usize];
+            let piece = &t.pieces[bin.piece as usize];
+            assert_eq!(bin.piece as usize, t.xs.count_at_or_below(s), "{s}: the segment");
+            let k = l.bin as usize - piece.first;
+            assert!(k < piece.bins, "{s}: bin {k} of {}", piece.bins);
+            if s.is_nan() {
+                assert_eq!(k, 0, "NaN");
+                continue;
+            }
+            let v = s as f64;
+            let slack = 1e-9 * v.abs().max(1.0);
+            if k > 0 {
+                assert!(v >= bin.x0 - slack, "{s}: below bin {k}, which starts at {}", bin.x0);
+            }
+            if k + 1 < piece.bins {
+                let next = t.bins[l.bin as usize + 1].x0;
+                assert!(v <= next + slack, "{s}: above bin {k}, whose next starts at {next}");
+            }
+        }
+    }
+
     /// The colour's closed form in f32 against the same in f64, across the switch to the series.
     #[test]
     fn the_colour_closed_form_holds_in_f32() {
