@@ -247,7 +247,6 @@ impl Optics {
         visible: f32,
     ) -> (Rgba, Lookup) {
         let table = self.segment_table();
-        let mut acc = Rgba::default();
         let mut front = front.unwrap_or_else(|| table.lookup(field.eval(0.0)));
         let (ext, n_ext) = field.extrema();
         if n_ext == 0 {
@@ -256,7 +255,7 @@ impl Optics {
             let back = table.lookup(field.eval(1.0));
             return (self.monotone_piece(table, field, (0.0, 1.0), (front, back), length, visible), back);
         }
-        let mut ta = 0.0;
+        let (mut acc, mut ta) = (Rgba::default(), 0.0);
         for tb in ext[..n_ext].iter().copied().chain(std::iter::once(1.0)) {
             if tb > ta {
                 let back = table.lookup(field.eval(tb));
