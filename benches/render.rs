@@ -4,22 +4,13 @@
 //! same [`Renderers`] as `bonvol render`; each one's first frame (pipelines, tables) is rendered and
 //! printed before timing. Methods without error control (`cpu-grid`, `slicing`) run at τ = 0 only.
 
+mod common;
+
 use bonvol::render::{Method, Renderers};
-use bonvol::scene::Scene;
 use criterion::{criterion_group, criterion_main, Criterion};
-use std::path::PathBuf;
 
 fn prepared(preset: &str, size: u32, tolerance: f32) -> bonvol::scene::Prepared {
-    let root = std::env::var_os("BONVOL_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    let mut s = Scene::load(preset).unwrap();
-    let name = s.data.dataset.clone().unwrap();
-    let dir = root.join(&name);
-    assert!(dir.is_dir(), "benchmark data {} not found: set BONVOL_DATA to the shared data folder", dir.display());
-    s.data.dataset = Some(dir.display().to_string());
-    s.image.width = size;
-    s.image.height = size;
+    let mut s = common::preset(preset, size);
     s.selection.use_paper_rule(tolerance);
     s.prepare().unwrap_or_else(|e| panic!("{e}"))
 }

@@ -3,17 +3,13 @@
 //! edit (the preset scene's, at E = 0).
 //! Reads the shared data folder (`BONVOL_DATA`, else `../shared/data`); run with `cargo bench`.
 
+mod common;
+
 use bonvol::scene::Scene;
 use bonvol::selection::{Selection, SelectionParams};
 use bonvol::tree::BonTree;
+use common::data_root;
 use criterion::{criterion_group, criterion_main, Criterion};
-use std::path::PathBuf;
-
-fn data_root() -> PathBuf {
-    std::env::var_os("BONVOL_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"))
-}
 
 fn dataset(name: &str) -> bonvol::volume::Volume {
     let p = data_root().join(name);

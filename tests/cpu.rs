@@ -5,7 +5,7 @@ mod common;
 
 use bonvol::camera::{Projection, Ray};
 use bonvol::compare::compare;
-use bonvol::cpu::{render, segment_lengths, CpuMethod};
+use bonvol::cpu::{render, replay, segment_lengths, table_segments, CpuMethod};
 use bonvol::framebuffer::Framebuffer;
 use bonvol::optics::Integrator;
 use bonvol::scene::{Prepared, Scene, TransferSpec};
@@ -175,6 +175,40 @@ fn fast_integrator_is_close_to_accurate() {
                 "{name}: shaded fast is accurate at {tolerance}"
             );
         }
+    }
+}
+
+/// The segments a frame hands the optics' table are what its rays integrate: replayed, every
+/// recorded ray gives its pixel's opacity and colour bit for bit, and every pixel left out is
+/// transparent — on an oblique view, where cells have turning points and segments of every length,
+/// with early termination, so a replay also stops where its ray stopped.
+#[test]
+fn replayed_table_segments_give_the_frame() {
+    for name in ["neghip", "cthead-bone"] {
+        let mut s = common::preset(name, 64);
+        s.camera.azimuth = 30.0;
+        s.camera.elevation = 25.0;
+        s.render.integrator = Integrator::Fast;
+        s.shading.enabled = false;
+        let p = s.prepare().unwrap();
+        let (fb, counts, _) = render(&p, CpuMethod::Tree, None);
+        let rays = table_segments(&p);
+        let recorded: usize = rays.iter().map(|(_, c)| c.len()).sum();
+        assert_eq!(recorded as u64, counts.segments, "{name}: every segment of the frame goes through the table");
+        assert!(rays.iter().flat_map(|(_, c)| c).any(|c| !c.continues), "{name}: some segments start afresh");
+        let mut drawn = vec![false; fb.pixels.len()];
+        for (k, segments) in &rays {
+            drawn[*k] = true;
+            let a = replay(&p.optics, segments);
+            let bg = p.background;
+            let px = fb.pixels[*k];
+            assert_eq!(px[3], a.alpha, "{name}: pixel {k} opacity");
+            for c in 0..3 {
+                assert_eq!(px[c], a.rgb[c] + (1.0 - a.alpha) * bg[c], "{name}: pixel {k} channel {c}");
+            }
+        }
+        assert!(fb.pixels.iter().zip(&drawn).all(|(px, &d)| d || px[3] == 0.0), "{name}: a pixel drawn unrecorded");
+        assert!(rays.len() > fb.pixels.len() / 10, "{name}: the view draws a good part of the image");
     }
 }
 

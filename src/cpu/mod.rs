@@ -115,8 +115,21 @@ fn render_in_pool(p: &Prepared, method: CpuMethod) -> (Framebuffer, Counts, f64)
 
 /// One pixel: its ray through the volume (clipped to the clip box), over the background.
 fn pixel(f: &ray::Frame, method: CpuMethod, i: u32, j: u32) -> ([f32; 4], Counts) {
+    let r = cast(f, method, i, j, false);
+    let a = r.acc;
+    let bg = f.p.background;
+    let rgb = [0, 1, 2].map(|c| a.rgb[c] + (1.0 - a.alpha) * bg[c]);
+    ([rgb[0], rgb[1], rgb[2], a.alpha], r.counts)
+}
+
+/// Pixel `(i, j)`'s ray walked through the volume, clipped to the clip box; with `record`, the
+/// segments it hands the optics' table are kept ([`table_segments`]).
+fn cast(f: &ray::Frame, method: CpuMethod, i: u32, j: u32, record: bool) -> ray::RayState {
     let ray = f.p.camera.ray(i, j);
     let mut r = ray::RayState::new(f, &ray);
+    if record {
+        r.table_record = Some(Vec::new());
+    }
     let mut lo = Vec3::ZERO;
     let mut hi = Vec3::new(f.cells[0] as f32, f.cells[1] as f32, f.cells[2] as f32);
     if let Some(c) = &f.p.selection.params().clip {
@@ -129,10 +142,50 @@ fn pixel(f: &ray::Frame, method: CpuMethod, i: u32, j: u32) -> ([f32; 4], Counts
             CpuMethod::Grid => grid::walk(f, &mut r, t0, t1),
         }
     }
-    let a = r.acc;
-    let bg = f.p.background;
-    let rgb = [0, 1, 2].map(|c| a.rgb[c] + (1.0 - a.alpha) * bg[c]);
-    ([rgb[0], rgb[1], rgb[2], a.alpha], r.counts)
+    r
+}
+
+/// One segment as the fast integrator is handed it ([`crate::optics::Optics::integrate_tabulated`]):
+/// the field along the ray over it (`τ ∈ [0, 1]`), its length, and whether it continues the
+/// segment before it (a cell the ray entered where it left the cell before, so the lookup at its
+/// front is the one made at the other's back; a region drawn by its fit never does).
+#[derive(Debug, Clone, Copy)]
+pub struct TableSegment {
+    pub field: crate::optics::Cubic,
+    pub length: f32,
+    pub continues: bool,
+}
+
+/// The segments one frame of the hierarchical traversal hands the optics' table, ray by ray:
+/// `(pixel index, its segments in order)` for every ray that has any. With the fast integrator,
+/// unshaded, that is every segment, and replaying them ([`replay`]) gives those pixels' colour bit
+/// for bit — which lets the integrator be timed apart from the walk (`benches/integration.rs`). One
+/// thread, every pixel: for benchmarks and tests, not frames.
+pub fn table_segments(p: &Prepared) -> Vec<(usize, Vec<TableSegment>)> {
+    let frame = ray::Frame::new(p);
+    let (w, h) = (p.camera.width, p.camera.height);
+    (0..h)
+        .flat_map(|j| (0..w).map(move |i| (i, j)))
+        .filter_map(|(i, j)| {
+            let segments = cast(&frame, CpuMethod::Tree, i, j, true).table_record.unwrap_or_default();
+            (!segments.is_empty()).then(|| ((j * w + i) as usize, segments))
+        })
+        .collect()
+}
+
+/// A ray's recorded segments integrated again as its frame integrated them: front to back, a
+/// segment that continues the one before starting from the lookup that one left, each seen
+/// through what lies in front of it (no depth cue).
+pub fn replay(optics: &crate::optics::Optics, segments: &[TableSegment]) -> crate::optics::Rgba {
+    let mut acc = crate::optics::Rgba::default();
+    let mut back = None;
+    for c in segments {
+        let front = if c.continues { back } else { None };
+        let (seg, b) = optics.integrate_tabulated(&c.field, c.length, front, 1.0 - acc.alpha);
+        acc = acc.over(seg);
+        back = Some(b);
+    }
+    acc
 }
 
 /// Segment lengths a ray integrates, for the chord invariant tests: `(sum of lengths, chord)`.

@@ -114,6 +114,8 @@ pub(crate) struct RayState {
     pub counts: Counts,
     /// When set, every leaf segment `[ta, tb]` walked (drawn or skipped) is recorded (tests).
     pub record: Option<Vec<(f32, f32)>>,
+    /// When set, every segment handed to the optics' table is recorded ([`super::table_segments`]).
+    pub table_record: Option<Vec<super::TableSegment>>,
     /// The table lookup where the last integrated cell was left, and at which `t`: the next cell
     /// entered there starts with it (the sampled field is continuous across cell faces).
     carry: Option<(f32, Lookup)>,
@@ -131,6 +133,7 @@ impl RayState {
             acc: Rgba::default(),
             counts: Counts { rays: 1, ..Default::default() },
             record: None,
+            table_record: None,
             carry: None,
         }
     }
@@ -179,6 +182,9 @@ impl RayState {
     pub fn integrate(&mut self, f: &Frame, patch: &Patch, ta: f32, tb: f32) {
         self.carry = None;
         let seg = if f.tabulated && tb > ta {
+            if let Some(segments) = &mut self.table_record {
+                segments.push(super::TableSegment { field: patch.cubic, length: tb - ta, continues: false });
+            }
             f.p.optics.integrate_tabulated(&patch.cubic, tb - ta, None, 1.0 - self.acc.alpha).0
         } else {
             f.p.optics.integrate(patch, tb - ta, self.view)
@@ -190,6 +196,9 @@ impl RayState {
     /// when the ray left it at `ta`.
     fn integrate_cell(&mut self, f: &Frame, field: &Cubic, ta: f32, tb: f32) {
         let front = self.carry.filter(|c| c.0 == ta).map(|c| c.1);
+        if let Some(segments) = &mut self.table_record {
+            segments.push(super::TableSegment { field: *field, length: tb - ta, continues: front.is_some() });
+        }
         let (seg, back) = f.p.optics.integrate_tabulated(field, tb - ta, front, 1.0 - self.acc.alpha);
         self.carry = Some((tb, back));
         self.composite(f, seg, ta, tb);
