@@ -181,7 +181,7 @@ fn fast_integrator_is_close_to_accurate() {
 /// The segments a frame hands the optics' table are what its rays integrate: replayed, every
 /// recorded ray gives its pixel's opacity and colour bit for bit, and every pixel left out is
 /// transparent — on an oblique view, where cells have turning points and segments of every length,
-/// with early termination, so a replay also stops where its ray stopped.
+/// with early termination on, so a ray's recording ends where the ray stopped.
 #[test]
 fn replayed_table_segments_give_the_frame() {
     for name in ["neghip", "cthead-bone"] {
@@ -196,6 +196,7 @@ fn replayed_table_segments_give_the_frame() {
         let recorded: usize = rays.iter().map(|(_, c)| c.len()).sum();
         assert_eq!(recorded as u64, counts.segments, "{name}: every segment of the frame goes through the table");
         assert!(rays.iter().flat_map(|(_, c)| c).any(|c| !c.continues), "{name}: some segments start afresh");
+        assert!(rays.iter().flat_map(|(_, c)| c).any(|c| c.field.extrema().1 > 0), "{name}: some fields turn");
         let mut drawn = vec![false; fb.pixels.len()];
         for (k, segments) in &rays {
             drawn[*k] = true;
