@@ -39,12 +39,13 @@ fn tree_bytes(dims: [usize; 3]) -> u64 {
     let nodes: u64 = per_level.iter().sum();
     let kept_fits: u64 = per_level.iter().skip(2).sum();
     let per_node = std::mem::size_of::<BonNode>() as u64 + SELECTION_BYTES_PER_NODE;
-    // The nodes below level 2 keep their two errors (8 bytes) instead of a fit.
+    // The nodes below level 2 keep their two errors (8 bytes) instead of a fit; the others their
+    // first child's index (4 bytes) besides it.
     let refitted = nodes - kept_fits;
     // The fit index: 12 bytes per 64 nodes; the selection's drawn cells, a bit per sample.
     let index = nodes.div_ceil(64) * 12;
     let drawn_cells = dims.iter().map(|&n| n as u64).product::<u64>().div_ceil(64) * 8;
-    nodes * per_node + drawn_cells + kept_fits * std::mem::size_of::<NodeFit>() as u64 + refitted * 8 + index
+    nodes * per_node + drawn_cells + kept_fits * (std::mem::size_of::<NodeFit>() as u64 + 4) + refitted * 8 + index
 }
 
 /// Whether a copy of the volume fits in memory as it is, scratch files aside (a question: it turns

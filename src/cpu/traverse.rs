@@ -64,15 +64,17 @@ pub(crate) fn node(f: &Frame, r: &mut RayState, i: usize, ta: f32, tb: f32) {
         Decision::Descend if n.level() <= CELL_WALK_LEVEL && f.p.selection.drawn_by_cells(i) => {
             grid::walk_selected(f, r, n.lo(), n.hi(), ta, tb)
         }
-        Decision::Descend => descend(f, r, n, ta, tb),
+        Decision::Descend => descend(f, r, i, n, ta, tb),
     }
 }
 
 /// A refined node: its children (or, at level 1, its cells) in the order the ray meets them.
 #[inline]
-fn descend(f: &Frame, r: &mut RayState, n: &BonNode, ta: f32, tb: f32) {
+fn descend(f: &Frame, r: &mut RayState, i: usize, n: &BonNode, ta: f32, tb: f32) {
     // The level and box follow from the node's record: worked out once, not per child.
     let (level, lo) = (n.level(), n.lo());
+    // Where its children are (a level-1 node's are cells).
+    let first_child = if level >= 2 { f.p.tree.first_child(i) } else { 0 };
     let half = 1u32 << (level - 1);
     let mask = n.split_mask();
     // Where the ray crosses each split plane inside (ta, tb) (∞ if it does not), and the octant at ta.
@@ -107,7 +109,7 @@ fn descend(f: &Frame, r: &mut RayState, n: &BonNode, ta: f32, tb: f32) {
                 let c = [0, 1, 2].map(|k| lo[k] + ((octant >> k) & 1));
                 r.selected_cell(f, c, t, t_next);
             } else {
-                let child = n.first_child() as usize + RANK[mask as usize][octant as usize] as usize;
+                let child = first_child + RANK[mask as usize][octant as usize] as usize;
                 if matches!(decisions[child], Decision::Empty | Decision::Clipped | Decision::Unreached) {
                     // Skipped without the call: the same count and record as `node` would leave.
                     r.counts.regions += 1;

@@ -330,7 +330,7 @@ impl Selection {
                     }
                 }
                 Decision::Descend => {
-                    let first = n.first_child() as usize;
+                    let first = tree.first_child(i);
                     let rank = order.child_ranks(n);
                     stack.extend(rank.iter().rev().map(|&r| first + r));
                 }

@@ -164,8 +164,13 @@ fn closed_fit(g: &Grid, n: &BonNode, half: &Moments, min: f32, max: f32) -> Node
 /// stay: a layer at a time, deepest first, holding only the layer below's slots and moments besides.
 /// The level-1 fits, seven in eight of all, keep only their errors; a parent reads such a child's
 /// range from its samples again (at most 27 of them) rather than hold every child's range.
-pub(crate) fn fit_tree(g: &Grid, nodes: &[BonNode], fitted: &(dyn Fn(usize) + Sync)) -> (Vec<NodeFit>, Vec<[f32; 2]>) {
-    let layers = layers(nodes);
+pub(crate) fn fit_tree(
+    g: &Grid,
+    nodes: &[BonNode],
+    first_children: &[u32],
+    fitted: &(dyn Fn(usize) + Sync),
+) -> (Vec<NodeFit>, Vec<[f32; 2]>) {
+    let layers = layers(nodes, first_children);
     // Each layer's first slot among the kept fits and among the others' errors.
     let mut starts = Vec::with_capacity(layers.len());
     let (mut kept, mut others) = (0, 0);
@@ -209,11 +214,11 @@ pub(crate) fn fit_tree(g: &Grid, nodes: &[BonNode], fitted: &(dyn Fn(usize) + Sy
         };
         let moments: Vec<Moments> = fits_here
             .par_iter_mut()
-            .zip(&upper)
+            .zip(upper.par_iter().enumerate())
             .with_min_len(16)
-            .map(|(out, &i)| {
+            .map(|(out, (u, &i))| {
                 let n = &nodes[i];
-                let first = n.first_child() as usize;
+                let first = first_children[k0 + u] as usize;
                 let (half, min, max) = if n.level() == 2 {
                     // Its children's boxes are small (level 1 and below, none keeping a fit): read its
                     // own half-open box, and its closed box's range, which is theirs together.
@@ -240,16 +245,17 @@ pub(crate) fn fit_tree(g: &Grid, nodes: &[BonNode], fitted: &(dyn Fn(usize) + Sy
 }
 
 /// Breadth-first layers as index ranges: a layer's children make up the next layer.
-fn layers(nodes: &[BonNode]) -> Vec<std::ops::Range<usize>> {
+fn layers(nodes: &[BonNode], first_children: &[u32]) -> Vec<std::ops::Range<usize>> {
     let mut layers = Vec::new();
     layers.push(0..nodes.len().min(1));
+    // The nodes with node children so far: the next one's first child is `first_children[parents]`.
+    let mut parents = 0;
     while let Some(last) = layers.last().cloned() {
-        let end = nodes[last.clone()]
-            .iter()
-            .filter(|n| n.level() >= 2)
-            .map(|n| n.first_child() as usize + n.child_count())
-            .max()
-            .unwrap_or(last.end);
+        let mut end = last.end;
+        for n in nodes[last.clone()].iter().filter(|n| n.level() >= 2) {
+            end = end.max(first_children[parents] as usize + n.child_count());
+            parents += 1;
+        }
         if end <= last.end {
             break;
         }
@@ -294,11 +300,11 @@ mod tests {
         ];
         for (dims, samples, range) in cases {
             let cells = dims.map(|n| n as u32 - 1);
-            let nodes = build_topology(cells);
+            let (nodes, first_children) = build_topology(cells);
             let ones = vec![1.0f32; samples.len()];
             let plain = Grid { samples: (&samples).into(), weights: None, dims };
             let fitted = std::sync::atomic::AtomicUsize::new(0);
-            let (got, _) = fit_tree(&plain, &nodes, &|n| {
+            let (got, _) = fit_tree(&plain, &nodes, &first_children, &|n| {
                 fitted.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
             });
             assert_eq!(fitted.into_inner(), nodes.len(), "progress counts every node once");

@@ -53,23 +53,25 @@ pub(crate) fn child_boxes(node: &BonNode) -> impl Iterator<Item = ([u32; 3], [u3
 
 /// Builds the node topology breadth first: the root at index 0, every node's children contiguous.
 /// Children of level-1 nodes are cells and are not stored; a single cell that is the child of a
-/// higher node is stored as a level-0 node.
-pub(crate) fn build_topology(cells: [u32; 3]) -> Vec<BonNode> {
+/// higher node is stored as a level-0 node. Returns the nodes and, for each node of level 2 and up
+/// in node order (the nodes with node children), the index of its first child.
+pub(crate) fn build_topology(cells: [u32; 3]) -> (Vec<BonNode>, Vec<u32>) {
     let root_lo = [0; 3];
     let mut nodes = Vec::with_capacity(bon_nodes_per_level(cells).iter().sum::<u64>() as usize + 1);
+    let mut first_children = Vec::new();
     nodes.push(BonNode::new(root_lo, cells));
     let mut i = 0;
     while i < nodes.len() {
         let node = nodes[i];
         if node.level() >= 2 {
-            nodes[i].first_child = nodes.len() as u32;
+            first_children.push(nodes.len() as u32);
             for (lo, hi) in child_boxes(&node) {
                 nodes.push(BonNode::new(lo, hi));
             }
         }
         i += 1;
     }
-    nodes
+    (nodes, first_children)
 }
 
 /// The number of nodes that split at each level `1..=K` (index 0 holds level 0 and is left 0: cells
@@ -111,9 +113,9 @@ mod tests {
     #[test]
     fn collapses_single_child_chains() {
         // 17 cells along x: the upper child [16, 17) of the root is one cell.
-        let nodes = build_topology([17, 1, 1]);
+        let (nodes, first_children) = build_topology([17, 1, 1]);
         assert_eq!(nodes[0].level(), 5);
-        let kids: Vec<_> = (0..nodes[0].child_count()).map(|c| nodes[nodes[0].first_child as usize + c]).collect();
+        let kids: Vec<_> = (0..nodes[0].child_count()).map(|c| nodes[first_children[0] as usize + c]).collect();
         assert_eq!(kids[0].lo, [0, 0, 0]);
         assert_eq!(kids[0].hi, [16, 1, 1]);
         assert_eq!(kids[1].level(), 0, "a lone cell");
@@ -125,10 +127,11 @@ mod tests {
     #[test]
     fn levels_follow_from_boxes() {
         for cells in [[17, 1, 1], [255, 255, 112], [63, 20, 5], [2, 2, 2], [1, 1, 1], [33, 64, 7]] {
-            let nodes = build_topology(cells);
+            let (nodes, first_children) = build_topology(cells);
             assert_eq!(nodes[0].level(), split_level([0; 3], cells, root_level(cells)), "{cells:?}");
-            for n in nodes.iter().filter(|n| n.level() >= 2) {
-                let kids = &nodes[n.first_child() as usize..][..n.child_count()];
+            assert_eq!(first_children.len(), nodes.iter().filter(|n| n.level() >= 2).count());
+            for (n, &first) in nodes.iter().filter(|n| n.level() >= 2).zip(&first_children) {
+                let kids = &nodes[first as usize..][..n.child_count()];
                 for ((lo, hi), kid) in child_boxes(n).zip(kids) {
                     assert_eq!((kid.lo(), kid.hi()), (lo, hi));
                     assert_eq!(kid.level(), split_level(lo, hi, n.level() - 1), "{cells:?} {lo:?}..{hi:?}");

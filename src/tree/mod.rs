@@ -1,7 +1,8 @@
 //! The branch-on-need (BON) octree over one time step of a volume (paper §2; Wilhelms & Van Gelder).
 //!
 //! [`BonTree`] owns the nodes, breadth first with children contiguous: a [`BonNode`] is a box of cells
-//! and its first child (16 bytes; level and split axes follow from the box). Cells are the leaves and
+//! (12 bytes; level and split axes follow from the box), and the nodes of level 2 and up — the
+//! only ones with node children, one in eight — keep the index of their first child beside it. Cells are the leaves and
 //! are not stored: the children of a level-1 node are its cells, modelled exactly by their 8 samples (a
 //! lone cell under a higher node is stored as a level-0 node). Each node has a [`NodeFit`] (trilinear
 //! fit as 8 corner values, mean, min/max, RMS errors plain and importance-weighted; `#[repr(C)]`, the
@@ -31,13 +32,13 @@ use crate::with_samples;
 use rayon::prelude::*;
 use std::time::Instant;
 
-/// A node's box and place in the tree (16 bytes). Cell indices fit `u16`: [`crate::volume`] refuses
-/// an axis of more than [`MAX_AXIS`] samples.
+/// A node's box (12 bytes): its level, split axes and children's boxes follow from it, and the tree
+/// knows where its children are ([`BonTree::first_child`]). Cell indices fit `u16`:
+/// [`crate::volume`] refuses an axis of more than [`MAX_AXIS`] samples.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BonNode {
     lo: [u16; 3],
     hi: [u16; 3],
-    first_child: u32,
 }
 
 /// The most samples along one axis (cell indices are then `u16`).
@@ -46,7 +47,7 @@ pub const MAX_AXIS: usize = 1 << 16;
 impl BonNode {
     /// The node over cells `[lo, hi)` (every axis below [`MAX_AXIS`]).
     pub(crate) fn new(lo: [u32; 3], hi: [u32; 3]) -> BonNode {
-        BonNode { lo: lo.map(|v| v as u16), hi: hi.map(|v| v as u16), first_child: 0 }
+        BonNode { lo: lo.map(|v| v as u16), hi: hi.map(|v| v as u16) }
     }
 
     /// First cell of the box (inclusive).
@@ -59,12 +60,6 @@ impl BonNode {
     #[inline]
     pub fn hi(&self) -> [u32; 3] {
         self.hi.map(u32::from)
-    }
-
-    /// Index of the first child node; children are contiguous. 0 when the children are cells.
-    #[inline]
-    pub fn first_child(&self) -> u32 {
-        self.first_child
     }
 
     /// The level: 0 for a single cell, 1 when the children are cells. The box is aligned to
@@ -159,6 +154,8 @@ pub struct BonTree {
     cells: [u32; 3],
     time_step: usize,
     nodes: Vec<BonNode>,
+    /// The first child of each node of level 2 and up, in node order (their slot is `kept.rank(i)`).
+    first_children: Vec<u32>,
     /// The fits of the nodes of level 2 and up, in node order.
     fits: Vec<NodeFit>,
     kept: NodeSubset,
@@ -185,7 +182,7 @@ impl BonTree {
         let start = Instant::now();
         let frame = volume.frame(step)?;
         let cells = volume.cells().map(|c| c as u32);
-        let nodes = layout::build_topology(cells);
+        let (nodes, first_children) = layout::build_topology(cells);
         let kept = NodeSubset::new(nodes.len(), |i| nodes[i].keeps_fit());
         let stats = crate::volume::stats_of(frame);
         let n = frame.len();
@@ -193,6 +190,7 @@ impl BonTree {
             cells,
             time_step: step,
             nodes,
+            first_children,
             fits: Vec::new(),
             kept,
             refitted: Vec::new(),
@@ -221,7 +219,8 @@ impl BonTree {
             importance.map(|f| with_samples!(frame, s => s.par_iter().map(|&v| f.eval(v.value())).collect()));
         let grid = fit::Grid { samples: frame, weights: weights.as_deref(), dims: volume.dims() };
         if grid.weights.is_none() {
-            (self.fits, self.refitted) = bottom_up::fit_tree(&grid, &self.nodes, &|n| progress.advance(n));
+            (self.fits, self.refitted) =
+                bottom_up::fit_tree(&grid, &self.nodes, &self.first_children, &|n| progress.advance(n));
             self.refitted_weighted = None;
         } else {
             let fit = |n: &BonNode| fit::fit_box(&grid, n.lo(), n.hi());
@@ -328,7 +327,16 @@ impl BonTree {
         if n.level() < 2 {
             return 0..0;
         }
-        n.first_child as usize..n.first_child as usize + n.child_count()
+        let first = self.first_child(i);
+        first..first + n.child_count()
+    }
+
+    /// The index of node `i`'s first child, for a node of level 2 and up (children are contiguous;
+    /// a level-1 node's are cells).
+    #[inline]
+    pub fn first_child(&self, i: usize) -> usize {
+        debug_assert!(self.nodes[i].level() >= 2);
+        self.first_children[self.kept.rank(i)] as usize
     }
 
     /// The child of node `i` (level ≥ 2) whose box holds index-space point `p` (on a split plane:
@@ -339,7 +347,7 @@ impl BonTree {
         let lo = n.lo();
         let octant = (0..3).fold(0, |o, a| o | (((mask >> a) & 1 == 1 && p[a] >= (lo[a] + half) as f32) as u32) << a);
         let rank = (0..octant).filter(|o| o & !mask == 0).count();
-        n.first_child as usize + rank
+        self.first_child(i) + rank
     }
 
     /// Min, max, mean and σ of the samples.
@@ -371,6 +379,7 @@ impl BonTree {
     /// holds).
     pub fn bytes(&self) -> usize {
         self.nodes.len() * std::mem::size_of::<BonNode>()
+            + self.first_children.len() * 4
             + self.fits.len() * std::mem::size_of::<NodeFit>()
             + self.kept.bytes()
             + self.refitted.len() * 8
@@ -421,7 +430,7 @@ mod tests {
 
     #[test]
     fn layouts_have_fixed_sizes() {
-        assert_eq!(std::mem::size_of::<BonNode>(), 16);
+        assert_eq!(std::mem::size_of::<BonNode>(), 12);
         assert_eq!(std::mem::size_of::<NodeFit>(), 64, "std430, as the GPU reads it");
     }
 }
