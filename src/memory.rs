@@ -39,13 +39,13 @@ fn tree_bytes(dims: [usize; 3]) -> u64 {
     let nodes: u64 = per_level.iter().sum();
     let kept_fits: u64 = per_level.iter().skip(2).sum();
     let per_node = std::mem::size_of::<BonNode>() as u64 + SELECTION_BYTES_PER_NODE;
-    // The nodes below level 2 keep their two errors (8 bytes) instead of a fit; the others their
+    // The nodes below level 2 keep their two errors (4 bytes) instead of a fit; the others their
     // first child's index (4 bytes) besides it.
     let refitted = nodes - kept_fits;
     // The fit index: 12 bytes per 64 nodes; the selection's drawn cells, a bit per sample.
     let index = nodes.div_ceil(64) * 12;
     let drawn_cells = dims.iter().map(|&n| n as u64).product::<u64>().div_ceil(64) * 8;
-    nodes * per_node + drawn_cells + kept_fits * (std::mem::size_of::<NodeFit>() as u64 + 4) + refitted * 8 + index
+    nodes * per_node + drawn_cells + kept_fits * (std::mem::size_of::<NodeFit>() as u64 + 4) + refitted * 4 + index
 }
 
 /// Whether a copy of the volume fits in memory as it is, scratch files aside (a question: it turns
@@ -243,12 +243,12 @@ mod tests {
         }
     }
 
-    /// A 1024³ byte volume needs at most about 12.3 GB while it renders: 4.3 GB of samples were they
-    /// f32, 5.7 GB of nodes and selection state, 1.2 GB of kept fits and 1.1 GB of the others'
-    /// errors (a byte volume's samples narrow to 1.1 GB).
+    /// A 1024³ byte volume needs at most about 11.5 GB while it renders: 4.3 GB of samples were they
+    /// f32, 5.2 GB of nodes and selection state, 1.3 GB of kept fits with their first child's index
+    /// and 0.54 GB of the others' errors (a byte volume's samples narrow to 1.1 GB).
     #[test]
     fn a_gigavoxel_needs_its_gigabytes() {
         let need = needed([1024; 3], 1, 1) as f64 / 1e9;
-        assert!((12.0..12.7).contains(&need), "{need} GB");
+        assert!((11.2..11.8).contains(&need), "{need} GB");
     }
 }

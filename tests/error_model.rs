@@ -156,7 +156,10 @@ fn a_coarse_region_is_one_segment() {
 
 /// `error_model = "paper"` selects exactly what the paper's rule selected before the optical model
 /// (counts measured on main before the change: with the scenes' transfer functions, and as `bonvol
-/// info` selects, with no transfer function).
+/// info` selects, with no transfer function). Since the level-1 nodes keep their errors in 16 bits
+/// rounded up (`tree::narrow`), two of neghip's at τ = 0.7, whose trilinear error lies within that
+/// rounding under the bound, are refined into their cells: 91 904 cells and 288 trilinear regions
+/// before, 91 920 and 286 after — the rule unchanged, its input never below the error.
 #[test]
 fn the_paper_rule_is_unchanged() {
     for (name, tolerance, regions) in [("neghip", 0.0, 61_201), ("neghip", 0.1, 61_201), ("hipip", 0.1, 52_962)] {
@@ -169,5 +172,5 @@ fn the_paper_rule_is_unchanged() {
     let tree = BonTree::build(&v, 0, None).unwrap();
     let params = SelectionParams { tolerance: 0.7, ..Default::default() };
     let c = Selection::new(&tree, v.frame(0).unwrap(), v.dims(), params).counts().clone();
-    assert_eq!((c.cells, c.constant, c.trilinear), (91_904, 1_864, 288), "{c:?}");
+    assert_eq!((c.cells, c.constant, c.trilinear), (91_920, 1_864, 286), "{c:?}");
 }

@@ -105,6 +105,8 @@ fn fits_are_exact_on_exact_data() {
     }
 }
 
+/// Every seventh node's mean, range and constant fit's error against its samples (a level-1 node's
+/// error as it is kept, rounded up to 16 bits).
 #[test]
 fn constant_fit_and_min_max_agree_with_the_samples() {
     let v = synthetic("hipip-like:19x23x17");
@@ -122,7 +124,13 @@ fn constant_fit_and_min_max_agree_with_the_samples() {
         let mean = vals.iter().sum::<f64>() / vals.len() as f64;
         let rms = (vals.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / vals.len() as f64).sqrt();
         assert!((f.mean as f64 - mean).abs() < 1e-6);
-        assert!((f.err_constant as f64 - rms).abs() < 1e-6);
+        if n.level() >= 2 {
+            assert!((f.err_constant as f64 - rms).abs() < 1e-6);
+        } else {
+            // Kept in 16 bits, rounded up: never below the error, at most 2⁻⁷ above.
+            let e = f.err_constant as f64;
+            assert!(e >= rms - 1e-6 && e <= rms * (1.0 + 1.0 / 128.0) + 1e-6, "{e} against {rms}");
+        }
         assert_eq!(f.min as f64, vals.iter().cloned().fold(f64::INFINITY, f64::min));
         assert_eq!(f.max as f64, vals.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
     }

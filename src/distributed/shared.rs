@@ -198,6 +198,15 @@ fn fit_shared(
             f.werr_constant = (w[2 * i + 1].max(0.0) / count).sqrt() as f32;
         }
     }
+    // A node below level 2 keeps its errors narrowed in one process's tree: the same here, so the
+    // ranks decide on what one process decides on.
+    for (f, &(lo, hi)) in fits.iter_mut().zip(boxes) {
+        if !BonNode::new(lo, hi).keeps_fit() {
+            for e in [&mut f.err_constant, &mut f.err_trilinear, &mut f.werr_constant, &mut f.werr_trilinear] {
+                *e = crate::tree::narrow::rounded(*e);
+            }
+        }
+    }
     fits
 }
 

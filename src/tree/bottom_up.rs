@@ -17,6 +17,7 @@
 //! paths to each other).
 
 use super::fit::{add_row, fit_unweighted, range_of, Grid, Sums};
+use super::narrow::narrow;
 use super::{BonNode, NodeFit};
 use rayon::prelude::*;
 
@@ -169,7 +170,7 @@ pub(crate) fn fit_tree(
     nodes: &[BonNode],
     first_children: &[u32],
     fitted: &(dyn Fn(usize) + Sync),
-) -> (Vec<NodeFit>, Vec<[f32; 2]>) {
+) -> (Vec<NodeFit>, Vec<[u16; 2]>) {
     let layers = layers(nodes, first_children);
     // Each layer's first slot among the kept fits and among the others' errors.
     let mut starts = Vec::with_capacity(layers.len());
@@ -180,7 +181,7 @@ pub(crate) fn fit_tree(
         (kept, others) = (kept + k, others + layer.len() - k);
     }
     let mut fits = vec![NodeFit::default(); kept];
-    let mut errors = vec![[0.0f32; 2]; others];
+    let mut errors = vec![[0u16; 2]; others];
     // The layer below: its first index, each node's slot among its kind there, and its kept nodes'
     // half-open moments.
     let mut below: (usize, Vec<u32>, Vec<Moments>) = (nodes.len(), Vec::new(), Vec::new());
@@ -196,7 +197,7 @@ pub(crate) fn fit_tree(
         here.par_chunks_mut(1 << 12).zip(small.par_chunks(1 << 12)).for_each(|(out, chunk)| {
             for (out, &i) in out.iter_mut().zip(chunk) {
                 let f = fit_unweighted(g, nodes[i].lo(), nodes[i].hi());
-                *out = [f.err_constant, f.err_trilinear];
+                *out = [narrow(f.err_constant), narrow(f.err_trilinear)];
             }
             fitted(chunk.len());
         });

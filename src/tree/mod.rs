@@ -2,13 +2,13 @@
 //!
 //! [`BonTree`] owns the nodes, breadth first with children contiguous: a [`BonNode`] is a box of cells
 //! (12 bytes; level and split axes follow from the box), and the nodes of level 2 and up — the
-//! only ones with node children, one in eight — keep the index of their first child beside it. Cells are the leaves and
-//! are not stored: the children of a level-1 node are its cells, modelled exactly by their 8 samples (a
+//! only ones with node children, one in eight — keep the index of their first child beside their
+//! fit. Cells are the leaves and are not stored: the children of a level-1 node are its cells, modelled exactly by their 8 samples (a
 //! lone cell under a higher node is stored as a level-0 node). Each node has a [`NodeFit`] (trilinear
 //! fit as 8 corner values, mean, min/max, RMS errors plain and importance-weighted; `#[repr(C)]`, the
 //! GPU renderers upload it as it is), which [`BonTree::fit`] returns. Only nodes of level 2 and up keep
 //! theirs; the rest — seven in eight of all nodes, a box of at most 2×2×2 cells — keep only their two
-//! fit errors (8 bytes). Their range (with the errors, the [`NodeErrors`] the selection decides on)
+//! fit errors, 16 bits each and rounded up ([`narrow`]). Their range (with the errors, the [`NodeErrors`] the selection decides on)
 //! is read, and their model refitted, from their at most 27 samples, which the tree shares with its
 //! volume, when asked. Kept, those fits took 9 of the 13.7 bytes per sample the tree needed, and
 //! their ranges another byte. A refit costs about 100 ns, about five times reading the record; only
@@ -22,6 +22,7 @@
 mod bottom_up;
 pub(crate) mod fit;
 pub mod layout;
+pub(crate) mod narrow;
 mod subset;
 
 pub(crate) use subset::NodeSubset;
@@ -160,11 +161,12 @@ pub struct BonTree {
     fits: Vec<NodeFit>,
     kept: NodeSubset,
     /// The fit errors `[constant, trilinear]` of the other nodes, in node order (their slot is
-    /// `i − kept.rank(i)`): what the selection decides on besides their range, which is read from
-    /// their samples, so it refits only the nodes whose corners it needs.
-    refitted: Vec<[f32; 2]>,
+    /// `i − kept.rank(i)`), in 16 bits rounded up ([`narrow`]): what the selection decides on
+    /// besides their range, which is read from their samples, so it refits only the nodes whose
+    /// corners it needs.
+    refitted: Vec<[u16; 2]>,
     /// Their importance-weighted errors `[constant, trilinear]`, with an importance function.
-    refitted_weighted: Option<Vec<[f32; 2]>>,
+    refitted_weighted: Option<Vec<[u16; 2]>>,
     /// The volume's samples (shared with it) and the range of them that is this time step, which
     /// the nodes that keep no fit refit from.
     samples: std::sync::Arc<Samples>,
@@ -230,7 +232,11 @@ impl BonTree {
                 .filter(|n| !n.keeps_fit())
                 .map(|n| {
                     let f = fit(n);
-                    ([f.err_constant, f.err_trilinear], [f.werr_constant, f.werr_trilinear])
+                    let narrow = narrow::narrow;
+                    (
+                        [narrow(f.err_constant), narrow(f.err_trilinear)],
+                        [narrow(f.werr_constant), narrow(f.werr_trilinear)],
+                    )
                 })
                 .unzip();
             (self.refitted, self.refitted_weighted) = (plain, Some(weighted));
@@ -258,8 +264,8 @@ impl BonTree {
             return ([f.err_constant, f.err_trilinear], [f.werr_constant, f.werr_trilinear]);
         }
         let slot = i - self.kept.rank(i);
-        let plain = self.refitted[slot];
-        (plain, self.refitted_weighted.as_ref().map_or(plain, |w| w[slot]))
+        let plain = self.refitted[slot].map(narrow::widen);
+        (plain, self.refitted_weighted.as_ref().map_or(plain, |w| w[slot].map(narrow::widen)))
     }
 
     /// Node `i`'s value range over its samples (its closed box): kept with the fit for levels 2 and
@@ -276,7 +282,7 @@ impl BonTree {
     }
 
     /// Node `i`'s fit: kept for levels 2 and up, refitted from the node's samples below (its
-    /// model; its errors are kept).
+    /// model; its errors are kept, as they read back: a little above the refit's).
     #[inline]
     pub fn fit(&self, i: usize) -> NodeFit {
         let n = &self.nodes[i];
@@ -285,7 +291,8 @@ impl BonTree {
         }
         let grid = fit::Grid { samples: self.frame(), weights: None, dims: self.dims };
         let mut f = fit::fit_box(&grid, n.lo(), n.hi());
-        [f.werr_constant, f.werr_trilinear] = self.fit_errors(i).1;
+        let (plain, weighted) = self.fit_errors(i);
+        ([f.err_constant, f.err_trilinear], [f.werr_constant, f.werr_trilinear]) = (plain, weighted);
         f
     }
 
@@ -382,8 +389,8 @@ impl BonTree {
             + self.first_children.len() * 4
             + self.fits.len() * std::mem::size_of::<NodeFit>()
             + self.kept.bytes()
-            + self.refitted.len() * 8
-            + self.refitted_weighted.as_ref().map_or(0, |w| w.len() * 8)
+            + self.refitted.len() * 4
+            + self.refitted_weighted.as_ref().map_or(0, |w| w.len() * 4)
     }
 }
 
@@ -412,12 +419,17 @@ mod tests {
                     assert!(got.corners.iter().zip(&want.corners).all(|(a, b)| close(*a, *b)), "node {i}");
                     assert!(close(got.werr_trilinear, want.werr_trilinear) && close(got.mean, want.mean), "node {i}");
                 } else {
-                    // The model refitted from the samples, the errors (weighted too) as the build found them.
+                    // The model refitted from the samples, the errors (weighted too) as the build found
+                    // them, kept in 16 bits rounded up.
                     let plain = fit::Grid { weights: None, ..grid };
+                    let refit = fit::fit_box(&plain, n.lo(), n.hi());
+                    let up = narrow::rounded;
                     let want = NodeFit {
-                        werr_constant: want.werr_constant,
-                        werr_trilinear: want.werr_trilinear,
-                        ..fit::fit_box(&plain, n.lo(), n.hi())
+                        err_constant: up(refit.err_constant),
+                        err_trilinear: up(refit.err_trilinear),
+                        werr_constant: up(want.werr_constant),
+                        werr_trilinear: up(want.werr_trilinear),
+                        ..refit
                     };
                     assert_eq!(got, want, "node {i} (level {}), importance {}", n.level(), importance.is_some());
                     assert_eq!(tree.errors(i), (NodeErrors::of(&want), [want.werr_constant, want.werr_trilinear]));
