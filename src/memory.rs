@@ -38,14 +38,15 @@ fn tree_bytes(dims: [usize; 3]) -> u64 {
     let per_level = bon_nodes_per_level(cells);
     let nodes: u64 = per_level.iter().sum();
     let kept_fits: u64 = per_level.iter().skip(2).sum();
-    let per_node = std::mem::size_of::<BonNode>() as u64 + SELECTION_BYTES_PER_NODE;
-    // The nodes below level 2 keep their two errors (4 bytes) instead of a fit; the others their
-    // first child's index (4 bytes) besides it.
+    // The nodes of level 2 and up keep their box, their fit and their first child's index (4 bytes);
+    // the others only their two errors (4 bytes), their box following from their parent's.
+    let kept = (std::mem::size_of::<BonNode>() + std::mem::size_of::<NodeFit>() + 4) as u64;
     let refitted = nodes - kept_fits;
-    // The fit index: 12 bytes per 64 nodes; the selection's drawn cells, a bit per sample.
-    let index = nodes.div_ceil(64) * 12;
+    // The fit index, 12 bytes per 64 nodes, and the parent search's, 4 per 32; the selection's drawn
+    // cells, a bit per sample.
+    let index = nodes.div_ceil(64) * 12 + nodes.div_ceil(32) * 4;
     let drawn_cells = dims.iter().map(|&n| n as u64).product::<u64>().div_ceil(64) * 8;
-    nodes * per_node + drawn_cells + kept_fits * (std::mem::size_of::<NodeFit>() as u64 + 4) + refitted * 4 + index
+    nodes * SELECTION_BYTES_PER_NODE + drawn_cells + kept_fits * kept + refitted * 4 + index
 }
 
 /// Whether a copy of the volume fits in memory as it is, scratch files aside (a question: it turns
@@ -238,17 +239,17 @@ mod tests {
             let v = Synthetic::parse(spec).unwrap().generate().unwrap();
             let tree = BonTree::build(&v, 0, None).unwrap();
             let estimate = tree_bytes(v.dims());
-            let built = tree.bytes() as u64 + tree.nodes().len() as u64 * SELECTION_BYTES_PER_NODE;
+            let built = tree.bytes() as u64 + tree.node_count() as u64 * SELECTION_BYTES_PER_NODE;
             assert!(estimate >= built && estimate <= built + built / 4, "{spec}: {estimate} vs {built}");
         }
     }
 
-    /// A 1024³ byte volume needs at most about 11.5 GB while it renders: 4.3 GB of samples were they
-    /// f32, 5.2 GB of nodes and selection state, 1.3 GB of kept fits with their first child's index
-    /// and 0.54 GB of the others' errors (a byte volume's samples narrow to 1.1 GB).
+    /// A 1024³ byte volume needs at most about 9.9 GB while it renders: 4.3 GB of samples were they
+    /// f32, 3.4 GB of selection state, 1.5 GB of the kept nodes' boxes, fits and first children's
+    /// indices, and 0.54 GB of the others' errors (a byte volume's samples narrow to 1.1 GB).
     #[test]
     fn a_gigavoxel_needs_its_gigabytes() {
         let need = needed([1024; 3], 1, 1) as f64 / 1e9;
-        assert!((11.2..11.8).contains(&need), "{need} GB");
+        assert!((9.6..10.2).contains(&need), "{need} GB");
     }
 }

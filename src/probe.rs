@@ -53,7 +53,7 @@ fn region_at(p: &Prepared, x: Vec3) -> Option<Probe> {
     let value = data_at(p, x);
     let mut i = 0;
     loop {
-        let n = &tree.nodes()[i];
+        let n = &tree.node(i);
         let hit = |model_value, node, decision| Probe {
             position: x.to_array(),
             value,
@@ -138,7 +138,7 @@ mod tests {
         assert!(!coarse.is_empty(), "E = 0.3 draws coarse regions under some pixel");
         for h in coarse {
             let i = h.node.unwrap();
-            let (n, f) = (&p.tree.nodes()[i], &p.tree.fit(i));
+            let (n, f) = (&p.tree.node(i), &p.tree.fit(i));
             assert!(
                 h.level >= 1 && (0..3).all(|a| h.position[a] >= n.lo()[a] as f32 && h.position[a] <= n.hi()[a] as f32),
                 "{h:?} outside node {i}"

@@ -29,7 +29,7 @@ fn info_json_on_cthead_matches_the_library() {
     assert_eq!((j["min"].as_f64().unwrap(), j["max"].as_f64().unwrap()), (0.0, 3272.0));
     assert!((j["mean"].as_f64().unwrap() - s.mean).abs() < 1e-9);
     assert!((j["std"].as_f64().unwrap() - s.std).abs() < 1e-9);
-    assert_eq!(j["nodes"].as_u64().unwrap(), tree.nodes().len() as u64);
+    assert_eq!(j["nodes"].as_u64().unwrap(), tree.node_count() as u64);
     assert_eq!(j["bytes"].as_u64().unwrap(), tree.bytes() as u64);
     // The 12-bit CT is held as i16: with the tree, within issue #14's 8 bytes a sample.
     let n = v.frame(0).unwrap().len();
@@ -44,7 +44,7 @@ fn info_json_on_cthead_matches_the_library() {
     let estimate = j["memory_estimate_bytes"].as_u64().unwrap();
     assert!(estimate >= held && estimate <= held + held / 2, "{estimate} vs {held}");
     let levels: u64 = j["levels"].as_array().unwrap().iter().map(|l| l["nodes"].as_u64().unwrap()).sum();
-    assert_eq!(levels, tree.nodes().len() as u64);
+    assert_eq!(levels, tree.node_count() as u64);
     let sel =
         Selection::new(&tree, v.frame(0).unwrap(), v.dims(), SelectionParams { tolerance: 0.15, ..Default::default() });
     let c = sel.counts();

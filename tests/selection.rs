@@ -54,7 +54,7 @@ fn exact_data_selects_the_root_at_zero_tolerance() {
     let v = Synthetic::parse("constant:9x9x9").unwrap().generate().unwrap();
     let tree = BonTree::build(&v, 0, None).unwrap();
     assert_eq!(tree.stats().std, 0.0);
-    assert!((0..tree.nodes().len()).map(|i| tree.fit(i)).all(|f| f
+    assert!((0..tree.node_count()).map(|i| tree.fit(i)).all(|f| f
         .corners
         .iter()
         .chain([&f.err_trilinear, &f.werr_constant])
@@ -144,7 +144,7 @@ fn front_to_back_order_is_valid() {
             out.push(match r {
                 Region::Cell { cell } => (cell.map(|c| c as f32), cell.map(|c| c as f32 + 1.0)),
                 Region::Node { index, .. } => {
-                    let n = tree.nodes()[index as usize];
+                    let n = tree.node(index as usize);
                     (n.lo().map(|c| c as f32), n.hi().map(|c| c as f32))
                 }
             })
@@ -193,7 +193,7 @@ fn drawn_by_cells_matches_the_subtree() {
         }
     }
     let (mut by_cells, mut mixed) = (0, 0);
-    for (i, n) in tree.nodes().iter().enumerate() {
+    for (i, n) in tree.nodes().enumerate() {
         let want = !coarse_below(&tree, &s, i);
         assert_eq!(s.drawn_by_cells(i), want, "node {i} at level {}", n.level());
         if (2..=3).contains(&n.level()) && s.decisions()[i] == Decision::Descend {

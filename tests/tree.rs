@@ -16,8 +16,7 @@ fn synthetic(spec: &str) -> Volume {
 fn check_invariants(tree: &BonTree) {
     let [cx, cy, cz] = tree.cells().map(|c| c as usize);
     let mut cover = vec![0u8; cx * cy * cz];
-    let nodes = tree.nodes();
-    for (i, n) in nodes.iter().enumerate() {
+    for (i, n) in tree.nodes().enumerate() {
         for a in 0..3 {
             assert!(n.lo()[a] < n.hi()[a] && n.hi()[a] <= tree.cells()[a], "node {i} {n:?} outside the data");
             assert_eq!(n.lo()[a] % (1 << n.level()), 0, "node {i} not aligned to its level");
@@ -37,7 +36,7 @@ fn check_invariants(tree: &BonTree) {
                 }
             }
             _ => {
-                let kids: Vec<_> = tree.children(i).map(|c| nodes[c]).collect();
+                let kids: Vec<_> = tree.children(i).map(|c| tree.node(c)).collect();
                 assert!(kids.len() >= 2, "node {i} has a single child: chains must collapse");
                 assert_eq!(
                     kids.iter().map(|k| k.cell_count()).sum::<u64>(),
@@ -79,7 +78,7 @@ fn node_count_on_cthead_dims() {
     let tree = BonTree::build(&v, 0, None).unwrap();
     check_formula(&tree);
     check_invariants(&tree);
-    assert_eq!(tree.nodes().len(), 1_048_613);
+    assert_eq!(tree.node_count(), 1_048_613);
     assert!(tree.bytes() < 16 * v.data().len(), "{} bytes for {} samples", tree.bytes(), v.data().len());
 }
 
@@ -92,7 +91,7 @@ fn fits_are_exact_on_exact_data() {
         let s = tree.stats();
         let scale = s.min.abs().max(s.max.abs());
         let d = v.dims();
-        for (n, f) in tree.nodes().iter().zip((0..).map(|i| tree.fit(i))) {
+        for (n, f) in tree.nodes().zip((0..).map(|i| tree.fit(i))) {
             assert!(f.err_trilinear <= 1e-6 * scale, "{spec}: node {n:?} error {}", f.err_trilinear);
             for (c, &corner) in f.corners.iter().enumerate() {
                 let x = if c & 1 != 0 { n.hi()[0] } else { n.lo()[0] } as usize;
@@ -112,7 +111,7 @@ fn constant_fit_and_min_max_agree_with_the_samples() {
     let v = synthetic("hipip-like:19x23x17");
     let tree = BonTree::build(&v, 0, None).unwrap();
     let d = v.dims();
-    for (n, f) in tree.nodes().iter().zip((0..).map(|i| tree.fit(i))).step_by(7) {
+    for (n, f) in tree.nodes().zip((0..).map(|i| tree.fit(i))).step_by(7) {
         let mut vals = Vec::new();
         for z in n.lo()[2]..=n.hi()[2] {
             for y in n.lo()[1]..=n.hi()[1] {

@@ -73,7 +73,7 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         "mean": stats.mean,
         "std": stats.std,
         "cells": tree.cells().iter().map(|&c| c as u64).product::<u64>(),
-        "nodes": tree.nodes().len(),
+        "nodes": tree.node_count(),
         "bytes": tree.bytes(),
         "bytes_per_sample": tree.bytes() as f64 / samples as f64,
         // What rendering holds per sample of the rendered step: its samples as stored plus the tree.
@@ -133,7 +133,7 @@ pub fn run(a: &InfoArgs) -> Result<()> {
     }
     println!(
         "tree         {} nodes, {:.1} MiB ({:.2} bytes/sample; with the samples as held {:.2}), built in {:.3} s",
-        tree.nodes().len(),
+        tree.node_count(),
         tree.bytes() as f64 / (1 << 20) as f64,
         tree.bytes() as f64 / samples as f64,
         tree.bytes() as f64 / samples as f64 + volume.frame(a.source.time_step)?.bytes_per_sample() as f64,

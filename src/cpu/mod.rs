@@ -138,7 +138,7 @@ fn cast(f: &ray::Frame, method: CpuMethod, i: u32, j: u32, record: bool) -> ray:
     }
     if let Some((t0, t1)) = r.clip(lo, hi) {
         match method {
-            CpuMethod::Tree => traverse::node(f, &mut r, 0, t0, t1),
+            CpuMethod::Tree => traverse::root(f, &mut r, t0, t1),
             CpuMethod::Grid => grid::walk(f, &mut r, t0, t1),
         }
     }
@@ -196,7 +196,7 @@ pub fn segment_lengths(p: &Prepared, method: CpuMethod, ray: &crate::camera::Ray
     let hi = Vec3::new(f.cells[0] as f32, f.cells[1] as f32, f.cells[2] as f32);
     let Some((t0, t1)) = r.clip(Vec3::ZERO, hi) else { return (0.0, 0.0) };
     match method {
-        CpuMethod::Tree => traverse::node(&f, &mut r, 0, t0, t1),
+        CpuMethod::Tree => traverse::root(&f, &mut r, t0, t1),
         CpuMethod::Grid => grid::walk(&f, &mut r, t0, t1),
     }
     let sum = r.record.unwrap_or_default().iter().map(|(a, b)| (b - a) as f64).sum();

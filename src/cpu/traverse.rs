@@ -14,7 +14,7 @@
 use super::grid;
 use super::ray::{first_crossing, Frame, RayState};
 use crate::selection::Decision;
-use crate::tree::BonNode;
+use crate::tree::{layout, BonNode};
 
 /// Rank of each octant among the octants a split mask allows (`RANK[mask][octant]`).
 const RANK: [[u8; 8]; 8] = {
@@ -38,14 +38,18 @@ const RANK: [[u8; 8]; 8] = {
 /// The highest level whose nodes a ray walks cell by cell when the selection draws them so.
 const CELL_WALK_LEVEL: u32 = 3;
 
-/// Walks node `i` of the tree from `ta` to `tb`.
-pub(crate) fn node(f: &Frame, r: &mut RayState, i: usize, ta: f32, tb: f32) {
+/// Walks the tree from `ta` to `tb`, from the root.
+pub(crate) fn root(f: &Frame, r: &mut RayState, ta: f32, tb: f32) {
+    node(f, r, 0, &f.p.tree.node(0), ta, tb)
+}
+
+/// Walks node `i` of the tree, whose box is `n`, from `ta` to `tb`.
+fn node(f: &Frame, r: &mut RayState, i: usize, n: &BonNode, ta: f32, tb: f32) {
     if tb <= ta || r.done(f) {
         return;
     }
     r.counts.regions += 1;
     let tree = &f.p.tree;
-    let n = &tree.nodes()[i];
     match f.p.selection.decisions()[i] {
         Decision::Empty | Decision::Clipped | Decision::Unreached => r.leaf(ta, tb),
         Decision::Constant => {
@@ -115,7 +119,9 @@ fn descend(f: &Frame, r: &mut RayState, i: usize, n: &BonNode, ta: f32, tb: f32)
                     r.counts.regions += 1;
                     r.leaf(t, t_next);
                 } else {
-                    node(f, r, child, t, t_next);
+                    // Its box from this one's: the tree would find it through the parent again.
+                    let (child_lo, child_hi) = layout::octant_box(n, mask, octant);
+                    node(f, r, child, &BonNode::new(child_lo, child_hi), t, t_next);
                 }
             }
             if r.done(f) {

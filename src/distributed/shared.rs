@@ -232,14 +232,16 @@ fn node_part(lo: [u32; 3], hi: [u32; 3], me: PartBox, cells: [u32; 3]) -> NodePa
 
 /// The node of `tree` over exactly the cells `[lo, hi)`.
 fn find_local(tree: &BonTree, lo: [u32; 3], hi: [u32; 3]) -> Option<u32> {
-    let nodes = tree.nodes();
     let mut i = 0;
     loop {
-        let n = &nodes[i];
+        let n = tree.node(i);
         if (n.lo(), n.hi()) == (lo, hi) {
             return Some(i as u32);
         }
-        i = tree.children(i).find(|&c| (0..3).all(|a| nodes[c].lo()[a] <= lo[a] && hi[a] <= nodes[c].hi()[a]))?;
+        i = tree.children(i).find(|&c| {
+            let n = tree.node(c);
+            (0..3).all(|a| n.lo()[a] <= lo[a] && hi[a] <= n.hi()[a])
+        })?;
     }
 }
 
@@ -295,7 +297,7 @@ mod tests {
                 let part = v.part(0, me.lo.map(|x| x as usize), me.cells().map(|x| x as usize + 1)).unwrap();
                 let tree = BonTree::build(&part, 0, Some(&importance)).unwrap();
                 let top = SharedTop::build(&partition, c, &tree, stats).unwrap();
-                let box_of = |l: u32| (tree.nodes()[l as usize].lo(), tree.nodes()[l as usize].hi());
+                let box_of = |l: u32| (tree.node(l as usize).lo(), tree.node(l as usize).hi());
                 let covered: Vec<Option<CellBox>> = top.nodes.iter().map(|n| n.local.map(box_of)).collect();
                 (top, covered)
             });
@@ -303,11 +305,7 @@ mod tests {
             for (rank, (top, covered)) in tops.iter().enumerate() {
                 let me = partition.part(rank);
                 for (n, cover) in top.nodes.iter().zip(covered) {
-                    let i = whole
-                        .nodes()
-                        .iter()
-                        .position(|w| (w.lo(), w.hi()) == (n.lo, n.hi))
-                        .expect("a whole tree's node");
+                    let i = whole.nodes().position(|w| (w.lo(), w.hi()) == (n.lo, n.hi)).expect("a whole tree's node");
                     let (got, want) = (n.fit, whole.fit(i));
                     let pairs = got.corners.iter().zip(&want.corners).map(|(a, b)| (*a, *b)).chain([
                         (got.min, want.min),

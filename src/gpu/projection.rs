@@ -411,7 +411,7 @@ fn regions(p: &Prepared) -> Vec<DrawnRegion> {
     p.selection.visit_front_to_back(tree, samples, dims, order, |r| {
         let (lo, hi, corners) = match r {
             Region::Node { index, model } => {
-                let n = tree.nodes()[index as usize];
+                let n = tree.node(index as usize);
                 let fit = &p.selection.fit(tree, index as usize);
                 let corners = match model {
                     Model::Constant => [fit.mean; 8],

@@ -357,7 +357,7 @@ fn pack(p: &Prepared) -> Packed {
     let mut coarse = Vec::new();
     let (mut lo, mut hi) = ([u32::MAX; 3], [0u32; 3]);
     for (i, d) in decisions.iter().enumerate() {
-        let node = tree.nodes()[i];
+        let node = tree.node(i);
         if matches!(d, Decision::Constant | Decision::Trilinear) {
             let fit = p.selection.fit(tree, i);
             let corners = if *d == Decision::Constant { [fit.mean; 8] } else { fit.corners };
@@ -417,7 +417,7 @@ fn flatten(p: &Prepared, number: &[u32]) -> (Vec<u32>, Vec<u8>) {
     let exact = |c: [u32; 3]| if visible(c) { EXACT_CELL } else { UNDRAWN };
     let tree = &p.tree;
     for (i, d) in p.selection.decisions().iter().enumerate() {
-        let node = &tree.nodes()[i];
+        let node = &tree.node(i);
         match d {
             Decision::Constant | Decision::Trilinear => fill(node.lo(), node.hi(), &|_| FIRST_REGION + number[i]),
             Decision::Cell => fill(node.lo(), node.hi(), &exact),

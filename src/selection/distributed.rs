@@ -83,8 +83,7 @@ pub(super) fn distributed_decisions(
             }
         })
     };
-    let nodes = tree.nodes();
-    let mut decisions = vec![Decision::Unreached; nodes.len()];
+    let mut decisions = vec![Decision::Unreached; tree.node_count()];
     let mut shared = Vec::new();
     let (mut stack, mut local) = if top.nodes.is_empty() { (vec![], vec![0]) } else { (vec![0], vec![]) };
     // A shared node's box is in whole-volume cells and the clip box in the part's: the node is
@@ -110,7 +109,7 @@ pub(super) fn distributed_decisions(
             }
         } else {
             // Its cut is the local node's box; the model is the shared node's, on that box.
-            let (lo, hi) = (nodes[l as usize].lo(), nodes[l as usize].hi());
+            let (lo, hi) = (tree.node(l as usize).lo(), tree.node(l as usize).hi());
             let whole = |v: [u32; 3]| [0, 1, 2].map(|a| v[a] + top.offset[a]);
             shared.push(SharedDraw {
                 local: l,
@@ -125,7 +124,7 @@ pub(super) fn distributed_decisions(
     }
     while let Some(i) = local.pop() {
         let e = tree.errors(i);
-        decisions[i] = rule(&nodes[i], &e, &|| tree.fit(i).corners, params);
+        decisions[i] = rule(&tree.node(i), &e, &|| tree.fit(i).corners, params);
         if decisions[i] == Decision::Descend {
             local.extend(tree.children(i));
         }

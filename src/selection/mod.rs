@@ -206,14 +206,13 @@ impl Selection {
             local + shared
         });
         for s in &shared {
-            s.recount(&mut counts, &tree.nodes()[s.local as usize]);
+            s.recount(&mut counts, &tree.node(s.local as usize));
         }
         counts.finish();
-        let nodes = tree.nodes();
-        let small = NodeSubset::new(nodes.len(), |i| model_of(decisions[i]).is_some() && !nodes[i].keeps_fit());
+        let small = NodeSubset::new(tree.node_count(), |i| model_of(decisions[i]).is_some() && !tree.keeps_fit(i));
         let small_fits = {
             use rayon::prelude::*;
-            (0..nodes.len())
+            (0..tree.node_count())
                 .into_par_iter()
                 .with_min_len(4096)
                 .filter(|&i| small.contains(i))
@@ -313,11 +312,10 @@ impl Selection {
         order: ViewOrder,
         mut visit: impl FnMut(Region),
     ) {
-        let nodes = tree.nodes();
         // Explicit stack; children are pushed in reverse so the nearest is popped first.
         let mut stack = vec![0usize];
         while let Some(i) = stack.pop() {
-            let n = &nodes[i];
+            let n = &tree.node(i);
             match self.decisions[i] {
                 Decision::Constant => visit(Region::Node { index: i as u32, model: Model::Constant }),
                 Decision::Trilinear => visit(Region::Node { index: i as u32, model: Model::Trilinear }),
@@ -374,13 +372,12 @@ fn model_of(d: Decision) -> Option<Model> {
 
 /// The paper's rule, top down: the first model within `τ·σ·√f`, constant before trilinear.
 fn paper_decisions(tree: &BonTree, params: &SelectionParams, exact: f32) -> Vec<Decision> {
-    let nodes = tree.nodes();
-    let total_cells = nodes.first().map_or(1, |n| n.cell_count()).max(1) as f64;
+    let total_cells = tree.node(0).cell_count().max(1) as f64;
     let tau_sigma = params.tolerance.max(0.0) as f64 * tree.stats().std;
-    let mut decisions = vec![Decision::Unreached; nodes.len()];
+    let mut decisions = vec![Decision::Unreached; tree.node_count()];
     let mut stack = vec![0usize];
     while let Some(i) = stack.pop() {
-        let n = &nodes[i];
+        let n = &tree.node(i);
         // The range only where the transfer function asks: a small node's is a pass over its samples.
         decisions[i] = fixed_decision(n, || tree.range(i), params).unwrap_or_else(|| {
             paper_rule(n.cell_count() as f64 / total_cells, tree.fit_errors(i), tau_sigma, params, exact)
@@ -417,7 +414,7 @@ fn node_error(
     model: Model,
     (p, m, exact): (&SelectionParams, &ImageErrorModel, f32),
 ) -> f64 {
-    let n = &tree.nodes()[i];
+    let n = &tree.node(i);
     region_error((n.lo(), n.hi()), e, || tree.fit(i).corners, model, p, m, exact)
 }
 
@@ -455,18 +452,18 @@ fn tally(
     marks: &DrawnCellsBuilder,
 ) -> SelectionCounts {
     use rayon::prelude::*;
-    let nodes = tree.nodes();
-    let levels = nodes.first().map_or(0, |n| n.level()) as usize + 1;
+    let levels = tree.node(0).level() as usize + 1;
     let empty = || {
         let by_level = (0..levels).map(|l| LevelRegions { level: l as u32, ..Default::default() }).collect();
         SelectionCounts { by_level, ..Default::default() }
     };
     // Per node in parallel (a refined level-1 node tests each of its cells, marking those drawn),
     // summed per level.
-    let mut counts = nodes
-        .par_iter()
+    let mut counts = (0..tree.node_count())
+        .into_par_iter()
         .zip(decisions.par_iter())
-        .fold(empty, |mut counts, (n, &d)| {
+        .fold(empty, |mut counts, (i, &d)| {
+            let n = tree.node(i);
             let lvl = &mut counts.by_level[n.level() as usize];
             if matches!(d, Decision::Constant | Decision::Trilinear) {
                 counts.coarse_cells += n.cell_count();
@@ -480,7 +477,7 @@ fn tally(
                 }
                 Decision::Empty | Decision::Clipped => lvl.skipped += 1,
                 Decision::Descend if n.level() == 1 => {
-                    let (drawn, skipped) = count_cells(n, samples, dims, params, marks);
+                    let (drawn, skipped) = count_cells(&n, samples, dims, params, marks);
                     let l0 = &mut counts.by_level[0];
                     l0.cells += drawn;
                     l0.skipped += skipped;
@@ -530,12 +527,11 @@ pub(crate) fn cell_skipped(cell: [u32; 3], samples: SampleSlice, dims: [usize; 3
 /// Per node, whether no region drawn inside it has a constant or trilinear model. Children follow
 /// their parents in the tree's order, so one backward pass decides every node from its children.
 fn drawn_by_cells(tree: &BonTree, decisions: &[Decision]) -> Vec<bool> {
-    let nodes = tree.nodes();
-    let mut by_cells = vec![false; nodes.len()];
-    for i in (0..nodes.len()).rev() {
+    let mut by_cells = vec![false; tree.node_count()];
+    for i in (0..tree.node_count()).rev() {
         by_cells[i] = match decisions[i] {
             Decision::Constant | Decision::Trilinear => false,
-            Decision::Descend if nodes[i].level() > 1 => tree.children(i).all(|c| by_cells[c]),
+            Decision::Descend if tree.keeps_fit(i) => tree.children(i).all(|c| by_cells[c]),
             _ => true,
         };
     }

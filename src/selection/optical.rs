@@ -60,24 +60,23 @@ fn zero_budget_decisions(
     model: &ImageErrorModel,
     exact: f32,
 ) -> Vec<Decision> {
-    let nodes = tree.nodes();
     let decide = |i: usize| {
         let e = tree.errors(i);
-        fixed_decision(&nodes[i], || (e.0.min, e.0.max), params)
+        fixed_decision(&tree.node(i), || (e.0.min, e.0.max), params)
             .unwrap_or_else(|| exact_optical_rule(|m| node_error(tree, i, &e, m, (params, model, exact))))
     };
-    let mut decisions = vec![Decision::Unreached; nodes.len()];
+    let mut decisions = vec![Decision::Unreached; tree.node_count()];
     let Some(first) = decisions.first_mut() else { return decisions };
     *first = decide(0);
-    let progress = crate::progress::Task::start(crate::progress::Step::Select, nodes.len());
-    for i in 0..nodes.len() {
+    let progress = crate::progress::Task::start(crate::progress::Step::Select, tree.node_count());
+    for i in 0..tree.node_count() {
         if decisions[i] == Decision::Descend {
             for c in tree.children(i) {
                 decisions[c] = decide(c);
             }
         }
         if i % (1 << 16) == 0 {
-            progress.advance((1 << 16).min(nodes.len() - i));
+            progress.advance((1 << 16).min(tree.node_count() - i));
         }
     }
     decisions
@@ -96,9 +95,9 @@ fn refine_to(
         params,
         model,
         exact,
-        decisions: vec![Decision::Unreached; tree.nodes().len()],
-        errors: vec![0.0; tree.nodes().len()],
-        trilinear: vec![0.0; tree.nodes().len()],
+        decisions: vec![Decision::Unreached; tree.node_count()],
+        errors: vec![0.0; tree.node_count()],
+        trilinear: vec![0.0; tree.node_count()],
         queue: RefinementQueue::new(),
         total: 0.0,
         open: 0,
@@ -169,7 +168,7 @@ struct Refinement<'a> {
 impl Refinement<'_> {
     fn reach(&mut self, i: usize) {
         let e = self.tree.errors(i);
-        match fixed_decision(&self.tree.nodes()[i], || (e.0.min, e.0.max), self.params) {
+        match fixed_decision(&self.tree.node(i), || (e.0.min, e.0.max), self.params) {
             Some(d) => self.decisions[i] = d,
             None => {
                 let bound = |model| node_error(self.tree, i, &e, model, (self.params, self.model, self.exact));

@@ -31,24 +31,43 @@ pub(crate) fn root_level(cells: [u32; 3]) -> u32 {
 /// The child boxes of a node, in octant order (x-high is bit 0, y-high bit 1, z-high bit 2), restricted
 /// to the node's split axes. Each child box is aligned to `2^(level−1)`.
 pub(crate) fn child_boxes(node: &BonNode) -> impl Iterator<Item = ([u32; 3], [u32; 3])> + '_ {
-    let level = node.level();
-    let half = 1u32 << (level.max(1) - 1);
     let mask = node.split_mask();
-    (0u32..8).filter(move |o| o & !mask == 0).map(move |o| {
-        let mut lo = node.lo();
-        let mut hi = node.hi();
-        for a in 0..3 {
-            if mask & (1 << a) != 0 {
-                let mid = lo[a] + half;
-                if o & (1 << a) != 0 {
-                    lo[a] = mid;
-                } else {
-                    hi[a] = mid;
-                }
+    (0u32..8).filter(move |o| o & !mask == 0).map(move |o| octant_box(node, mask, o))
+}
+
+/// The box of a node's child in `octant` (its split axes `mask`).
+#[inline]
+pub(crate) fn octant_box(node: &BonNode, mask: u32, octant: u32) -> ([u32; 3], [u32; 3]) {
+    let half = 1u32 << (node.level().max(1) - 1);
+    let (mut lo, mut hi) = (node.lo(), node.hi());
+    for a in 0..3 {
+        if mask & (1 << a) != 0 {
+            let mid = lo[a] + half;
+            if octant & (1 << a) != 0 {
+                lo[a] = mid;
+            } else {
+                hi[a] = mid;
             }
         }
-        (lo, hi)
-    })
+    }
+    (lo, hi)
+}
+
+/// A node's `k`-th child (children are stored in octant order, only the octants its split axes
+/// allow), as a node.
+#[inline]
+pub(crate) fn child_box(node: &BonNode, k: usize) -> BonNode {
+    let mask = node.split_mask();
+    // The k-th octant whose bits lie within the mask: k's bits spread over the mask's.
+    let (mut octant, mut bit) = (0u32, 0);
+    for a in 0..3 {
+        if mask & (1 << a) != 0 {
+            octant |= ((k as u32 >> bit) & 1) << a;
+            bit += 1;
+        }
+    }
+    let (lo, hi) = octant_box(node, mask, octant);
+    BonNode::new(lo, hi)
 }
 
 /// Builds the node topology breadth first: the root at index 0, every node's children contiguous.

@@ -1,9 +1,10 @@
 //! The branch-on-need (BON) octree over one time step of a volume (paper §2; Wilhelms & Van Gelder).
 //!
-//! [`BonTree`] owns the nodes, breadth first with children contiguous: a [`BonNode`] is a box of cells
-//! (12 bytes; level and split axes follow from the box), and the nodes of level 2 and up — the
-//! only ones with node children, one in eight — keep the index of their first child beside their
-//! fit. Cells are the leaves and are not stored: the children of a level-1 node are its cells, modelled exactly by their 8 samples (a
+//! [`BonTree`] owns the nodes, breadth first with children contiguous. A [`BonNode`] is a box of
+//! cells (12 bytes; level and split axes follow from the box); the tree keeps the boxes of the root
+//! and of the nodes of level 2 and up — the only ones with node children, one in eight — with the
+//! index of their first child, and works any other's out from its parent's ([`BonTree::node`]).
+//! Cells are the leaves and are not stored: the children of a level-1 node are its cells, modelled exactly by their 8 samples (a
 //! lone cell under a higher node is stored as a level-0 node). Each node has a [`NodeFit`] (trilinear
 //! fit as 8 corner values, mean, min/max, RMS errors plain and importance-weighted; `#[repr(C)]`, the
 //! GPU renderers upload it as it is), which [`BonTree::fit`] returns. Only nodes of level 2 and up keep
@@ -40,6 +41,24 @@ use std::time::Instant;
 pub struct BonNode {
     lo: [u16; 3],
     hi: [u16; 3],
+}
+
+/// Nodes per block of the parent search's starting points ([`BonTree::node`]): a block holds the
+/// children of a few parents (each has 2 to 8), so the search steps over a few.
+const PARENT_BLOCK: usize = 32;
+
+/// Per block of [`PARENT_BLOCK`] nodes, the slot (among the nodes with node children) of its first
+/// node's parent: the last whose first child is at or before it.
+fn parent_hints(count: usize, first_children: &[u32]) -> Vec<u32> {
+    let mut p = 0;
+    (0..count.div_ceil(PARENT_BLOCK))
+        .map(|b| {
+            while first_children.get(p + 1).is_some_and(|&c| c as usize <= b * PARENT_BLOCK) {
+                p += 1;
+            }
+            p as u32
+        })
+        .collect()
 }
 
 /// The most samples along one axis (cell indices are then `u16`).
@@ -154,9 +173,17 @@ pub struct LevelCount {
 pub struct BonTree {
     cells: [u32; 3],
     time_step: usize,
-    nodes: Vec<BonNode>,
+    /// The number of nodes: the root, then breadth first.
+    node_count: usize,
+    /// The root's box, and those of the nodes of level 2 and up in node order (slot `kept.rank(i)`):
+    /// the others', seven in eight, follow from their parent's ([`BonTree::node`]).
+    root: BonNode,
+    boxes: Vec<BonNode>,
     /// The first child of each node of level 2 and up, in node order (their slot is `kept.rank(i)`).
     first_children: Vec<u32>,
+    /// Per block of [`PARENT_BLOCK`] nodes, the slot of the parent of its first node (0 for the
+    /// root's): where the search for a node's parent among `first_children` starts.
+    parent_hints: Vec<u32>,
     /// The fits of the nodes of level 2 and up, in node order.
     fits: Vec<NodeFit>,
     kept: NodeSubset,
@@ -186,13 +213,18 @@ impl BonTree {
         let cells = volume.cells().map(|c| c as u32);
         let (nodes, first_children) = layout::build_topology(cells);
         let kept = NodeSubset::new(nodes.len(), |i| nodes[i].keeps_fit());
+        let boxes = nodes.iter().filter(|n| n.keeps_fit()).copied().collect();
+        let parent_hints = parent_hints(nodes.len(), &first_children);
         let stats = crate::volume::stats_of(frame);
         let n = frame.len();
         let mut tree = BonTree {
             cells,
             time_step: step,
-            nodes,
+            node_count: nodes.len(),
+            root: nodes[0],
+            boxes,
             first_children,
+            parent_hints,
             fits: Vec::new(),
             kept,
             refitted: Vec::new(),
@@ -204,31 +236,39 @@ impl BonTree {
             importance: None,
             build_seconds: 0.0,
         };
-        tree.fit_all(volume, importance)?;
+        tree.fit_all_nodes(volume, importance, &nodes)?;
         tree.build_seconds = start.elapsed().as_secs_f64();
         Ok(tree)
     }
 
     /// Recomputes the fits and errors for another importance function (`None`: unweighted).
     pub fn set_importance(&mut self, volume: &Volume, importance: Option<&PiecewiseLinear>) -> Result<(), VolumeError> {
-        self.fit_all(volume, importance)
+        // The fits read every node's box: the topology again, for as long as they take.
+        let (nodes, _) = layout::build_topology(self.cells);
+        self.fit_all_nodes(volume, importance, &nodes)
     }
 
-    fn fit_all(&mut self, volume: &Volume, importance: Option<&PiecewiseLinear>) -> Result<(), VolumeError> {
+    /// Fits every node, whose boxes are `nodes`.
+    fn fit_all_nodes(
+        &mut self,
+        volume: &Volume,
+        importance: Option<&PiecewiseLinear>,
+        nodes: &[BonNode],
+    ) -> Result<(), VolumeError> {
         let frame = volume.frame(self.time_step)?;
-        let progress = crate::progress::Task::start(crate::progress::Step::Build, self.nodes.len());
+        let progress = crate::progress::Task::start(crate::progress::Step::Build, nodes.len());
         let weights: Option<Vec<f32>> =
             importance.map(|f| with_samples!(frame, s => s.par_iter().map(|&v| f.eval(v.value())).collect()));
         let grid = fit::Grid { samples: frame, weights: weights.as_deref(), dims: volume.dims() };
         if grid.weights.is_none() {
             (self.fits, self.refitted) =
-                bottom_up::fit_tree(&grid, &self.nodes, &self.first_children, &|n| progress.advance(n));
+                bottom_up::fit_tree(&grid, nodes, &self.first_children, &|n| progress.advance(n));
             self.refitted_weighted = None;
         } else {
             let fit = |n: &BonNode| fit::fit_box(&grid, n.lo(), n.hi());
-            let nodes = || self.nodes.par_iter().with_min_len(64);
-            self.fits = nodes().filter(|n| n.keeps_fit()).map(fit).collect();
-            let (plain, weighted): (Vec<_>, Vec<_>) = nodes()
+            let all = || nodes.par_iter().with_min_len(64);
+            self.fits = all().filter(|n| n.keeps_fit()).map(fit).collect();
+            let (plain, weighted): (Vec<_>, Vec<_>) = all()
                 .filter(|n| !n.keeps_fit())
                 .map(|n| {
                     let f = fit(n);
@@ -240,7 +280,7 @@ impl BonTree {
                 })
                 .unzip();
             (self.refitted, self.refitted_weighted) = (plain, Some(weighted));
-            progress.advance(self.nodes.len());
+            progress.advance(nodes.len());
         }
         self.importance = importance.cloned();
         Ok(())
@@ -259,7 +299,7 @@ impl BonTree {
     /// again without an importance function): [`BonTree::errors`] without the range.
     #[inline]
     pub fn fit_errors(&self, i: usize) -> ([f32; 2], [f32; 2]) {
-        if self.nodes[i].keeps_fit() {
+        if self.kept.contains(i) {
             let f = &self.fits[self.kept.rank(i)];
             return ([f.err_constant, f.err_trilinear], [f.werr_constant, f.werr_trilinear]);
         }
@@ -272,11 +312,11 @@ impl BonTree {
     /// up, read from the at most 27 samples below.
     #[inline]
     pub fn range(&self, i: usize) -> (f32, f32) {
-        let n = &self.nodes[i];
-        if n.keeps_fit() {
+        if self.kept.contains(i) {
             let f = &self.fits[self.kept.rank(i)];
             return (f.min, f.max);
         }
+        let n = self.node(i);
         let grid = fit::Grid { samples: self.frame(), weights: None, dims: self.dims };
         fit::range_of(&grid, n.lo(), n.hi())
     }
@@ -285,10 +325,10 @@ impl BonTree {
     /// model; its errors are kept, as they read back: a little above the refit's).
     #[inline]
     pub fn fit(&self, i: usize) -> NodeFit {
-        let n = &self.nodes[i];
-        if n.keeps_fit() {
+        if self.kept.contains(i) {
             return self.fits[self.kept.rank(i)];
         }
+        let n = self.node(i);
         let grid = fit::Grid { samples: self.frame(), weights: None, dims: self.dims };
         let mut f = fit::fit_box(&grid, n.lo(), n.hi());
         let (plain, weighted) = self.fit_errors(i);
@@ -323,33 +363,61 @@ impl BonTree {
         self.time_step
     }
 
-    /// The nodes, root first, breadth first.
-    pub fn nodes(&self) -> &[BonNode] {
-        &self.nodes
+    /// The number of nodes.
+    #[inline]
+    pub fn node_count(&self) -> usize {
+        self.node_count
+    }
+
+    /// Whether node `i` is of level 2 and up: it has node children and keeps its fit.
+    #[inline]
+    pub fn keeps_fit(&self, i: usize) -> bool {
+        self.kept.contains(i)
+    }
+
+    /// Node `i`'s box: kept for the root and the nodes of level 2 and up, else its parent's child's
+    /// (its parent is the last node whose first child is at or before it, breadth first).
+    #[inline]
+    pub fn node(&self, i: usize) -> BonNode {
+        if i == 0 {
+            return self.root;
+        }
+        if self.kept.contains(i) {
+            return self.boxes[self.kept.rank(i)];
+        }
+        let mut p = self.parent_hints[i / PARENT_BLOCK] as usize;
+        while self.first_children.get(p + 1).is_some_and(|&c| c as usize <= i) {
+            p += 1;
+        }
+        layout::child_box(&self.boxes[p], i - self.first_children[p] as usize)
+    }
+
+    /// The nodes, root first, breadth first (each as [`BonTree::node`] works it out).
+    pub fn nodes(&self) -> impl ExactSizeIterator<Item = BonNode> + '_ {
+        (0..self.node_count).map(|i| self.node(i))
     }
 
     /// The children of a node as node indices (empty for cells and level-1 nodes).
     pub fn children(&self, i: usize) -> std::ops::Range<usize> {
-        let n = &self.nodes[i];
-        if n.level() < 2 {
+        if !self.kept.contains(i) {
             return 0..0;
         }
         let first = self.first_child(i);
-        first..first + n.child_count()
+        first..first + self.boxes[self.kept.rank(i)].child_count()
     }
 
     /// The index of node `i`'s first child, for a node of level 2 and up (children are contiguous;
     /// a level-1 node's are cells).
     #[inline]
     pub fn first_child(&self, i: usize) -> usize {
-        debug_assert!(self.nodes[i].level() >= 2);
+        debug_assert!(self.kept.contains(i));
         self.first_children[self.kept.rank(i)] as usize
     }
 
     /// The child of node `i` (level ≥ 2) whose box holds index-space point `p` (on a split plane:
     /// the upper child). Children are stored in octant order, only those the split axes allow.
     pub fn child_containing(&self, i: usize, p: [f32; 3]) -> usize {
-        let n = &self.nodes[i];
+        let n = self.node(i);
         let (half, mask) = (1u32 << (n.level() - 1), n.split_mask());
         let lo = n.lo();
         let octant = (0..3).fold(0, |o, a| o | (((mask >> a) & 1 == 1 && p[a] >= (lo[a] + half) as f32) as u32) << a);
@@ -374,9 +442,9 @@ impl BonTree {
 
     /// Nodes per level, lowest first (level 0 counts the lone cells stored as nodes).
     pub fn nodes_per_level(&self) -> Vec<LevelCount> {
-        let top = self.nodes.first().map_or(0, |n| n.level());
+        let top = self.root.level();
         let mut counts = vec![0u64; top as usize + 1];
-        for n in &self.nodes {
+        for n in self.nodes() {
             counts[n.level() as usize] += 1;
         }
         counts.into_iter().enumerate().map(|(l, nodes)| LevelCount { level: l as u32, nodes }).collect()
@@ -385,8 +453,9 @@ impl BonTree {
     /// Bytes held by the nodes, the kept fits and their index (not the samples, which the volume
     /// holds).
     pub fn bytes(&self) -> usize {
-        self.nodes.len() * std::mem::size_of::<BonNode>()
+        (self.boxes.len() + 1) * std::mem::size_of::<BonNode>()
             + self.first_children.len() * 4
+            + self.parent_hints.len() * 4
             + self.fits.len() * std::mem::size_of::<NodeFit>()
             + self.kept.bytes()
             + self.refitted.len() * 4
@@ -411,7 +480,7 @@ mod tests {
             let weights: Option<Vec<f32>> = importance.map(|f| frame.values().map(|x| f.eval(x)).collect());
             let grid = fit::Grid { samples: frame, weights: weights.as_deref(), dims: v.dims() };
             let mut refitted = 0;
-            for (i, n) in tree.nodes().iter().enumerate() {
+            for (i, n) in tree.nodes().enumerate() {
                 let (got, want) = (tree.fit(i), fit::fit_box(&grid, n.lo(), n.hi()));
                 if n.keeps_fit() {
                     // Bottom-up moments: the same fit to rounding.
@@ -436,7 +505,24 @@ mod tests {
                     refitted += 1;
                 }
             }
-            assert!(refitted * 2 > tree.nodes().len(), "most nodes refit: {refitted} of {}", tree.nodes().len());
+            assert!(refitted * 2 > tree.node_count(), "most nodes refit: {refitted} of {}", tree.node_count());
+        }
+    }
+
+    /// Every node's box as the tree gives it — kept, or its parent's child — is the topology's, on
+    /// sizes whose trees collapse chains and clip boxes at the borders, a lone cell and a line.
+    #[test]
+    fn implicit_boxes_are_the_topologys() {
+        use crate::volume::synthetic::Synthetic;
+        for spec in ["odd:17x6x11", "hipip-like:37x21x10", "hipip-like:2x2x2", "hipip-like:65x2x2", "sphere:33"] {
+            let v = Synthetic::parse(spec).unwrap().generate().unwrap();
+            let tree = BonTree::build(&v, 0, None).unwrap();
+            let (nodes, _) = layout::build_topology(tree.cells());
+            assert_eq!(tree.node_count(), nodes.len(), "{spec}");
+            assert!(tree.nodes().eq(nodes.iter().copied()), "{spec}");
+            for (i, n) in nodes.iter().enumerate() {
+                assert_eq!(tree.keeps_fit(i), n.keeps_fit(), "{spec} node {i}");
+            }
         }
     }
 
