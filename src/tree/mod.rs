@@ -4,12 +4,13 @@
 //! cells (12 bytes; level and split axes follow from the box); the tree keeps the boxes of the root
 //! and of the nodes of level 2 and up — the only ones with node children, one in eight — with the
 //! index of their first child, and works any other's out from its parent's ([`BonTree::node`]).
-//! Cells are the leaves and are not stored: the children of a level-1 node are its cells, modelled exactly by their 8 samples (a
-//! lone cell under a higher node is stored as a level-0 node). Each node has a [`NodeFit`] (trilinear
-//! fit as 8 corner values, mean, min/max, RMS errors plain and importance-weighted; `#[repr(C)]`, the
-//! GPU renderers upload it as it is), which [`BonTree::fit`] returns. Only nodes of level 2 and up keep
-//! theirs; the rest — seven in eight of all nodes, a box of at most 2×2×2 cells — keep only their two
-//! fit errors, 16 bits each and rounded up ([`narrow`]). Their range (with the errors, the [`NodeErrors`] the selection decides on)
+//! Cells are the leaves and are not stored: the children of a level-1 node are its cells, modelled
+//! exactly by their 8 samples (a lone cell under a higher node is stored as a level-0 node). Each
+//! node has a [`NodeFit`] (trilinear fit as 8 corner values, mean, min/max, RMS errors plain and
+//! importance-weighted; `#[repr(C)]`, the GPU renderers upload it as it is), which [`BonTree::fit`]
+//! returns. Only nodes of level 2 and up keep theirs; the rest — seven in eight of all nodes, a box
+//! of at most 2×2×2 cells — keep only their two fit errors, 16 bits each and rounded up
+//! ([`narrow`]). Their range (with the errors, the [`NodeErrors`] the selection decides on)
 //! is read, and their model refitted, from their at most 27 samples, which the tree shares with its
 //! volume, when asked. Kept, those fits took 9 of the 13.7 bytes per sample the tree needed, and
 //! their ranges another byte. A refit costs about 100 ns, about five times reading the record; only
