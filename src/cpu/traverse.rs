@@ -120,7 +120,7 @@ fn descend(f: &Frame, r: &mut RayState, i: usize, n: &BonNode, ta: f32, tb: f32)
                     r.leaf(t, t_next);
                 } else {
                     // Its box from this one's: the tree would find it through the parent again.
-                    let (child_lo, child_hi) = layout::octant_box(n, mask, octant);
+                    let (child_lo, child_hi) = layout::octant_box(n, (half, mask), octant);
                     node(f, r, child, &BonNode::new(child_lo, child_hi), t, t_next);
                 }
             }

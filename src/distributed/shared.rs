@@ -297,7 +297,10 @@ mod tests {
                 let part = v.part(0, me.lo.map(|x| x as usize), me.cells().map(|x| x as usize + 1)).unwrap();
                 let tree = BonTree::build(&part, 0, Some(&importance)).unwrap();
                 let top = SharedTop::build(&partition, c, &tree, stats).unwrap();
-                let box_of = |l: u32| (tree.node(l as usize).lo(), tree.node(l as usize).hi());
+                let box_of = |l: u32| {
+                    let n = tree.node(l as usize);
+                    (n.lo(), n.hi())
+                };
                 let covered: Vec<Option<CellBox>> = top.nodes.iter().map(|n| n.local.map(box_of)).collect();
                 (top, covered)
             });

@@ -109,7 +109,8 @@ pub(super) fn distributed_decisions(
             }
         } else {
             // Its cut is the local node's box; the model is the shared node's, on that box.
-            let (lo, hi) = (tree.node(l as usize).lo(), tree.node(l as usize).hi());
+            let local = tree.node(l as usize);
+            let (lo, hi) = (local.lo(), local.hi());
             let whole = |v: [u32; 3]| [0, 1, 2].map(|a| v[a] + top.offset[a]);
             shared.push(SharedDraw {
                 local: l,
@@ -123,8 +124,8 @@ pub(super) fn distributed_decisions(
         }
     }
     while let Some(i) = local.pop() {
-        let e = tree.errors(i);
-        decisions[i] = rule(&tree.node(i), &e, &|| tree.fit(i).corners, params);
+        let (n, e) = tree.node_errors(i);
+        decisions[i] = rule(&n, &e, &|| tree.fit(i).corners, params);
         if decisions[i] == Decision::Descend {
             local.extend(tree.children(i));
         }

@@ -195,7 +195,10 @@ impl Selection {
             let bound = |i: usize, model| match &bounds {
                 Some(FoundBounds::Each(b)) => b[i],
                 Some(FoundBounds::Zero) => 0.0,
-                None => node_error(tree, i, &tree.errors(i), model, (&params, m, exact)),
+                None => {
+                    let (n, e) = tree.node_errors(i);
+                    node_error(tree, (i, &n), &e, model, (&params, m, exact))
+                }
             };
             let drawn = |i: usize| shared.binary_search_by_key(&(i as u32), |s| s.local).is_err();
             let local: f64 = (0..decisions.len())
@@ -379,7 +382,7 @@ fn paper_decisions(tree: &BonTree, params: &SelectionParams, exact: f32) -> Vec<
     while let Some(i) = stack.pop() {
         let n = &tree.node(i);
         // The range only where the transfer function asks: a small node's is a pass over its samples.
-        decisions[i] = fixed_decision(n, || tree.range(i), params).unwrap_or_else(|| {
+        decisions[i] = fixed_decision(n, || tree.box_range(i, n), params).unwrap_or_else(|| {
             paper_rule(n.cell_count() as f64 / total_cells, tree.fit_errors(i), tau_sigma, params, exact)
         });
         if decisions[i] == Decision::Descend {
@@ -409,12 +412,11 @@ fn paper_rule(f: f64, e: ([f32; 2], [f32; 2]), tau_sigma: f64, params: &Selectio
 /// refitted node does not keep).
 fn node_error(
     tree: &BonTree,
-    i: usize,
+    (i, n): (usize, &BonNode),
     e: &(NodeErrors, [f32; 2]),
     model: Model,
     (p, m, exact): (&SelectionParams, &ImageErrorModel, f32),
 ) -> f64 {
-    let n = &tree.node(i);
     region_error((n.lo(), n.hi()), e, || tree.fit(i).corners, model, p, m, exact)
 }
 

@@ -61,9 +61,9 @@ fn zero_budget_decisions(
     exact: f32,
 ) -> Vec<Decision> {
     let decide = |i: usize| {
-        let e = tree.errors(i);
-        fixed_decision(&tree.node(i), || (e.0.min, e.0.max), params)
-            .unwrap_or_else(|| exact_optical_rule(|m| node_error(tree, i, &e, m, (params, model, exact))))
+        let (n, e) = tree.node_errors(i);
+        fixed_decision(&n, || (e.0.min, e.0.max), params)
+            .unwrap_or_else(|| exact_optical_rule(|m| node_error(tree, (i, &n), &e, m, (params, model, exact))))
     };
     let mut decisions = vec![Decision::Unreached; tree.node_count()];
     let Some(first) = decisions.first_mut() else { return decisions };
@@ -167,11 +167,11 @@ struct Refinement<'a> {
 
 impl Refinement<'_> {
     fn reach(&mut self, i: usize) {
-        let e = self.tree.errors(i);
-        match fixed_decision(&self.tree.node(i), || (e.0.min, e.0.max), self.params) {
+        let (n, e) = self.tree.node_errors(i);
+        match fixed_decision(&n, || (e.0.min, e.0.max), self.params) {
             Some(d) => self.decisions[i] = d,
             None => {
-                let bound = |model| node_error(self.tree, i, &e, model, (self.params, self.model, self.exact));
+                let bound = |model| node_error(self.tree, (i, &n), &e, model, (self.params, self.model, self.exact));
                 let constant = bound(Model::Constant);
                 // Only a region with an error is refined.
                 self.trilinear[i] = if constant > 0.0 { bound(Model::Trilinear) } else { 0.0 };

@@ -31,14 +31,19 @@ pub(crate) fn root_level(cells: [u32; 3]) -> u32 {
 /// The child boxes of a node, in octant order (x-high is bit 0, y-high bit 1, z-high bit 2), restricted
 /// to the node's split axes. Each child box is aligned to `2^(level−1)`.
 pub(crate) fn child_boxes(node: &BonNode) -> impl Iterator<Item = ([u32; 3], [u32; 3])> + '_ {
-    let mask = node.split_mask();
-    (0u32..8).filter(move |o| o & !mask == 0).map(move |o| octant_box(node, mask, o))
+    let (half, mask) = (half_side(node), node.split_mask());
+    (0u32..8).filter(move |o| o & !mask == 0).map(move |o| octant_box(node, (half, mask), o))
 }
 
-/// The box of a node's child in `octant` (its split axes `mask`).
+/// Half the side of a node's level: where it splits.
 #[inline]
-pub(crate) fn octant_box(node: &BonNode, mask: u32, octant: u32) -> ([u32; 3], [u32; 3]) {
-    let half = 1u32 << (node.level().max(1) - 1);
+pub(crate) fn half_side(node: &BonNode) -> u32 {
+    1u32 << (node.level().max(1) - 1)
+}
+
+/// The box of a node's child in `octant`, the node splitting at `half` along the axes of `mask`.
+#[inline]
+pub(crate) fn octant_box(node: &BonNode, (half, mask): (u32, u32), octant: u32) -> ([u32; 3], [u32; 3]) {
     let (mut lo, mut hi) = (node.lo(), node.hi());
     for a in 0..3 {
         if mask & (1 << a) != 0 {
@@ -66,7 +71,7 @@ pub(crate) fn child_box(node: &BonNode, k: usize) -> BonNode {
             bit += 1;
         }
     }
-    let (lo, hi) = octant_box(node, mask, octant);
+    let (lo, hi) = octant_box(node, (half_side(node), mask), octant);
     BonNode::new(lo, hi)
 }
 

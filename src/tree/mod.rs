@@ -291,9 +291,17 @@ impl BonTree {
     /// importance function; else the plain ones again): everything of its fit but the model.
     #[inline]
     pub fn errors(&self, i: usize) -> (NodeErrors, [f32; 2]) {
+        self.node_errors(i).1
+    }
+
+    /// Node `i`'s box and [`BonTree::errors`], the box worked out once for both (a small node's
+    /// range is read over it).
+    #[inline]
+    pub fn node_errors(&self, i: usize) -> (BonNode, (NodeErrors, [f32; 2])) {
+        let n = self.node(i);
         let ([err_constant, err_trilinear], weighted) = self.fit_errors(i);
-        let (min, max) = self.range(i);
-        (NodeErrors { min, max, err_constant, err_trilinear }, weighted)
+        let (min, max) = self.box_range(i, &n);
+        (n, (NodeErrors { min, max, err_constant, err_trilinear }, weighted))
     }
 
     /// Node `i`'s fit errors `[constant, trilinear]`, plain and importance-weighted (the plain ones
@@ -313,11 +321,16 @@ impl BonTree {
     /// up, read from the at most 27 samples below.
     #[inline]
     pub fn range(&self, i: usize) -> (f32, f32) {
+        self.box_range(i, &self.node(i))
+    }
+
+    /// [`BonTree::range`] of node `i`, whose box `n` the caller has.
+    #[inline]
+    pub fn box_range(&self, i: usize, n: &BonNode) -> (f32, f32) {
         if self.kept.contains(i) {
             let f = &self.fits[self.kept.rank(i)];
             return (f.min, f.max);
         }
-        let n = self.node(i);
         let grid = fit::Grid { samples: self.frame(), weights: None, dims: self.dims };
         fit::range_of(&grid, n.lo(), n.hi())
     }
