@@ -48,6 +48,7 @@
 //! lavapipe, while the looser bisection is 0.6× (neghip) and 0.87× (cthead) of `accurate`'s time on
 //! the VTK views, 512², within 4e−5 per channel of `accurate` there — as close as the CPU's `fast`.
 
+mod bin_grid;
 mod breakpoints;
 pub mod patch;
 mod preint;

@@ -20,6 +20,7 @@
 //! are global and f64: nearby ends cancel digits, which f64 has to spare; a segment inside one bin
 //! is computed from the bin's own coefficients instead, so it cancels nothing.
 
+use super::bin_grid::BinGrid;
 use super::{Breakpoints, Rgba};
 use crate::transfer::{extinction, TransferFunction};
 
@@ -131,6 +132,8 @@ pub struct SegmentTable {
     xs: Breakpoints,
     pieces: Vec<Piece>,
     bins: Vec<Bin>,
+    /// The bin of a value in one load ([`SegmentTable::bin_of`] where it cannot say).
+    grid: BinGrid,
 }
 
 /// A value looked up: the value and the bin it fell in (the running sums there follow from the
@@ -198,18 +201,30 @@ impl SegmentTable {
             let inv_h = if count > 1 { 1.0 / h } else { 0.0 };
             pieces.push(Piece { x0, inv_h, bins: count, first, slope, colour_change: colour_range, step, colour_step });
         }
-        SegmentTable { xs: Breakpoints::new(xs), pieces, bins }
+        let narrowest = pieces.iter().filter(|p| p.inv_h > 0.0).map(|p| 1.0 / p.inv_h).fold(f64::INFINITY, f64::min);
+        let mut finite = xs.iter().copied().filter(|x| x.is_finite());
+        let lo = finite.next().unwrap_or(0.0);
+        let hi = finite.next_back().unwrap_or(lo);
+        let mut table =
+            SegmentTable { xs: Breakpoints::new(xs), pieces, bins, grid: BinGrid::new(0.0, 0.0, 0.0, |_| 0) };
+        table.grid = BinGrid::new(lo, hi, narrowest, |s| table.bin_of(s));
+        table
     }
 
     /// The running sums at `s`.
     #[inline]
     pub fn lookup(&self, s: f32) -> Lookup {
-        let piece = self.xs.count_at_or_below(s);
-        let p = &self.pieces[piece];
-        let s = s as f64;
+        let bin = self.grid.bin(s).unwrap_or_else(|| self.bin_of(s));
+        Lookup { value: s as f64, bin }
+    }
+
+    /// The bin of `s`: of its transfer-function segment, the one whose span holds it (the first
+    /// for values below the segment's bins and for NaN, the last for those above).
+    fn bin_of(&self, s: f32) -> u32 {
+        let p = &self.pieces[self.xs.count_at_or_below(s)];
         // Capped as a float (the same bin), converted to i32 (one instruction, unlike usize).
-        let b = ((s - p.x0) * p.inv_h).max(0.0).min((p.bins - 1) as f64) as i32 as usize;
-        Lookup { value: s, bin: (p.first + b) as u32 }
+        let b = ((s as f64 - p.x0) * p.inv_h).max(0.0).min((p.bins - 1) as f64) as i32 as usize;
+        (p.first + b) as u32
     }
 
     /// True when a transfer-function breakpoint lies between two lookups' values.
@@ -461,6 +476,7 @@ mod tests {
             let l = t.lookup(s);
             let bin = &t.bins[l.bin as usize];
             let piece = &t.pieces[bin.piece as usize];
+            assert_eq!(l.bin, t.bin_of(s), "{s}: the grid's bin against the rule's");
             assert_eq!(bin.piece as usize, t.xs.count_at_or_below(s), "{s}: the segment");
             let k = l.bin as usize - piece.first;
             assert!(k < piece.bins, "{s}: bin {k} of {}", piece.bins);
