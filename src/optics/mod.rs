@@ -269,9 +269,10 @@ impl Optics {
         (acc, front)
     }
 
-    /// One monotone piece from its end lookups. Within one transfer-function segment, or across
-    /// breakpoints where one lookup's bound allows (short pieces: most cells), looked up whole;
-    /// otherwise cut at the breakpoints and each part judged by [`table_piece`](Self::table_piece).
+    /// One monotone piece from its end lookups: looked up whole where one lookup's bound allows,
+    /// within one transfer-function segment or across breakpoints (short pieces: most cells);
+    /// otherwise halved ([`refined_piece`](Self::refined_piece)) within one, or cut at the
+    /// breakpoints and each part judged by [`table_piece`](Self::table_piece).
     #[inline]
     fn monotone_piece(
         &self,
@@ -283,11 +284,15 @@ impl Optics {
         visible: f32,
     ) -> Rgba {
         let whole = table.segment_depth(&front, &back, (tb - ta) * length);
-        if !table.crosses_breakpoints(&front, &back) {
-            return self.table_piece(table, field, (ta, tb), (front, back), whole, length, visible, 0);
-        }
+        // The bound first, the same whether or not the piece crosses breakpoints: most pieces
+        // pass it, so which of the two they are is asked only of those that do not (a branch
+        // that went either way from cell to cell: on the CT head view 5.2 M of 28.8 M branches
+        // mispredicted fewer, cachegrind's simulation, the frame 0.9–0.97× by the least of 9 runs).
         if visible * table.lookup_error(&front, &back, whole.1, field.bend(ta, tb), (tb - ta) * length) <= REFINE {
             return whole.0;
+        }
+        if !table.crosses_breakpoints(&front, &back) {
+            return self.refined_piece(table, field, (ta, tb), (front, back), whole.0, length, visible, 0);
         }
         let (mut acc, mut near) = (Rgba::default(), front);
         self.cut_at_breakpoints(field, (ta, tb), &mut |a, b| {
