@@ -205,10 +205,9 @@ impl SegmentTable {
         let mut finite = xs.iter().copied().filter(|x| x.is_finite());
         let lo = finite.next().unwrap_or(0.0);
         let hi = finite.next_back().unwrap_or(lo);
-        let mut table =
-            SegmentTable { xs: Breakpoints::new(xs), pieces, bins, grid: BinGrid::new(0.0, 0.0, 0.0, |_| 0) };
-        table.grid = BinGrid::new(lo, hi, narrowest, |s| table.bin_of(s));
-        table
+        let xs = Breakpoints::new(xs);
+        let grid = BinGrid::new(lo, hi, narrowest, |s| bin_of(&xs, &pieces, s));
+        SegmentTable { xs, pieces, bins, grid }
     }
 
     /// The running sums at `s`.
@@ -218,13 +217,9 @@ impl SegmentTable {
         Lookup { value: s as f64, bin }
     }
 
-    /// The bin of `s`: of its transfer-function segment, the one whose span holds it (the first
-    /// for values below the segment's bins and for NaN, the last for those above).
+    /// The bin of `s` by the exact rule ([`bin_of`]).
     fn bin_of(&self, s: f32) -> u32 {
-        let p = &self.pieces[self.xs.count_at_or_below(s)];
-        // Capped as a float (the same bin), converted to i32 (one instruction, unlike usize).
-        let b = ((s as f64 - p.x0) * p.inv_h).max(0.0).min((p.bins - 1) as f64) as i32 as usize;
-        (p.first + b) as u32
+        bin_of(&self.xs, &self.pieces, s)
     }
 
     /// True when a transfer-function breakpoint lies between two lookups' values.
@@ -349,6 +344,15 @@ impl Bin {
         }
         (Segment { tau, mean, slope }.rgba(), tau)
     }
+}
+
+/// The bin of `s`: of its transfer-function segment, the one whose span holds it (the first for
+/// values below the segment's bins and for NaN, the last for those above).
+fn bin_of(xs: &Breakpoints, pieces: &[Piece], s: f32) -> u32 {
+    let p = &pieces[xs.count_at_or_below(s)];
+    // Capped as a float (the same bin), converted to i32 (one instruction, unlike usize).
+    let b = ((s as f64 - p.x0) * p.inv_h).max(0.0).min((p.bins - 1) as f64) as i32 as usize;
+    (p.first + b) as u32
 }
 
 /// The largest change of a colour channel from bin `x` to bin `y`.
