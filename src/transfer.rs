@@ -323,15 +323,18 @@ fn inferno(rank: f32) -> [f32; 3] {
     [0, 1, 2].map(|c| INFERNO[k][c] + (INFERNO[k + 1][c] - INFERNO[k][c]) * f)
 }
 
-/// Extinction coefficient from opacity per unit length: `κ = −ln(1 − α₁)` (as `−ln_1p(−α₁)`; below
-/// 1/64 a 5-term series, relative error < 1e−11). Opacity 1 is clamped to [`ALPHA_MAX`] so κ stays finite.
+/// Extinction coefficient from opacity per unit length: `κ = −ln(1 − α₁)`; below 1/64 a 5-term series
+/// (relative error < 1e−11), above it the f64 logarithm of `1 − α₁`, which is exact in f64 there, so
+/// the result is f32's rounding of the true value (`ln_1p` on f32, glibc's `log1pf`, is 1.5× as slow
+/// and a sixth of the reference integrator's frame on the neghip view). Opacity 1 is clamped to
+/// [`ALPHA_MAX`] so κ stays finite.
 #[inline]
 pub fn extinction(alpha: f32) -> f32 {
     let a = alpha.clamp(0.0, ALPHA_MAX);
     if a < 1.0 / 64.0 {
         a * (1.0 + a * (0.5 + a * (1.0 / 3.0 + a * (0.25 + a * 0.2))))
     } else {
-        -(-a).ln_1p()
+        -(1.0 - a as f64).ln() as f32
     }
 }
 
@@ -356,15 +359,18 @@ mod tests {
         assert!(TransferFunction::new(&[[f32::NAN, 0.0, 0.0, 0.0, 0.0]]).is_err());
     }
 
+    /// Both are f32's rounding of the true value, within an ulp, over the whole range: the series
+    /// below 1/64 and the f64 library functions above it, on both sides of the switch.
     #[test]
-    fn series_match_the_library_functions() {
-        for k in 0..200 {
-            let a = k as f32 / 200.0 / 32.0;
+    fn extinction_and_opacity_are_within_an_ulp() {
+        let ulp = |x: f64| 2f64.powi(-23) * x;
+        for k in 0..=100_000 {
+            let a = (k as f32 / 100_000.0).min(ALPHA_MAX);
             let want = -(-(a as f64)).ln_1p();
-            assert!((extinction(a) as f64 - want).abs() <= 1e-7 * want.max(1e-30), "{a}");
-            let t = a * 1.3;
+            assert!((extinction(a) as f64 - want).abs() <= ulp(want), "extinction({a})");
+            let t = a * 16.0;
             let want = -(-(t as f64)).exp_m1();
-            assert!((crate::optics::segment_opacity(t) as f64 - want).abs() <= 1e-7 * want.max(1e-30), "{t}");
+            assert!((crate::optics::segment_opacity(t) as f64 - want).abs() <= ulp(want), "opacity({t})");
         }
     }
 

@@ -467,14 +467,15 @@ impl Optics {
     }
 }
 
-/// Opacity `1 − e^{−τ}` of optical depth `τ`, as `−expm1(−τ)` so thin segments keep their precision;
-/// below 1/64 a 5-term series (relative error < 1e−12) replaces the library call.
+/// Opacity `1 − e^{−τ}` of optical depth `τ`: below 1/64 a 5-term series (relative error < 1e−12),
+/// above it `1 − e^{−τ}` in f64, whose cancellation costs nothing f32 keeps — and which is twice as
+/// fast as f32's `exp_m1` (glibc's `expm1f`, a tenth of the reference integrator's neghip frame).
 #[inline]
 pub fn segment_opacity(tau: f32) -> f32 {
     if tau < 1.0 / 64.0 {
         tau * (1.0 - tau * 0.5 * (1.0 - tau * (1.0 / 3.0) * (1.0 - tau * 0.25 * (1.0 - tau * 0.2))))
     } else {
-        -(-tau).exp_m1()
+        (1.0 - (-(tau as f64)).exp()) as f32
     }
 }
 
