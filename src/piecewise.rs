@@ -85,6 +85,12 @@ impl PiecewiseLinear {
         inner.fold(self.eval(lo).max(self.eval(hi)), f32::max)
     }
 
+    /// The minimum of `f` over `[lo, hi]` (exact; both sides of a jump inside count).
+    pub fn min_over(&self, lo: f32, hi: f32) -> f32 {
+        let inner = self.points.iter().filter(|q| q[0] >= lo && q[0] <= hi).map(|q| q[1]);
+        inner.fold(self.eval(lo).min(self.eval(hi)), f32::min)
+    }
+
     /// True when `f` is zero everywhere on `[lo, hi]`.
     pub fn is_zero_over(&self, lo: f32, hi: f32) -> bool {
         self.max_over(lo, hi) <= 0.0
@@ -104,39 +110,58 @@ impl PiecewiseLinear {
     }
 }
 
-/// A constant-time, conservative "is `f` zero over `[lo, hi]`?" for many queries over one value
-/// range: the range is cut into bins and a bin counts as non-zero when `f` is non-zero anywhere on it
-/// (exact [`PiecewiseLinear::max_over`]). A `true` answer is therefore always right; a `false` one may
-/// be a near miss, which only costs the caller the work it would have done anyway.
+/// "Is `f` zero over `[lo, hi]`?" as [`PiecewiseLinear::is_zero_over`] answers it, in constant time
+/// for most of the many queries over one value range: the range is cut into bins, and a bin is
+/// *zero* when `f` is zero on it and on its two neighbours, *visible* when `f` is positive on all
+/// three (both by the exact [`PiecewiseLinear::max_over`] and `min_over`), else *mixed*. A query
+/// whose bins hold a visible one is visible and one whose bins are all zero is zero — both exact,
+/// the neighbours covering a value that rounding puts one bin off — and only the few that touch a
+/// mixed bin, where `f` turns to or from zero, ask the function itself.
 #[derive(Debug, Clone)]
 pub struct ZeroTable {
     lo: f32,
     inv_width: f32,
-    /// `prefix[k]` = number of non-zero bins among the first `k`.
-    prefix: Vec<u32>,
+    /// `not_zero[k]` = number of bins among the first `k` that are not zero.
+    not_zero: Vec<u32>,
+    /// `visible[k]` = number of visible bins among the first `k`.
+    visible: Vec<u32>,
+    f: PiecewiseLinear,
 }
 
 impl ZeroTable {
-    /// A table for queries within `[lo, hi]` (values outside are clamped into the end bins).
+    /// A table for queries within `[lo, hi]` (values outside fall in the end bins, which also
+    /// cover everything beyond the range).
     pub fn new(f: &PiecewiseLinear, lo: f32, hi: f32, bins: usize) -> ZeroTable {
         let bins = bins.max(1);
         let width = if hi > lo { (hi - lo) / bins as f32 } else { 1.0 };
-        let mut prefix = Vec::with_capacity(bins + 1);
-        prefix.push(0);
+        // Bin `b`'s span widened by its neighbours (the end ones to everything beyond), its edges
+        // worked out in f64 and rounded outwards, so that they hold the bin however large the
+        // values are against its width.
+        let edge = |k: usize| lo as f64 + k as f64 * width as f64;
+        let reach = |b: usize| {
+            let a = if b <= 1 { -f32::MAX } else { round_down(edge(b - 1)) };
+            let z = if b + 2 >= bins { f32::MAX } else { round_up(edge(b + 2)) };
+            (a, z)
+        };
+        let (mut not_zero, mut visible) = (vec![0], vec![0]);
         for b in 0..bins {
-            let a = lo + b as f32 * width;
-            // The end bins also cover everything beyond the range.
-            let a = if b == 0 { f32::NEG_INFINITY } else { a };
-            let z = if b + 1 == bins { f32::INFINITY } else { lo + (b + 1) as f32 * width };
-            let nonzero = f.max_over(a.max(-f32::MAX), z.min(f32::MAX)) > 0.0;
-            prefix.push(prefix[b] + u32::from(nonzero));
+            let (a, z) = reach(b);
+            not_zero.push(not_zero[b] + u32::from(f.max_over(a, z) > 0.0));
+            visible.push(visible[b] + u32::from(f.min_over(a, z) > 0.0));
         }
-        ZeroTable { lo, inv_width: 1.0 / width, prefix }
+        ZeroTable { lo, inv_width: 1.0 / width, not_zero, visible, f: f.clone() }
+    }
+
+    /// A table over the span of `f`'s points (beyond them `f` holds its end values, which the end
+    /// bins cover).
+    pub fn of(f: &PiecewiseLinear) -> ZeroTable {
+        let xs = f.points();
+        ZeroTable::new(f, xs[0][0], xs[xs.len() - 1][0], 4096)
     }
 
     #[inline]
     fn bin(&self, v: f32) -> usize {
-        let last = self.prefix.len() - 2;
+        let last = self.visible.len() - 2;
         let b = (v - self.lo) * self.inv_width;
         if b <= 0.0 {
             0
@@ -145,11 +170,37 @@ impl ZeroTable {
         }
     }
 
-    /// True only when `f` is zero everywhere on `[lo, hi]`.
+    /// True when `f` is zero everywhere on `[lo, hi]` (`lo ≤ hi`).
     #[inline]
     pub fn is_zero_over(&self, lo: f32, hi: f32) -> bool {
         let (a, b) = (self.bin(lo), self.bin(hi));
-        self.prefix[b + 1] == self.prefix[a]
+        if self.visible[b + 1] != self.visible[a] {
+            false
+        } else if self.not_zero[b + 1] == self.not_zero[a] {
+            true
+        } else {
+            self.f.is_zero_over(lo, hi)
+        }
+    }
+}
+
+/// The largest f32 at or below `x`.
+fn round_down(x: f64) -> f32 {
+    let r = x as f32;
+    if r as f64 > x {
+        r.next_down()
+    } else {
+        r
+    }
+}
+
+/// The smallest f32 at or above `x`.
+fn round_up(x: f64) -> f32 {
+    let r = x as f32;
+    if (r as f64) < x {
+        r.next_up()
+    } else {
+        r
     }
 }
 
@@ -223,22 +274,42 @@ mod tests {
         assert_eq!(f.max_over(0.0, 0.99), 0.0);
     }
 
+    /// The table answers as the function does, on ranges at and between the points, across a
+    /// jump, beyond the ends, and at bin edges (a coarse table: a few bins hold each turn).
     #[test]
-    fn zero_table_never_claims_a_visible_range() {
+    fn zero_table_answers_as_the_function() {
         let f = PiecewiseLinear::new(vec![[10.0, 0.0], [10.5, 0.3], [11.0, 0.0], [30.0, 0.0], [30.0, 1.0]]).unwrap();
-        let t = ZeroTable::new(&f, 0.0, 40.0, 64);
-        for i in 0..400 {
-            let lo = i as f32 * 0.1;
-            for w in [0.0, 0.05, 0.7, 3.0] {
-                if t.is_zero_over(lo, lo + w) {
-                    assert_eq!(f.max_over(lo, lo + w), 0.0, "[{lo}, {}]", lo + w);
+        for bins in [1, 3, 64, 4096] {
+            let t = ZeroTable::new(&f, 0.0, 40.0, bins);
+            for i in 0..=500 {
+                let lo = i as f32 * 0.1 - 5.0;
+                for w in [0.0, 0.05, 0.625, 0.7, 3.0, 30.0] {
+                    let hi = lo + w;
+                    assert_eq!(t.is_zero_over(lo, hi), f.is_zero_over(lo, hi), "[{lo}, {hi}] with {bins} bins");
                 }
             }
+            for x in [10.0, 10.5, 11.0, 30.0, 30.0f32.next_down()] {
+                assert_eq!(t.is_zero_over(x, x), f.is_zero_over(x, x), "{x} with {bins} bins");
+            }
+            assert!(t.is_zero_over(0.0, 9.0) && t.is_zero_over(12.0, 29.0) && t.is_zero_over(11.0, 30.0 - 1e-3));
+            assert!(!t.is_zero_over(29.0, 31.0) && !t.is_zero_over(29.0, 30.0));
+            assert!(!t.is_zero_over(50.0, 60.0), "beyond the range the end value 1 holds");
         }
-        assert!(t.is_zero_over(0.0, 9.0));
-        assert!(t.is_zero_over(12.0, 29.0));
-        assert!(!t.is_zero_over(29.0, 31.0));
-        assert!(!t.is_zero_over(50.0, 60.0), "beyond the range the end value 1 holds");
+    }
+
+    /// Where a bin is far narrower than an ulp of the values (a table over a short range of
+    /// large values), the answers are still the function's.
+    #[test]
+    fn zero_table_answers_as_the_function_on_large_values() {
+        let x0 = 1.0e6f32;
+        let f = PiecewiseLinear::new(vec![[x0 + 1.0, 0.0], [x0 + 1.5, 0.5], [x0 + 2.0, 0.0]]).unwrap();
+        let t = ZeroTable::new(&f, x0, x0 + 4.0, 4096);
+        for i in 0..=64 {
+            let lo = x0 + i as f32 * 0.0625;
+            for w in [0.0, 0.0625, 0.5] {
+                assert_eq!(t.is_zero_over(lo, lo + w), f.is_zero_over(lo, lo + w), "[{lo}, {}]", lo + w);
+            }
+        }
     }
 
     #[test]

@@ -7,7 +7,7 @@ use crate::camera::{Camera, CameraParams, Projection};
 use crate::distributed::shared::SharedTop;
 use crate::error_model::{ImageErrorModel, Sensitivity, ShadingBound};
 use crate::optics::{Optics, Shading};
-use crate::piecewise::PiecewiseLinear;
+use crate::piecewise::{PiecewiseLinear, ZeroTable};
 use crate::scene::{validate, CameraSpec, ErrorModel, ImageSpec, Scene, SceneError, SelectionSpec, ShadingSpec};
 use crate::selection::{ClipBox, Selection, SelectionParams};
 use crate::transfer::TransferFunction;
@@ -323,7 +323,7 @@ fn select(
         max_error: (spec.error_model == ErrorModel::Optical).then_some(spec.max_error),
         use_importance: spec.use_importance && tree.importance().is_some(),
         clip,
-        opacity: Some(tf.opacity()),
+        opacity: Some(ZeroTable::of(&tf.opacity())),
         image_error: Some(image_error),
         part,
     };

@@ -3,7 +3,7 @@
 
 mod common;
 
-use bonvol::piecewise::PiecewiseLinear;
+use bonvol::piecewise::{PiecewiseLinear, ZeroTable};
 use bonvol::selection::{ClipBox, Decision, Region, Selection, SelectionParams, ViewOrder};
 use bonvol::tree::BonTree;
 use bonvol::volume::synthetic::Synthetic;
@@ -81,7 +81,7 @@ fn transparent_and_clipped_regions_are_skipped() {
     let all = select(&v, &tree, tol(0.0, false));
     // Opacity only above 0.5: the shell outside radius 0.5 is invisible.
     let opacity = PiecewiseLinear::non_negative(vec![[0.5, 0.0], [0.6, 1.0]]).unwrap();
-    let vis = select(&v, &tree, SelectionParams { opacity: Some(opacity.clone()), ..tol(0.0, false) });
+    let vis = select(&v, &tree, SelectionParams { opacity: Some(ZeroTable::of(&opacity)), ..tol(0.0, false) });
     assert!(vis.counts().skipped > 0 && vis.counts().regions < all.counts().regions);
     // Every drawn region really has some opacity, and every cell with some is drawn.
     let frame = v.frame(0).unwrap();
@@ -114,7 +114,7 @@ fn drawn_cells_are_the_cells_drawn() {
     for (spec, clip) in [("sphere:33", None), ("sphere:33", Some(clip)), ("hipip-like:21x18x25", Some(clip))] {
         let v = Synthetic::parse(spec).unwrap().generate().unwrap();
         let tree = BonTree::build(&v, 0, None).unwrap();
-        let s = select(&v, &tree, SelectionParams { opacity: Some(opacity.clone()), clip, ..tol(0.0, false) });
+        let s = select(&v, &tree, SelectionParams { opacity: Some(ZeroTable::of(&opacity)), clip, ..tol(0.0, false) });
         let frame = v.frame(0).unwrap();
         let mut cells = 0;
         s.visit_front_to_back(&tree, frame, v.dims(), ViewOrder::Direction(Vec3::ONE), |r| {

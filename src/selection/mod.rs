@@ -38,10 +38,9 @@ pub use view_order::ViewOrder;
 
 use crate::distributed::shared::SharedTop;
 use crate::error_model::ImageErrorModel;
-use crate::piecewise::PiecewiseLinear;
+use crate::piecewise::ZeroTable;
 use crate::tree::{BonNode, BonTree, NodeErrors, NodeFit, NodeSubset};
 use crate::volume::SampleSlice;
-use glam::Vec3;
 
 /// Fits whose RMS error is below this fraction of the data's largest magnitude count as exact.
 pub const EXACT_EPS: f32 = 1e-6;
@@ -109,8 +108,9 @@ pub struct SelectionParams {
     pub use_importance: bool,
     /// Skip regions outside this box.
     pub clip: Option<ClipBox>,
-    /// The transfer function's opacity: regions it maps to zero everywhere are skipped.
-    pub opacity: Option<PiecewiseLinear>,
+    /// The transfer function's opacity: regions it maps to zero everywhere are skipped (asked of
+    /// a table, since every node and every cell of a refined level-1 node asks).
+    pub opacity: Option<ZeroTable>,
     /// How data error shows in the image; with it the selection predicts its image RMS.
     pub image_error: Option<ImageErrorModel>,
     /// With a distributed volume ([`crate::distributed`]): the tree is one rank's part, and the
@@ -377,17 +377,57 @@ fn model_of(d: Decision) -> Option<Model> {
 fn paper_decisions(tree: &BonTree, params: &SelectionParams, exact: f32) -> Vec<Decision> {
     let total_cells = tree.node(0).cell_count().max(1) as f64;
     let tau_sigma = params.tolerance.max(0.0) as f64 * tree.stats().std;
-    let mut decisions = vec![Decision::Unreached; tree.node_count()];
-    let mut stack = vec![0usize];
-    while let Some(i) = stack.pop() {
+    decide_top_down(tree, |i| {
         let n = &tree.node(i);
         // The range only where the transfer function asks: a small node's is a pass over its samples.
-        decisions[i] = fixed_decision(n, || tree.box_range(i, n), params).unwrap_or_else(|| {
+        fixed_decision(n, || tree.box_range(i, n), params).unwrap_or_else(|| {
             paper_rule(n.cell_count() as f64 / total_cells, tree.fit_errors(i), tau_sigma, params, exact)
-        });
-        if decisions[i] == Decision::Descend {
-            stack.extend(tree.children(i));
+        })
+    })
+}
+
+/// Parents a thread takes at once in [`decide_top_down`].
+const SWEEP_CHUNK: usize = 1024;
+
+/// Every node reached, decided by `decide` (each node alone): the root, then depth by depth the
+/// children of the nodes that descend. The tree is breadth first, so a depth's nodes follow the one
+/// above and its children follow it; its parents are shared among the threads in runs of
+/// [`SWEEP_CHUNK`], each run deciding the run of the next depth that holds its children, in storage
+/// order — which a tree paged from scratch files ([`crate::scratch_heap`]) needs — and with nothing
+/// kept beside the decisions. The decisions are the same as one thread's, in any order.
+fn decide_top_down(tree: &BonTree, decide: impl Fn(usize) -> Decision + Sync) -> Vec<Decision> {
+    use rayon::prelude::*;
+    let mut decisions = vec![Decision::Unreached; tree.node_count()];
+    let Some(root) = decisions.first_mut() else { return decisions };
+    *root = decide(0);
+    let progress = crate::progress::Task::start(crate::progress::Step::Select, tree.node_count());
+    // The end of the children of the nodes `run` (where the run before's end: none have any).
+    let children_end = |run: std::ops::Range<usize>, before: usize| {
+        run.rev().find(|&i| tree.keeps_fit(i)).map_or(before, |i| tree.children(i).end)
+    };
+    let mut depth = 0..1;
+    while !depth.is_empty() {
+        let next = depth.end..children_end(depth.clone(), depth.end);
+        let (above, below) = decisions.split_at_mut(depth.end);
+        let (above, mut rest) = (&*above, &mut below[..next.len()]);
+        let mut runs = Vec::with_capacity(depth.len().div_ceil(SWEEP_CHUNK));
+        let mut at = next.start;
+        for start in depth.clone().step_by(SWEEP_CHUNK) {
+            let run = start..(start + SWEEP_CHUNK).min(depth.end);
+            let end = children_end(run.clone(), at);
+            let (share, tail) = std::mem::take(&mut rest).split_at_mut(end - at);
+            runs.push((run, at, share));
+            (rest, at) = (tail, end);
         }
+        runs.into_par_iter().for_each(|(run, first, share)| {
+            for i in run.filter(|&i| above[i] == Decision::Descend) {
+                for c in tree.children(i) {
+                    share[c - first] = decide(c);
+                }
+            }
+        });
+        progress.advance(depth.len());
+        depth = next;
     }
     decisions
 }
@@ -550,7 +590,10 @@ fn count_cells(
 ) -> (u64, u64) {
     let test = params.clip.is_some() || params.opacity.is_some();
     let mut skipped = 0;
-    for cell in ViewOrder::Direction(Vec3::ONE).cells_in(n) {
+    // In octant order (no view's: only the counts and marks are wanted), without a list.
+    let (lo, mask) = (n.lo(), n.split_mask());
+    for o in (0u32..8).filter(|o| o & !mask == 0) {
+        let cell = [0, 1, 2].map(|a| lo[a] + ((o >> a) & 1));
         if test && cell_skipped(cell, samples, dims, params) {
             skipped += 1;
         } else {
@@ -558,4 +601,51 @@ fn count_cells(
         }
     }
     (n.cell_count() - skipped, skipped)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::volume::synthetic::Synthetic;
+
+    /// The depth-by-depth sweep decides the nodes one thread's sweep in storage order decides,
+    /// on trees whose depths are ragged (sides of different powers of two, and odd ones), and calls
+    /// `decide` once for each node reached.
+    #[test]
+    fn the_sweep_decides_as_one_thread_does() {
+        for dims in ["37x20x9", "64x3x17", "5x2x33", "2x2x2"] {
+            let v = Synthetic::parse(&format!("sphere:{dims}")).unwrap().generate().unwrap();
+            let tree = BonTree::build(&v, 0, None).unwrap();
+            // The root descends; below it, descend or not by a hash of the index.
+            let decide = |i: usize| {
+                let n = tree.node(i);
+                let h = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 61;
+                match (n.level(), h) {
+                    (0, _) => Decision::Cell,
+                    _ if i == 0 => Decision::Descend,
+                    (_, 0) => Decision::Constant,
+                    (_, 1) => Decision::Empty,
+                    _ => Decision::Descend,
+                }
+            };
+            let mut want = vec![Decision::Unreached; tree.node_count()];
+            want[0] = decide(0);
+            for i in 0..tree.node_count() {
+                if want[i] == Decision::Descend {
+                    for c in tree.children(i) {
+                        want[c] = decide(c);
+                    }
+                }
+            }
+            let calls = std::sync::atomic::AtomicUsize::new(0);
+            let got = decide_top_down(&tree, |i| {
+                calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                decide(i)
+            });
+            assert_eq!(got, want, "{dims}");
+            let reached = want.iter().filter(|&&d| d != Decision::Unreached).count();
+            assert_eq!(calls.into_inner(), reached, "{dims}");
+            assert!(reached > 1 || tree.node_count() == 1, "{dims}: the test descends");
+        }
+    }
 }

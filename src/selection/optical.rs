@@ -2,7 +2,7 @@
 //! sum to the target's budget (or, at a zero budget, a sweep in the tree's order), and the rule
 //! for one node at a zero target.
 
-use super::{fixed_decision, node_error, Decision, Model, SelectionParams};
+use super::{decide_top_down, fixed_decision, node_error, Decision, Model, SelectionParams};
 use crate::error_model::ImageErrorModel;
 use crate::tree::BonTree;
 
@@ -49,37 +49,22 @@ pub(super) enum FoundBounds {
     Zero,
 }
 
-/// The cut at a zero budget: every node reached decided by [`exact_optical_rule`], swept in the
-/// tree's order (parents before children, a node's children when it descends), so each node is read
-/// once and in storage order — the largest-first order reads them all over the tree, which a tree
-/// paged from scratch files ([`crate::scratch_heap`]) cannot afford — keeping no bounds: the
-/// largest-first refinement holds 16 bytes a node for them, and zero is the default target.
+/// The cut at a zero budget: every node reached decided by [`exact_optical_rule`], top down
+/// ([`super::decide_top_down`]: parents before children, each node read once, in storage order),
+/// keeping no bounds: the largest-first refinement holds 16 bytes a node for them, reads them all over
+/// the tree — which a tree paged from scratch files ([`crate::scratch_heap`]) cannot afford — and
+/// zero is the default target.
 fn zero_budget_decisions(
     tree: &BonTree,
     params: &SelectionParams,
     model: &ImageErrorModel,
     exact: f32,
 ) -> Vec<Decision> {
-    let decide = |i: usize| {
+    decide_top_down(tree, |i| {
         let (n, e) = tree.node_errors(i);
         fixed_decision(&n, || (e.0.min, e.0.max), params)
             .unwrap_or_else(|| exact_optical_rule(|m| node_error(tree, (i, &n), &e, m, (params, model, exact))))
-    };
-    let mut decisions = vec![Decision::Unreached; tree.node_count()];
-    let Some(first) = decisions.first_mut() else { return decisions };
-    *first = decide(0);
-    let progress = crate::progress::Task::start(crate::progress::Step::Select, tree.node_count());
-    for i in 0..tree.node_count() {
-        if decisions[i] == Decision::Descend {
-            for c in tree.children(i) {
-                decisions[c] = decide(c);
-            }
-        }
-        if i % (1 << 16) == 0 {
-            progress.advance((1 << 16).min(tree.node_count() - i));
-        }
-    }
-    decisions
+    })
 }
 
 /// [`optical_decisions`] to `budget`, largest bound first; the decisions and each node's bound.
