@@ -4,7 +4,8 @@
 
 use super::optical::exact_optical_rule;
 use super::{
-    fixed_decision, model_of, paper_rule, region_error, Decision, LevelRegions, SelectionCounts, SelectionParams,
+    fixed_decision, model_of, paper_rule, region_error, trilinear_floor, Decision, LevelRegions, SelectionCounts,
+    SelectionParams,
 };
 use crate::distributed::shared::{Child, SharedTop};
 use crate::error_model::ImageErrorModel;
@@ -74,9 +75,10 @@ pub(super) fn distributed_decisions(
     let optical = params.max_error.is_some() && params.image_error.is_some();
     let rule = |node: &BonNode, e: &(NodeErrors, [f32; 2]), corners: &dyn Fn() -> [f32; 8], p: &SelectionParams| {
         fixed_decision(node, || (e.0.min, e.0.max), p).unwrap_or_else(|| match (&p.image_error, optical) {
-            (Some(m), true) => {
-                exact_optical_rule(|model| region_error((node.lo(), node.hi()), e, corners, model, p, m, exact))
-            }
+            (Some(m), true) => exact_optical_rule(
+                |model| region_error((node.lo(), node.hi()), e, corners, model, p, m, exact),
+                || trilinear_floor((node.lo(), node.hi()), e, p, m, exact),
+            ),
             _ => {
                 let fit_errors = ([e.0.err_constant, e.0.err_trilinear], e.1);
                 paper_rule(node.cell_count() as f64 / total_cells, fit_errors, tau_sigma, p, exact)

@@ -484,6 +484,21 @@ fn region_error(
     }
 }
 
+/// A lower bound of the trilinear model's [`region_error`] that needs no fit: the bound with the
+/// fit's error over the samples' value range alone, which the fit's corners only widen. Over a
+/// wider range the largest slope, the oscillation and the shading term can only grow and the
+/// smallest extinction only fall, so a bound positive here is positive there.
+fn trilinear_floor(
+    (lo, hi): ([u32; 3], [u32; 3]),
+    e: &(NodeErrors, [f32; 2]),
+    p: &SelectionParams,
+    m: &ImageErrorModel,
+    exact: f32,
+) -> f64 {
+    let (_, el) = rule_errors(([e.0.err_constant, e.0.err_trilinear], e.1), p.use_importance, exact);
+    m.region(lo, hi, el, e.0.min, e.0.max)
+}
+
 /// Region counts by model and level of a finished cut.
 fn tally(
     tree: &BonTree,

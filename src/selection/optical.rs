@@ -2,16 +2,18 @@
 //! sum to the target's budget (or, at a zero budget, a sweep in the tree's order), and the rule
 //! for one node at a zero target.
 
-use super::{decide_top_down, fixed_decision, node_error, Decision, Model, SelectionParams};
+use super::{decide_top_down, fixed_decision, node_error, trilinear_floor, Decision, Model, SelectionParams};
 use crate::error_model::ImageErrorModel;
 use crate::tree::BonTree;
 
 /// The optical rule at a zero target for one node: the coarsest model whose bound is zero, which is
-/// what refining every region with a bound makes ([`zero_budget_decisions`]).
-pub(super) fn exact_optical_rule(bound: impl Fn(Model) -> f64) -> Decision {
+/// what refining every region with a bound makes ([`zero_budget_decisions`]). `floor` is a lower
+/// bound of the trilinear model's that needs no fit ([`trilinear_floor`]): where it is positive the
+/// node descends without its fit being read, which for a small node is a refit from its samples.
+pub(super) fn exact_optical_rule(bound: impl Fn(Model) -> f64, floor: impl Fn() -> f64) -> Decision {
     if bound(Model::Constant) <= 0.0 {
         Decision::Constant
-    } else if bound(Model::Trilinear) <= 0.0 {
+    } else if floor() <= 0.0 && bound(Model::Trilinear) <= 0.0 {
         Decision::Trilinear
     } else {
         Decision::Descend
@@ -62,8 +64,12 @@ fn zero_budget_decisions(
 ) -> Vec<Decision> {
     decide_top_down(tree, |i| {
         let (n, e) = tree.node_errors(i);
-        fixed_decision(&n, || (e.0.min, e.0.max), params)
-            .unwrap_or_else(|| exact_optical_rule(|m| node_error(tree, (i, &n), &e, m, (params, model, exact))))
+        fixed_decision(&n, || (e.0.min, e.0.max), params).unwrap_or_else(|| {
+            exact_optical_rule(
+                |m| node_error(tree, (i, &n), &e, m, (params, model, exact)),
+                || trilinear_floor((n.lo(), n.hi()), &e, params, model, exact),
+            )
+        })
     })
 }
 
