@@ -184,7 +184,8 @@ impl Prepared {
     /// is not framed by the derived one's extent (as `Prepared::new` would not frame it), so the
     /// camera is placed again.
     pub fn set_optics(&mut self, scene: &Scene) -> Result<(), SceneError> {
-        let stats = self.part.as_ref().map_or_else(|| crate::volume::stats_of(self.samples()), |p| p.stats);
+        // The tree's are the rendered step's samples' (no pass over them per edit).
+        let stats = self.part.as_ref().map_or(self.tree.stats(), |p| p.stats);
         let tf = resolve_transfer(scene, &self.volume, self.time_step, &stats)?;
         validate(scene)?;
         self.scene.transfer = scene.transfer.clone();

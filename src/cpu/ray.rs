@@ -16,7 +16,9 @@ pub(crate) struct Frame<'a> {
     pub samples: SampleSlice<'a>,
     pub dims: [usize; 3],
     pub cells: [u32; 3],
-    pub zero: ZeroTable,
+    /// Where opacity is zero: the selection's table, made with it from the same transfer function
+    /// (none when the selection skips nothing transparent, and then neither does the grid walk).
+    pub zero: Option<&'a ZeroTable>,
     pub central_gradients: bool,
     /// Segments go through the optics' table (the fast integrator, unshaded).
     pub tabulated: bool,
@@ -29,8 +31,7 @@ pub(crate) struct Frame<'a> {
 impl<'a> Frame<'a> {
     pub fn new(p: &'a Prepared) -> Frame<'a> {
         let samples = p.samples();
-        let (lo, hi) = p.volume.range();
-        let zero = ZeroTable::new(&p.optics.tf.opacity(), lo, hi, 4096);
+        let zero = p.selection.params().opacity.as_ref();
         let central_gradients =
             p.optics.shading.as_ref().is_some_and(|s| s.gradient == GradientSource::CentralDifference);
         let tabulated = p.optics.tabulates();
@@ -222,7 +223,7 @@ impl RayState {
     #[inline]
     pub fn cell_with(&mut self, f: &Frame, c: [u32; 3], corners: [f32; 8], ta: f32, tb: f32) {
         let (lo, hi) = corners.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-        if tb > ta && f.zero.is_zero_over(lo, hi) {
+        if tb > ta && f.zero.is_some_and(|z| z.is_zero_over(lo, hi)) {
             return self.skipped_cell(ta, tb);
         }
         self.drawn_cell(f, c, corners, ta, tb)
