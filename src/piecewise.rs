@@ -81,14 +81,19 @@ impl PiecewiseLinear {
 
     /// The maximum of `f` over `[lo, hi]` (exact; both sides of a jump inside count).
     pub fn max_over(&self, lo: f32, hi: f32) -> f32 {
-        let inner = self.points.iter().filter(|q| q[0] >= lo && q[0] <= hi).map(|q| q[1]);
-        inner.fold(self.eval(lo).max(self.eval(hi)), f32::max)
+        self.extreme_over(lo, hi, f32::max)
     }
 
     /// The minimum of `f` over `[lo, hi]` (exact; both sides of a jump inside count).
     pub fn min_over(&self, lo: f32, hi: f32) -> f32 {
+        self.extreme_over(lo, hi, f32::min)
+    }
+
+    /// `pick` folded over `f` at the ends of `[lo, hi]` and at the points inside: `f` is linear
+    /// between points, so its extremes are there.
+    fn extreme_over(&self, lo: f32, hi: f32, pick: fn(f32, f32) -> f32) -> f32 {
         let inner = self.points.iter().filter(|q| q[0] >= lo && q[0] <= hi).map(|q| q[1]);
-        inner.fold(self.eval(lo).min(self.eval(hi)), f32::min)
+        inner.fold(pick(self.eval(lo), self.eval(hi)), pick)
     }
 
     /// True when `f` is zero everywhere on `[lo, hi]`.
