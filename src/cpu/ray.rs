@@ -3,7 +3,7 @@
 
 use super::Counts;
 use crate::camera::Ray;
-use crate::optics::{Cubic, GradientSource, Lookup, Patch, Rgba};
+use crate::optics::{Carried, Cubic, GradientSource, Patch, Rgba};
 use crate::piecewise::ZeroTable;
 use crate::scene::Prepared;
 use crate::selection::DrawnCells;
@@ -117,9 +117,13 @@ pub(crate) struct RayState {
     pub record: Option<Vec<(f32, f32)>>,
     /// When set, every segment handed to the optics' table is recorded ([`super::table_segments`]).
     pub table_record: Option<Vec<super::TableSegment>>,
-    /// The table lookup where the last integrated cell was left, and at which `t`: the next cell
-    /// entered there starts with it (the sampled field is continuous across cell faces).
-    carry: Option<(f32, Lookup)>,
+    /// Where the last integrated cell was left (NaN when a region was integrated last or none
+    /// was): the next cell entered there starts with the table lookup made there (the sampled
+    /// field is continuous across cell faces), which is `ends[last]`. The next cell's back is
+    /// written to the other, so that neither is copied.
+    carry_t: f32,
+    ends: [Carried; 2],
+    last: usize,
 }
 
 impl RayState {
@@ -135,7 +139,9 @@ impl RayState {
             counts: Counts { rays: 1, ..Default::default() },
             record: None,
             table_record: None,
-            carry: None,
+            carry_t: f32::NAN,
+            ends: Default::default(),
+            last: 0,
         }
     }
 
@@ -181,7 +187,7 @@ impl RayState {
 
     /// Integrates one region's patch over `[ta, tb]` and composites it behind what is there.
     pub fn integrate(&mut self, f: &Frame, patch: &Patch, ta: f32, tb: f32) {
-        self.carry = None;
+        self.carry_t = f32::NAN;
         let seg = if f.tabulated && tb > ta {
             if let Some(segments) = &mut self.table_record {
                 segments.push(super::TableSegment { field: patch.cubic, length: tb - ta, continues: false });
@@ -196,12 +202,16 @@ impl RayState {
     /// A cell's field over `[ta, tb]` through the optics' table, continuing from the cell before
     /// when the ray left it at `ta`.
     fn integrate_cell(&mut self, f: &Frame, field: &Cubic, ta: f32, tb: f32) {
-        let front = self.carry.filter(|c| c.0 == ta).map(|c| c.1);
+        let continues = self.carry_t == ta;
         if let Some(segments) = &mut self.table_record {
-            segments.push(super::TableSegment { field: *field, length: tb - ta, continues: front.is_some() });
+            segments.push(super::TableSegment { field: *field, length: tb - ta, continues });
         }
-        let (seg, back) = f.p.optics.integrate_tabulated(field, tb - ta, front, 1.0 - self.acc.alpha);
-        self.carry = Some((tb, back));
+        let [a, b] = &mut self.ends;
+        let (front, back) = if self.last == 0 { (a, b) } else { (b, a) };
+        let visible = 1.0 - self.acc.alpha;
+        let seg = f.p.optics.integrate_carried(field, tb - ta, continues.then_some(&*front), back, visible);
+        self.last ^= 1;
+        self.carry_t = tb;
         self.composite(f, seg, ta, tb);
     }
 

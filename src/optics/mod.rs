@@ -57,7 +57,7 @@ mod shading;
 
 use breakpoints::Breakpoints;
 pub use patch::{Cubic, Patch};
-pub use segment_table::{Lookup, SegmentTable};
+pub use segment_table::{Carried, Lookup, SegmentTable};
 pub use shading::{GradientSource, Shading};
 
 use crate::transfer::{extinction, TransferFunction};
@@ -269,6 +269,44 @@ impl Optics {
         (acc, front)
     }
 
+    /// [`integrate_tabulated`](Self::integrate_tabulated) for one cell of a cell walk: its front
+    /// the back of the cell before where it continues that one (the lookup with its sums), and its
+    /// own back written to `back` for the cell after — the same colour bit for bit. A cell's field
+    /// is nearly always monotone along the ray (every cell of the VTK comparison views), and that
+    /// case is taken here without the general one's loop.
+    #[inline]
+    pub fn integrate_carried(
+        &self,
+        field: &Cubic,
+        length: f32,
+        front: Option<&Carried>,
+        back: &mut Carried,
+        visible: f32,
+    ) -> Rgba {
+        let table = self.segment_table();
+        if field.extrema().1 != 0 {
+            let (seg, b) = self.integrate_tabulated(field, length, front.map(|c| c.lookup), visible);
+            *back = table.carried(b);
+            return seg;
+        }
+        let computed;
+        let front = match front {
+            Some(c) => c,
+            None => {
+                computed = table.carried(table.lookup(field.eval(0.0)));
+                &computed
+            }
+        };
+        *back = table.carried(table.lookup(field.eval(1.0)));
+        // As `monotone_piece` over (0, 1), whose length factor `(1 − 0)·length` is `length`.
+        let (whole, tau) = table.segment_depth_carried(front, back, length);
+        let (fl, bl) = (front.lookup, back.lookup);
+        if visible * table.lookup_error(&fl, &bl, tau, field.bend(0.0, 1.0), length) <= REFINE {
+            return whole;
+        }
+        self.unbounded_piece(table, field, (0.0, 1.0), (fl, bl), whole, length, visible)
+    }
+
     /// One monotone piece from its end lookups: looked up whole where one lookup's bound allows,
     /// within one transfer-function segment or across breakpoints (short pieces: most cells);
     /// otherwise halved ([`refined_piece`](Self::refined_piece)) within one, or cut at the
@@ -291,8 +329,27 @@ impl Optics {
         if visible * table.lookup_error(&front, &back, whole.1, field.bend(ta, tb), (tb - ta) * length) <= REFINE {
             return whole.0;
         }
+        self.unbounded_piece(table, field, (ta, tb), (front, back), whole.0, length, visible)
+    }
+
+    /// [`monotone_piece`](Self::monotone_piece) where its segment looked up whole (`whole`) is
+    /// not within the bound: halved within one transfer-function segment, else cut at the
+    /// breakpoints. Kept out of line, so that the test most pieces pass is made without its spills.
+    #[allow(clippy::too_many_arguments)]
+    #[cold]
+    #[inline(never)]
+    fn unbounded_piece(
+        &self,
+        table: &SegmentTable,
+        field: &Cubic,
+        (ta, tb): (f32, f32),
+        (front, back): (Lookup, Lookup),
+        whole: Rgba,
+        length: f32,
+        visible: f32,
+    ) -> Rgba {
         if !table.crosses_breakpoints(&front, &back) {
-            return self.refined_piece(table, field, (ta, tb), (front, back), whole.0, length, visible, 0);
+            return self.refined_piece(table, field, (ta, tb), (front, back), whole, length, visible, 0);
         }
         let (mut acc, mut near) = (Rgba::default(), front);
         self.cut_at_breakpoints(field, (ta, tb), &mut |a, b| {

@@ -140,7 +140,7 @@ pub struct SegmentTable {
 /// bin); two fields so that it is returned in registers — a larger one went back through memory,
 /// its fields stored one by one and loaded together, a load stalled behind the stores (a quarter of
 /// the integrator's own time).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 pub struct Lookup {
     value: f64,
     bin: u32,
@@ -152,6 +152,15 @@ impl Lookup {
     pub fn value(&self) -> f32 {
         self.value as f32
     }
+}
+
+/// A lookup with the running sums at its value: how a cell's back is handed to the cell after it,
+/// whose front it is, so that the sums there are evaluated once for both (they were a seventh of
+/// the integrator's instructions, evaluated at each end of every segment).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Carried {
+    pub lookup: Lookup,
+    sums: Sums,
 }
 
 impl SegmentTable {
@@ -278,8 +287,31 @@ impl SegmentTable {
         if f.bin == b.bin {
             return self.bins[f.bin as usize].segment_within(f.value, b.value, length);
         }
-        let length = length as f64;
         let (sf, sb) = (self.bins[f.bin as usize].sums_at(f.value), self.bins[b.bin as usize].sums_at(b.value));
+        self.depth_from_sums(f, b, (&sf, &sb), length)
+    }
+
+    /// A lookup and the running sums at its value.
+    #[inline]
+    pub fn carried(&self, l: Lookup) -> Carried {
+        Carried { lookup: l, sums: self.bins[l.bin as usize].sums_at(l.value) }
+    }
+
+    /// [`SegmentTable::segment_depth`] between two lookups that carry their sums: the same
+    /// arithmetic, bit for bit, without evaluating the sums again.
+    #[inline]
+    pub fn segment_depth_carried(&self, f: &Carried, b: &Carried, length: f32) -> (Rgba, f32) {
+        let (fl, bl) = (&f.lookup, &b.lookup);
+        if fl.bin == bl.bin {
+            return self.bins[fl.bin as usize].segment_within(fl.value, bl.value, length);
+        }
+        self.depth_from_sums(fl, bl, (&f.sums, &b.sums), length)
+    }
+
+    /// The segment between lookups in different bins from the running sums at both.
+    #[inline]
+    fn depth_from_sums(&self, f: &Lookup, b: &Lookup, (sf, sb): (&Sums, &Sums), length: f32) -> (Rgba, f32) {
+        let length = length as f64;
         let dt = sb.tk[3] - sf.tk[3];
         if dt == 0.0 {
             return (Rgba::default(), 0.0);
@@ -639,6 +671,53 @@ mod tests {
         }
         let rms = (sum / n as f64).sqrt();
         assert!(rms < 1e-4 && worst < 2e-3, "rms {rms:.2e} worst {worst:.2e}");
+    }
+
+    /// A cell walk's carried lookups give what the general entry gives, bit for bit: chains of
+    /// random cells, each continuing the one before (its field starts where the last one's ends),
+    /// some starting afresh and some turning, integrated through [`Optics::integrate_carried`] with
+    /// the sums handed on, and through [`Optics::integrate_tabulated`] with the lookup handed on —
+    /// seen through every transmittance, refined or not.
+    #[test]
+    fn carried_cells_integrate_as_the_general_entry() {
+        let (_, fast) = pair(sharp());
+        let table = fast.segment_table();
+        let mut rnd = Lcg(17);
+        let (mut turning, mut fresh, mut refined) = (0, 0, 0);
+        for _ in 0..400 {
+            let mut carried = None;
+            let mut front = None;
+            let mut start = rnd.next() * 120.0;
+            for _ in 0..20 {
+                let mut c: [f32; 8] = std::array::from_fn(|_| rnd.next() * 120.0);
+                let u0 = Vec3::new(rnd.next(), rnd.next(), 0.0);
+                let du = Vec3::new(rnd.next() - u0.x, rnd.next() - u0.y, 1.0);
+                // Corner 0 moved so the field at τ = 0 is where the chain left off (when it goes on).
+                let at0 = Patch::new(c, u0, du, Vec3::ONE).cubic.eval(0.0);
+                let w0 = (1.0 - u0.x) * (1.0 - u0.y);
+                if w0 > 0.1 {
+                    c[0] += (start - at0) / w0;
+                }
+                let cubic = Patch::new(c, u0, du, Vec3::ONE).cubic;
+                if rnd.next() < 0.2 {
+                    (carried, front) = (None, None);
+                    fresh += 1;
+                }
+                let (l, visible) = (0.01 + rnd.next() * 1.7, rnd.next());
+                let mut back = Carried::default();
+                let got = fast.integrate_carried(&cubic, l, carried.as_ref(), &mut back, visible);
+                let (want, b) = fast.integrate_tabulated(&cubic, l, front, visible);
+                assert_eq!((got.rgb, got.alpha), (want.rgb, want.alpha), "a carried cell's colour");
+                assert_eq!((back.lookup.value, back.lookup.bin), (b.value, b.bin), "the lookup handed on");
+                let again = table.carried(b);
+                assert_eq!((back.sums.tk, back.sums.m), (again.sums.tk, again.sums.m), "the sums handed on");
+                turning += usize::from(cubic.extrema().1 > 0);
+                refined += usize::from(got != fast.integrate_tabulated(&cubic, l, front, 0.0).0);
+                (carried, front) = (Some(back), Some(b));
+                start = b.value();
+            }
+        }
+        assert!(turning > 100 && fresh > 1000 && refined > 100, "{turning} turning, {fresh} fresh, {refined} refined");
     }
 
     /// Behind part-opaque material the fast integrator refines less, and what reaches the pixel (the
