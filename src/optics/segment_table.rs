@@ -155,8 +155,9 @@ impl Lookup {
 }
 
 /// A lookup with the running sums at its value: how a cell's back is handed to the cell after it,
-/// whose front it is, so that the sums there are evaluated once for both (they were a seventh of
-/// the integrator's instructions, evaluated at each end of every segment).
+/// whose front it is, so that the sums there are evaluated once for both. Evaluated at each end of
+/// every segment they were a seventh of the integrator's instructions; handed on, the VTK views'
+/// frames take 0.89–0.95× the instructions, their time within this machine's noise (README).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Carried {
     pub lookup: Lookup,
