@@ -52,6 +52,7 @@ mod bin_grid;
 mod breakpoints;
 pub mod patch;
 mod preint;
+mod segment_colour;
 mod segment_table;
 mod shading;
 
