@@ -88,7 +88,7 @@ fn segments_tile_the_chord() {
             Ray { origin: mid, dir: v(-0.7, 0.1, -0.2).normalize() },
         ];
         for (k, r) in rays.iter().enumerate() {
-            for m in [CpuMethod::Tree, CpuMethod::Grid] {
+            for m in [CpuMethod::Tree, CpuMethod::Descent, CpuMethod::Grid] {
                 let (sum, chord) = segment_lengths(&p, m, r);
                 assert!(sum.is_finite() && chord.is_finite());
                 assert!(
@@ -113,6 +113,38 @@ fn tree_equals_grid_at_zero_tolerance() {
             let m = compare(&a, &b).unwrap();
             assert!(m.rms < 1e-4, "{name} {projection:?}: rms {}", m.rms);
             assert!(a.pixels.iter().any(|p| p[3] > 0.1), "{name}: an empty image proves nothing");
+        }
+    }
+}
+
+/// The brick walk is the descent from the root, segment for segment: the same image bit for bit
+/// and the same cells integrated, with coarse regions (τ > 0) spanning bricks, a clip box cutting
+/// through them, and rays straight on, oblique and in perspective.
+#[test]
+fn brick_walk_is_the_descent() {
+    for (name, size) in [("neghip", 64), ("cthead", 48), ("hipip", 48)] {
+        let cells = common::preset(name, size).prepare().unwrap().tree.cells().map(|c| c as f32);
+        // A box off the centre, its faces through cells.
+        let at = [0.17, 0.31, 0.23, 0.83, 0.71, 0.87];
+        let clip: [f32; 6] = std::array::from_fn(|k| at[k] * cells[k % 3]);
+        for (tolerance, clip) in [(0.0, None), (0.1, None), (0.3, Some(clip))] {
+            for (projection, azimuth, elevation) in
+                [(Projection::Ortho, 0.0, 0.0), (Projection::Ortho, 33.0, -21.0), (Projection::Persp, 15.0, 40.0)]
+            {
+                let mut s = common::preset(name, size);
+                s.selection.use_paper_rule(tolerance);
+                s.selection.clip = clip;
+                (s.camera.projection, s.camera.azimuth, s.camera.elevation) = (projection, azimuth, elevation);
+                let p = s.prepare().unwrap();
+                let (bricks, a, _) = render(&p, CpuMethod::Tree, None);
+                let (descent, b, _) = render(&p, CpuMethod::Descent, None);
+                let case = format!("{name} τ {tolerance} {projection:?} {azimuth} {elevation}");
+                assert!(bricks.pixels == descent.pixels, "{case}: the images differ");
+                assert_eq!((a.segments, a.cells), (b.segments, b.cells), "{case}: different work");
+                // Bricks and nodes entered against nodes: the brick walk ran, not the descent.
+                assert_ne!(a.regions, b.regions, "{case}: the same visits");
+                assert!(bricks.pixels.iter().any(|p| p[3] > 0.1), "{case}: an empty image proves nothing");
+            }
         }
     }
 }

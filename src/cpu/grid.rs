@@ -38,8 +38,8 @@ fn walk_samples<T: Sample>(
     let mut cell = [0u32; 3];
     let mut t_next = [f32::INFINITY; 3];
     for a in 0..3 {
-        cell[a] = entry_cell(r, a, lo[a], hi[a], ta);
-        t_next[a] = next_plane(r, a, cell[a]);
+        cell[a] = entry_index::<1>(r, a, lo[a], hi[a], ta);
+        t_next[a] = next_plane::<1>(r, a, cell[a]);
     }
     let mut base = cell[0] as usize + sy * cell[1] as usize + sz * cell[2] as usize;
     let mut t = ta;
@@ -76,47 +76,49 @@ fn walk_samples<T: Sample>(
             cell[a] -= 1;
             base -= stride[a];
         }
-        t_next[a] = next_plane(r, a, cell[a]);
+        t_next[a] = next_plane::<1>(r, a, cell[a]);
         t = t_exit;
     }
 }
 
-/// The cell of `[lo, hi)` along `axis` that the ray is in at `t`: the one whose planes' crossings
-/// bracket `t` (as the tree walk decides which side of a split plane the ray starts on), so the walk
-/// and the crossings it steps at agree exactly.
+/// The cell of `[lo, hi)` along `axis` that the ray is in at `t` (with `SIDE` > 1, the block of
+/// `SIDE` cells, `lo` and `hi` counting blocks): the one whose planes' crossings bracket `t` (as the
+/// tree walk decides which side of a split plane the ray starts on), so the walk and the crossings
+/// it steps at agree exactly.
 #[inline]
-fn entry_cell(r: &RayState, axis: usize, lo: u32, hi: u32, t: f32) -> u32 {
-    let x = r.o[axis] + r.d[axis] * t;
+pub(crate) fn entry_index<const SIDE: u32>(r: &RayState, axis: usize, lo: u32, hi: u32, t: f32) -> u32 {
+    let x = (r.o[axis] + r.d[axis] * t) / SIDE as f32;
     // Truncation is the floor at or above `lo` (≥ 0), and below it the clamp decides; `floor` is a
     // library call on the baseline x86-64 target.
     let mut c = (x.max(lo as f32) as u32).clamp(lo, hi - 1);
+    let plane = |c: u32| r.t_plane(axis, c * SIDE);
     if r.d[axis] > 0.0 {
         // In cell c when t(c) ≤ t < t(c + 1).
-        while c + 1 < hi && r.t_plane(axis, c + 1) <= t {
+        while c + 1 < hi && plane(c + 1) <= t {
             c += 1;
         }
-        while c > lo && r.t_plane(axis, c) > t {
+        while c > lo && plane(c) > t {
             c -= 1;
         }
     } else if r.d[axis] < 0.0 {
         // Going down, in cell c when t(c + 1) ≤ t < t(c).
-        while c > lo && r.t_plane(axis, c) <= t {
+        while c > lo && plane(c) <= t {
             c -= 1;
         }
-        while c + 1 < hi && r.t_plane(axis, c + 1) > t {
+        while c + 1 < hi && plane(c + 1) > t {
             c += 1;
         }
     }
     c
 }
 
-/// `t` of the next cell plane along `axis` leaving cell index `c`.
+/// `t` of the next plane along `axis` leaving cell (or block of `SIDE` cells) `c`.
 #[inline]
-fn next_plane(r: &RayState, axis: usize, c: u32) -> f32 {
+pub(crate) fn next_plane<const SIDE: u32>(r: &RayState, axis: usize, c: u32) -> f32 {
     if r.d[axis] > 0.0 {
-        r.t_plane(axis, c + 1)
+        r.t_plane(axis, (c + 1) * SIDE)
     } else if r.d[axis] < 0.0 {
-        r.t_plane(axis, c)
+        r.t_plane(axis, c * SIDE)
     } else {
         f32::INFINITY
     }

@@ -1,13 +1,16 @@
 //! The CPU ray casters — the reference every other method is measured against.
 //!
-//! `cpu` walks the selection hierarchically ([`traverse`]), stepping cell to cell through the small
-//! subtrees it draws cell by cell; `cpu-grid` walks every cell of the grid with no tree ([`grid`]).
+//! `cpu` walks the selection hierarchically: brick by brick across the volume ([`bricks`]), each
+//! brick drawn by the paper's descent from its node ([`traverse`]), stepping cell to cell through
+//! the small subtrees it draws cell by cell; `cpu-grid` walks every cell of the grid with no tree
+//! ([`grid`]).
 //! Both cast one ray per pixel centre from the scene's [`crate::camera::Camera`], integrate cell face
 //! to cell face (never at fixed steps) with the scene's optics, and composite front to back over the
 //! background. Work is split into 16×16 tiles that the threads of a rayon pool take in image order
 //! from one counter; each pixel is computed alone, so the image is bit-identical for any number of
 //! threads.
 
+mod bricks;
 mod grid;
 pub(crate) mod ray;
 mod traverse;
@@ -22,8 +25,11 @@ use std::time::Instant;
 /// Which CPU traversal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CpuMethod {
-    /// Hierarchical: the selection's regions (the paper's method).
+    /// Hierarchical: the selection's regions (the paper's method), brick by brick ([`bricks`]).
     Tree,
+    /// The same walk by the descent from the root at every level (the paper's Figure 2 as it is
+    /// written): what `Tree` is tested against, segment for segment.
+    Descent,
     /// Every cell of the regular grid.
     Grid,
 }
@@ -36,7 +42,7 @@ pub struct Counts {
     pub segments: u64,
     /// Cells a ray entered (skipped or integrated).
     pub cells: u64,
-    /// Tree nodes a ray entered.
+    /// Tree nodes (and bricks, [`bricks`]) a ray entered.
     pub regions: u64,
 }
 
@@ -137,12 +143,18 @@ fn cast(f: &ray::Frame, method: CpuMethod, i: u32, j: u32, record: bool) -> ray:
         hi = hi.min(Vec3::from(c.hi));
     }
     if let Some((t0, t1)) = r.clip(lo, hi) {
-        match method {
-            CpuMethod::Tree => traverse::root(f, &mut r, t0, t1),
-            CpuMethod::Grid => grid::walk(f, &mut r, t0, t1),
-        }
+        walk(f, method, &mut r, t0, t1);
     }
     r
+}
+
+/// The ray from `t0` to `t1` by `method`.
+fn walk(f: &ray::Frame, method: CpuMethod, r: &mut ray::RayState, t0: f32, t1: f32) {
+    match (method, &f.bricks) {
+        (CpuMethod::Tree, Some(map)) => bricks::walk(f, map, r, t0, t1),
+        (CpuMethod::Tree | CpuMethod::Descent, _) => traverse::root(f, r, t0, t1),
+        (CpuMethod::Grid, _) => grid::walk(f, r, t0, t1),
+    }
 }
 
 /// One segment as the fast integrator is handed it ([`crate::optics::Optics::integrate_tabulated`]):
@@ -195,10 +207,7 @@ pub fn segment_lengths(p: &Prepared, method: CpuMethod, ray: &crate::camera::Ray
     r.record = Some(Vec::new());
     let hi = Vec3::new(f.cells[0] as f32, f.cells[1] as f32, f.cells[2] as f32);
     let Some((t0, t1)) = r.clip(Vec3::ZERO, hi) else { return (0.0, 0.0) };
-    match method {
-        CpuMethod::Tree => traverse::root(&f, &mut r, t0, t1),
-        CpuMethod::Grid => grid::walk(&f, &mut r, t0, t1),
-    }
+    walk(&f, method, &mut r, t0, t1);
     let sum = r.record.unwrap_or_default().iter().map(|(a, b)| (b - a) as f64).sum();
     (sum, (t1 - t0) as f64)
 }

@@ -22,6 +22,9 @@ pub(crate) struct Frame<'a> {
     pub central_gradients: bool,
     /// Segments go through the optics' table (the fast integrator, unshaded).
     pub tabulated: bool,
+    /// What the selection draws per brick, for the hierarchical walk (none for a tree no taller
+    /// than a brick).
+    pub bricks: Option<super::bricks::BrickMap>,
     /// The optics' early-termination opacity and the scene's depth cue, read per cell and per
     /// segment: kept here, one load away, rather than behind the scene's pointers.
     termination: f32,
@@ -43,6 +46,7 @@ impl<'a> Frame<'a> {
             zero,
             central_gradients,
             tabulated,
+            bricks: super::bricks::BrickMap::new(&p.tree, &p.selection),
             termination: p.optics.termination,
             depth_cue: p.scene.render.depth_cue,
         }

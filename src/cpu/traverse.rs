@@ -1,4 +1,5 @@
-//! The paper's Figure 2: recursive descent through the selection along one ray.
+//! The paper's Figure 2: recursive descent through the selection along one ray — from the root
+//! (`CpuMethod::Descent`), or from the node of each brick the ray enters ([`super::bricks`]).
 //!
 //! `rayCastRegion` becomes [`node`]: an accepted region is integrated from entry to exit with its
 //! model; a refined one is walked child by child. Children are found from the split planes the ray
@@ -36,7 +37,7 @@ const RANK: [[u8; 8]; 8] = {
 };
 
 /// The highest level whose nodes a ray walks cell by cell when the selection draws them so.
-const CELL_WALK_LEVEL: u32 = 3;
+pub(crate) const CELL_WALK_LEVEL: u32 = 3;
 
 /// Walks the tree from `ta` to `tb`, from the root.
 pub(crate) fn root(f: &Frame, r: &mut RayState, ta: f32, tb: f32) {
@@ -44,7 +45,7 @@ pub(crate) fn root(f: &Frame, r: &mut RayState, ta: f32, tb: f32) {
 }
 
 /// Walks node `i` of the tree, whose box is `n`, from `ta` to `tb`.
-fn node(f: &Frame, r: &mut RayState, i: usize, n: &BonNode, ta: f32, tb: f32) {
+pub(crate) fn node(f: &Frame, r: &mut RayState, i: usize, n: &BonNode, ta: f32, tb: f32) {
     if tb <= ta || r.done(f) {
         return;
     }
