@@ -222,8 +222,9 @@ fn region_exit(r: &RayState, n: &BonNode, tb: f32) -> f32 {
 mod tests {
     use super::*;
 
-    /// Every brick of the CT-head-shaped volume is recorded by the node whose box holds it: the
-    /// map's bricks agree, one by one, with the decisions of the nodes of the tree.
+    /// Every brick is recorded as the node whose box holds it is decided: the map agrees, brick by
+    /// brick, with a descent through the tree to each brick's first cell, on volumes whose sides are
+    /// not multiples of a brick, with coarse regions (τ > 0) and without.
     #[test]
     fn every_brick_is_the_node_that_covers_it() {
         // Bricks seen of each kind, [skip, cells, node, region]: each must be met.
