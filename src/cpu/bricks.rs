@@ -43,6 +43,18 @@ enum Brick {
     Region(u32),
 }
 
+impl Brick {
+    /// The brick whose node (of level ≤ 3) is node `i`, box `n`: as the descent would draw it
+    /// ([`traverse::node`]).
+    fn of_node(selection: &Selection, i: usize, n: &BonNode) -> Brick {
+        match selection.decisions()[i] {
+            Decision::Empty | Decision::Clipped | Decision::Unreached => Brick::Skip,
+            Decision::Descend if n.level() <= traverse::CELL_WALK_LEVEL && selection.drawn_by_cells(i) => Brick::Cells,
+            _ => Brick::Node(i as u32),
+        }
+    }
+}
+
 /// Per brick, what the selection draws there; bricks x fastest.
 pub(crate) struct BrickMap {
     cells: [u32; 3],
@@ -69,23 +81,14 @@ impl BrickMap {
 
     /// Records node `i` (box `n`) and what lies below it.
     fn fill(&mut self, tree: &BonTree, selection: &Selection, i: usize, n: &BonNode) {
-        let decision = selection.decisions()[i];
         if n.level() <= BRICK_LEVEL {
             // A box of level ≤ 3 under one of level ≥ 4 lies in one brick (its planes are multiples
             // of 8, or the volume's faces) and fills the part of it inside the volume.
-            let brick = match decision {
-                Decision::Empty | Decision::Clipped | Decision::Unreached => Brick::Skip,
-                // As the descent would have it ([`traverse::node`]).
-                Decision::Descend if n.level() <= traverse::CELL_WALK_LEVEL && selection.drawn_by_cells(i) => {
-                    Brick::Cells
-                }
-                _ => Brick::Node(i as u32),
-            };
             let k = self.index(n.lo().map(|c| c / SIDE));
-            self.drawn[k] = brick;
+            self.drawn[k] = Brick::of_node(selection, i, n);
             return;
         }
-        match decision {
+        match selection.decisions()[i] {
             Decision::Empty | Decision::Clipped | Decision::Unreached => {}
             Decision::Descend => {
                 for (k, child) in tree.children(i).enumerate() {
@@ -244,19 +247,10 @@ mod tests {
                         let mut i = 0;
                         let want = loop {
                             let n = p.tree.node(i);
-                            let d = decisions[i];
                             if n.level() <= BRICK_LEVEL {
-                                break match d {
-                                    Decision::Empty | Decision::Clipped | Decision::Unreached => Brick::Skip,
-                                    Decision::Descend
-                                        if n.level() <= traverse::CELL_WALK_LEVEL && p.selection.drawn_by_cells(i) =>
-                                    {
-                                        Brick::Cells
-                                    }
-                                    _ => Brick::Node(i as u32),
-                                };
+                                break Brick::of_node(&p.selection, i, &n);
                             }
-                            match d {
+                            match decisions[i] {
                                 Decision::Descend => i = p.tree.child_containing(i, centre),
                                 Decision::Constant | Decision::Trilinear | Decision::Cell => {
                                     break Brick::Region(i as u32)
