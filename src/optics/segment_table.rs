@@ -31,11 +31,12 @@ use crate::transfer::{extinction, TransferFunction};
 /// square of the bin's width. By how much the lookup's error bound is exceeded on random cells (the
 /// two bound tests below, worst of three transfer functions): 2048 constant bins (the table before,
 /// 1.5 MB for the CT head's transfer function) 1.4e−5; linear bins, 32: 2.4e−6, 64: 3.5e−7, 128:
-/// 4.4e−8 — and the segments' own error against `accurate` is then the integrator's, not the
-/// table's (random cubic cells 7.1e−5 RMS at every count, 7.3e−5 before). 64 bins keep a
-/// transfer function's table within a core's second-level cache and the few bins a ray is using in
-/// its first (260 bins for the CT head's, 288 bytes each with their [`Poly`] laid out for vector
-/// registers: 75 KB, where it was 28 KB without polynomials and 62 KB with them a channel at a
+/// 4.4e−8 (64: 2.2e−7 once the colour change between two values in one bin was counted, which the
+/// tests hold under 1e−6) — and the segments' own error against `accurate` is then the
+/// integrator's, not the table's (random cubic cells 7.1e−5 RMS at every count, 7.3e−5 before).
+/// 64 bins keep a transfer function's table within a core's second-level cache and the few bins a
+/// ray is using in its first (260 bins for the CT head's, 280 bytes each with their [`Poly`] laid
+/// out for vector registers: 73 KB, where it was 28 KB without polynomials and 62 KB with them a channel at a
 /// time; each step took instructions off the frame all the same).
 const BINS: usize = 64;
 
@@ -50,8 +51,10 @@ struct Bin {
     poly: Poly,
     /// The largest change of extinction or emission per unit value in the bin (`|κ₁|`, `|e₁|`).
     slope: f32,
-    /// The transfer function's colour at the bin's centre (defined where `κ` is 0 too).
-    rgb: [f32; 3],
+    /// The largest change of a colour channel per unit value on the bin's transfer-function
+    /// segment, where colour is linear (defined where `κ` is 0 too): between two values of one
+    /// segment, colour changes by this times their distance, exactly.
+    colour_rate: f32,
     /// The bin's transfer-function segment (its index among the pieces).
     piece: u32,
 }
@@ -181,6 +184,9 @@ impl SegmentTable {
             let transparent = tf.eval_segment(j, x0 as f32)[3] == 0.0 && tf.eval_segment(j, x1 as f32)[3] == 0.0;
             let count = if tf.segment_is_flat(j) || transparent || x1 <= x0 { 1 } else { BINS };
             let h = (x1 - x0) / count as f64;
+            let (c0, c1) = (tf.eval_segment(j, x0 as f32), tf.eval_segment(j, x1 as f32));
+            let colour_range = (0..3).fold(0.0f32, |m, i| m.max((c1[i] - c0[i]).abs()));
+            let colour_rate = if x1 > x0 { (colour_range as f64 / (x1 - x0)) as f32 } else { 0.0 };
             let first = bins.len();
             for b in 0..count {
                 let xa = x0 + h * b as f64;
@@ -188,18 +194,16 @@ impl SegmentTable {
                 // One bin is constant: flat, transparent, or the open ends below and above.
                 let (kb, eb) =
                     if count == 1 { (ka, ea) } else { point(tf, j, if b + 1 == count { x1 } else { xa + h }) };
-                let c = tf.eval_segment(j, (xa + 0.5 * h) as f32);
                 let kappa_slope = if count == 1 { 0.0 } else { ((kb - ka) / h) as f32 };
                 let kc_slope = [0, 1, 2].map(|i| if count == 1 { 0.0 } else { ((eb[i] - ea[i]) / h) as f32 });
                 let poly = Poly::new(ka as f32, kappa_slope, ea.map(|e| e as f32), kc_slope, sums.tk[3]);
                 let slope = kc_slope.iter().fold(kappa_slope.abs(), |m, e| m.max(e.abs()));
-                let bin = Bin { x0: xa, sums, poly, slope, rgb: [c[0], c[1], c[2]], piece: j as u32 };
+                let bin = Bin { x0: xa, sums, poly, slope, colour_rate, piece: j as u32 };
                 sums = bin.sums_at(xa + h);
                 bins.push(bin);
             }
             let own = &bins[first..];
             let slope = own.iter().fold(0.0f64, |m, b| m.max(b.slope as f64));
-            let colour_range = own.iter().fold(0.0f32, |m, b| m.max(colour_change(&own[0], b)));
             // The step at the lower breakpoint: the segment below's value there against this one's.
             let (step, colour_step) = if j == 0 {
                 (0.0, 0.0)
@@ -242,18 +246,19 @@ impl SegmentTable {
     /// How fast extinction or emission changes with value between two lookups, and how much colour
     /// changes between them. In one transfer-function segment: the larger slope of their two bins
     /// (extinction is convex in value on a segment, so its slope is largest at an end) and the
-    /// change between their colours. Across segments, where the transfer function has kinks or
-    /// steps between the ends: the largest slope of each segment crossed, a step taken as a slope
+    /// change between the colours at their values (the segment's colour rate times their distance,
+    /// so that two values in one bin count their change too). Across segments, where the transfer
+    /// function has kinks or steps between the ends: the largest slope of each segment crossed, a step taken as a slope
     /// over the lookups' value change (the field's bend moves where it is crossed by up to the
     /// bend over that slope), and the sum of the colour changes.
     #[inline]
     fn variation(&self, f: &Lookup, b: &Lookup) -> (f32, f32) {
         let (x, y) = (&self.bins[f.bin as usize], &self.bins[b.bin as usize]);
         let slope = x.slope.max(y.slope) as f64;
-        if x.piece == y.piece {
-            return (slope as f32, colour_change(x, y));
-        }
         let dv = (b.value - f.value).abs();
+        if x.piece == y.piece {
+            return (slope as f32, x.colour_rate * dv as f32);
+        }
         let (lo, hi) = (x.piece.min(y.piece) as usize, x.piece.max(y.piece) as usize);
         let (mut slope, mut colour) = (slope.max(self.pieces[lo].slope), self.pieces[lo].colour_change);
         for p in &self.pieces[lo + 1..=hi] {
@@ -387,20 +392,6 @@ fn bin_of(xs: &Breakpoints, pieces: &[Piece], s: f32) -> u32 {
     // Capped as a float (the same bin), converted to i32 (one instruction, unlike usize).
     let b = ((s as f64 - p.x0) * p.inv_h).max(0.0).min((p.bins - 1) as f64) as i32 as usize;
     (p.first + b) as u32
-}
-
-/// The largest change of a colour channel from bin `x` to bin `y`.
-#[inline]
-fn colour_change(x: &Bin, y: &Bin) -> f32 {
-    // A comparison, not `f32::max`, whose care for NaN costs instructions: colours are never NaN.
-    (0..3).fold(0.0f32, |m, i| {
-        let d = (y.rgb[i] - x.rgb[i]).abs();
-        if d > m {
-            d
-        } else {
-            m
-        }
-    })
 }
 
 /// Extinction and emission of segment `j` at `x`.
@@ -541,7 +532,7 @@ mod tests {
                 true
             });
         }
-        assert!(pieces > 10000 && worst < 1e-4, "{pieces} pieces, exceeded by {worst:.2e}");
+        assert!(pieces > 10000 && worst < 1e-6, "{pieces} pieces, exceeded by {worst:.2e}");
     }
 
     /// The bound holds across breakpoints too: on every monotone piece of random cells (cut only
@@ -580,7 +571,7 @@ mod tests {
                     ta = tb;
                 }
             }
-            assert!(crossing > 1000 && worst < 1e-4, "{crossing} crossing pieces, exceeded by {worst:.2e}");
+            assert!(crossing > 1000 && worst < 1e-6, "{crossing} crossing pieces, exceeded by {worst:.2e}");
         }
     }
 
