@@ -59,6 +59,7 @@ mod shading;
 use breakpoints::Breakpoints;
 pub use patch::{Cubic, Patch};
 pub use segment_table::{Carried, Lookup, SegmentTable};
+use shading::Eye;
 pub use shading::{GradientSource, Shading};
 
 use crate::transfer::{extinction, TransferFunction};
@@ -163,7 +164,7 @@ impl Optics {
         match self.integrator {
             Integrator::Paper => self.paper(patch, length, view),
             Integrator::Fast if self.shading.is_none() => self.integrate_tabulated(&patch.cubic, length, None, 1.0).0,
-            Integrator::Accurate | Integrator::Fast => self.accurate(patch, length, view),
+            Integrator::Accurate | Integrator::Fast => self.accurate(patch, length, &self.eye(view)),
         }
     }
 
@@ -182,6 +183,11 @@ impl Optics {
     /// integrators cut a segment (the GPU uploads the same list).
     pub fn splits(&self) -> &[f32] {
         self.splits.as_slice()
+    }
+
+    /// The eye toward `view` as the lighting needs it (unshaded: nothing to work out).
+    fn eye(&self, view: Vec3) -> Eye {
+        self.shading.as_ref().map_or(Eye::unlit(view), |s| s.eye(view))
     }
 
     /// A constant slab: exact.
@@ -203,20 +209,20 @@ impl Optics {
         Self::constant(rgb, extinction(alpha), length)
     }
 
-    fn state(&self, p: &Patch, seg: usize, t: f32, view: Vec3) -> State {
+    fn state(&self, p: &Patch, seg: usize, t: f32, eye: &Eye) -> State {
         let s = p.value(t);
         let c = self.tf.eval_segment(seg, s);
         let mut rgb = [c[0], c[1], c[2]];
         if let Some(sh) = &self.shading {
-            rgb = sh.shade_point(rgb, s, p.gradient(t), view);
+            rgb = sh.shade_point(rgb, s, p.gradient(t), eye);
         }
         State { rgb, kappa: extinction(c[3]) }
     }
 
-    fn accurate(&self, p: &Patch, length: f32, view: Vec3) -> Rgba {
+    fn accurate(&self, p: &Patch, length: f32, eye: &Eye) -> Rgba {
         let mut acc = Rgba::default();
         self.for_each_piece(&p.cubic, |ta, tb| {
-            acc = acc.over(self.piece(p, ta, tb, length, view));
+            acc = acc.over(self.piece(p, ta, tb, length, eye));
             acc.alpha < self.termination
         });
         acc
@@ -472,10 +478,10 @@ impl Optics {
     }
 
     /// One piece: field monotone, transfer function linear on it.
-    fn piece(&self, p: &Patch, ta: f32, tb: f32, length: f32, view: Vec3) -> Rgba {
+    fn piece(&self, p: &Patch, ta: f32, tb: f32, length: f32, eye: &Eye) -> Rgba {
         let seg = self.tf.segment_of(p.value(0.5 * (ta + tb)));
-        let a = self.state(p, seg, ta, view);
-        let b = self.state(p, seg, tb, view);
+        let a = self.state(p, seg, ta, eye);
+        let b = self.state(p, seg, tb, eye);
         let h = (tb - ta) * length;
         if a.kappa == 0.0 && b.kappa == 0.0 {
             // Opacity is linear in s and s is monotone here: zero at both ends is zero throughout.
@@ -484,7 +490,7 @@ impl Optics {
         if self.shading.is_none() && self.tf.segment_is_flat(seg) {
             return Self::constant(a.rgb, a.kappa, h);
         }
-        self.bisect(p, seg, Span { ta, tb, a, b, whole: step(a, b, h) }, length, view)
+        self.bisect(p, seg, Span { ta, tb, a, b, whole: step(a, b, h) }, length, eye)
     }
 
     /// Adaptive bisection of one piece, depth first, the nearer half first: a span is accepted,
@@ -492,9 +498,9 @@ impl Optics {
     /// length`; otherwise its halves are judged in turn. The GLSL walks the same spans in the same
     /// order without a stack (a span is its depth and index there); here the recursion is the
     /// stack, which costs nothing to set up (a zeroed 14-span array did: 3 % of an `accurate` frame).
-    fn bisect(&self, p: &Patch, seg: usize, piece: Span, length: f32, view: Vec3) -> Rgba {
+    fn bisect(&self, p: &Patch, seg: usize, piece: Span, length: f32, eye: &Eye) -> Rgba {
         let mut out = Rgba::default();
-        self.bisect_span(p, seg, piece, 0, (length, view), &mut out);
+        self.bisect_span(p, seg, piece, 0, (length, eye), &mut out);
         out
     }
 
@@ -506,11 +512,11 @@ impl Optics {
         seg: usize,
         s: Span,
         depth: u32,
-        (length, view): (f32, Vec3),
+        (length, eye): (f32, &Eye),
         out: &mut Rgba,
     ) -> bool {
         let tm = 0.5 * (s.ta + s.tb);
-        let m = self.state(p, seg, tm, view);
+        let m = self.state(p, seg, tm, eye);
         let h = (s.tb - s.ta) * length;
         let (left, right) = (step(s.a, m, 0.5 * h), step(m, s.b, 0.5 * h));
         let halves = left.over(right);
@@ -520,8 +526,8 @@ impl Optics {
         }
         let near = Span { ta: s.ta, tb: tm, a: s.a, b: m, whole: left };
         let far = Span { ta: tm, tb: s.tb, a: m, b: s.b, whole: right };
-        self.bisect_span(p, seg, near, depth + 1, (length, view), out)
-            && self.bisect_span(p, seg, far, depth + 1, (length, view), out)
+        self.bisect_span(p, seg, near, depth + 1, (length, eye), out)
+            && self.bisect_span(p, seg, far, depth + 1, (length, eye), out)
     }
 }
 

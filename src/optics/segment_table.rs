@@ -403,7 +403,7 @@ fn point(tf: &TransferFunction, j: usize, x: f64) -> (f64, [f64; 3]) {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{Integrator, Optics, Patch};
+    use super::super::{Eye, Integrator, Optics, Patch};
     use super::*;
     use glam::Vec3;
 
@@ -525,7 +525,7 @@ mod tests {
             exact.for_each_piece(&p.cubic, |ta, tb| {
                 let (f, b, h) = (table.lookup(p.value(ta)), table.lookup(p.value(tb)), tb - ta);
                 let (one, tau) = table.segment_depth(&f, &b, h * l);
-                let err = one.max_diff(&exact.piece(&p, ta, tb, l, Vec3::Z));
+                let err = one.max_diff(&exact.piece(&p, ta, tb, l, &Eye::unlit(Vec3::Z)));
                 let bound = table.lookup_error(&f, &b, tau, p.cubic.bend(ta, tb), h * l);
                 worst = worst.max(err - bound);
                 pieces += 1;

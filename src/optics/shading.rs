@@ -40,6 +40,21 @@ pub struct Shading {
     pub light_colour: [f32; 3],
 }
 
+/// The eye as one segment's lighting sees it: the unit vector toward it, and the Blinn–Phong half
+/// vector between it and the light — worked out once for the segment, not at every point lit.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Eye {
+    view: Vec3,
+    half: Vec3,
+}
+
+impl Eye {
+    /// The eye of an unshaded segment, which lights nothing.
+    pub(crate) fn unlit(view: Vec3) -> Eye {
+        Eye { view, half: Vec3::ZERO }
+    }
+}
+
 impl Shading {
     fn in_range(&self, s: f32) -> bool {
         s >= self.range[0] && s <= self.range[1]
@@ -47,14 +62,21 @@ impl Shading {
 
     /// The lit colour for reflectivity `rgb`, gradient `g` (world) and unit `view` toward the eye.
     pub fn light(&self, rgb: [f32; 3], g: Vec3, view: Vec3) -> [f32; 3] {
-        let mut n = g.normalize_or_zero();
-        if n.dot(view) < 0.0 {
+        self.lit(rgb, g.normalize_or_zero(), &self.eye(view))
+    }
+
+    /// The eye as the lighting needs it ([`Eye`]).
+    pub(crate) fn eye(&self, view: Vec3) -> Eye {
+        Eye { view, half: (self.light_dir + view).normalize_or_zero() }
+    }
+
+    /// [`light`](Self::light) for the unit normal `n` (zero where the gradient is).
+    fn lit(&self, rgb: [f32; 3], mut n: Vec3, eye: &Eye) -> [f32; 3] {
+        if n.dot(eye.view) < 0.0 {
             n = -n;
         }
-        let l = self.light_dir;
-        let diff = n.dot(l).max(0.0);
-        let h = (l + view).normalize_or_zero();
-        let spec = if diff > 0.0 { n.dot(h).max(0.0).powf(self.shininess) } else { 0.0 };
+        let diff = n.dot(self.light_dir).max(0.0);
+        let spec = if diff > 0.0 { n.dot(eye.half).max(0.0).powf(self.shininess) } else { 0.0 };
         let lc = self.light_colour;
         [0, 1, 2].map(|c| {
             let lit = rgb[c] * (self.ambient + self.diffuse * diff) * lc[c] + self.specular * spec * lc[c];
@@ -62,13 +84,16 @@ impl Shading {
         })
     }
 
-    /// Shading of one point (the accurate integrator): shaded when in range and steep enough.
-    pub fn shade_point(&self, rgb: [f32; 3], s: f32, g: Vec3, view: Vec3) -> [f32; 3] {
-        if self.in_range(s) && g.length() >= self.min_gradient {
-            self.light(rgb, g, view)
-        } else {
-            rgb
+    /// Shading of one point (the accurate integrator): shaded when in range and steep enough. The
+    /// gradient's length is taken once, for the test and the normal.
+    pub(crate) fn shade_point(&self, rgb: [f32; 3], s: f32, g: Vec3, eye: &Eye) -> [f32; 3] {
+        let length = g.length();
+        if !(self.in_range(s) && length >= self.min_gradient) {
+            return rgb;
         }
+        // As `normalize_or_zero` divides: by the reciprocal, zero where that is not finite.
+        let rcp = 1.0 / length;
+        self.lit(rgb, if rcp.is_finite() && rcp > 0.0 { g * rcp } else { Vec3::ZERO }, eye)
     }
 
     /// The paper's rule for a whole segment from its entry and exit: shade if either value is in
@@ -126,8 +151,9 @@ mod tests {
     #[test]
     fn range_and_gradient_limits() {
         let s = shading();
-        assert_eq!(s.shade_point([0.5; 3], 2.0, Vec3::Z, Vec3::Z), [0.5; 3]);
-        assert_eq!(s.shade_point([0.5; 3], 0.5, Vec3::Z * 0.001, Vec3::Z), [0.5; 3]);
-        assert_ne!(s.shade_point([0.5; 3], 0.5, Vec3::Z, Vec3::Z), [0.5; 3]);
+        let eye = s.eye(Vec3::Z);
+        assert_eq!(s.shade_point([0.5; 3], 2.0, Vec3::Z, &eye), [0.5; 3]);
+        assert_eq!(s.shade_point([0.5; 3], 0.5, Vec3::Z * 0.001, &eye), [0.5; 3]);
+        assert_ne!(s.shade_point([0.5; 3], 0.5, Vec3::Z, &eye), [0.5; 3]);
     }
 }
