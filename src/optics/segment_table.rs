@@ -254,13 +254,20 @@ impl SegmentTable {
     #[inline]
     fn variation(&self, f: &Lookup, b: &Lookup) -> (f32, f32) {
         let (x, y) = (&self.bins[f.bin as usize], &self.bins[b.bin as usize]);
-        let slope = x.slope.max(y.slope) as f64;
-        let dv = (b.value - f.value).abs();
         if x.piece == y.piece {
-            return (slope as f32, x.colour_rate * dv as f32);
+            return (x.slope.max(y.slope), x.colour_rate * (b.value - f.value).abs() as f32);
         }
+        self.variation_across(x, y, (b.value - f.value).abs())
+    }
+
+    /// [`variation`](Self::variation) between bins `x` and `y` of different transfer-function
+    /// segments, whose values are `dv` apart: out of line, so that the test most pieces stop at is
+    /// made where it is asked.
+    #[inline(never)]
+    fn variation_across(&self, x: &Bin, y: &Bin, dv: f64) -> (f32, f32) {
         let (lo, hi) = (x.piece.min(y.piece) as usize, x.piece.max(y.piece) as usize);
-        let (mut slope, mut colour) = (slope.max(self.pieces[lo].slope), self.pieces[lo].colour_change);
+        let slope = (x.slope.max(y.slope) as f64).max(self.pieces[lo].slope);
+        let (mut slope, mut colour) = (slope, self.pieces[lo].colour_change);
         for p in &self.pieces[lo + 1..=hi] {
             slope = slope.max(p.slope).max(p.step / dv);
             colour += p.colour_step + p.colour_change;
