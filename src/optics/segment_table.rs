@@ -36,8 +36,8 @@ use crate::transfer::{extinction, TransferFunction};
 /// integrator's, not the table's (random cubic cells 7.1e−5 RMS at every count, 7.3e−5 before).
 /// 64 bins keep a transfer function's table within a core's second-level cache and the few bins a
 /// ray is using in its first (260 bins for the CT head's, 280 bytes each with their [`Poly`] laid
-/// out for vector registers: 73 KB, where it was 28 KB without polynomials and 62 KB with them a channel at a
-/// time; each step took instructions off the frame all the same).
+/// out for vector registers: 73 KB, where it was 28 KB without polynomials and 62 KB with them a
+/// channel at a time; each step took instructions off the frame all the same).
 const BINS: usize = 64;
 
 /// One bin of the binned transfer function: from `x0`, extinction `κ = κ₀ + κ₁·(s − x0)` and
@@ -248,9 +248,9 @@ impl SegmentTable {
     /// (extinction is convex in value on a segment, so its slope is largest at an end) and the
     /// change between the colours at their values (the segment's colour rate times their distance,
     /// so that two values in one bin count their change too). Across segments, where the transfer
-    /// function has kinks or steps between the ends: the largest slope of each segment crossed, a step taken as a slope
-    /// over the lookups' value change (the field's bend moves where it is crossed by up to the
-    /// bend over that slope), and the sum of the colour changes.
+    /// function has kinks or steps between the ends: the largest slope of each segment crossed, a
+    /// step taken as a slope over the lookups' value change (the field's bend moves where it is
+    /// crossed by up to the bend over that slope), and the sum of the colour changes.
     #[inline]
     fn variation(&self, f: &Lookup, b: &Lookup) -> (f32, f32) {
         let (x, y) = (&self.bins[f.bin as usize], &self.bins[b.bin as usize]);
@@ -266,8 +266,8 @@ impl SegmentTable {
     #[inline(never)]
     fn variation_across(&self, x: &Bin, y: &Bin, dv: f64) -> (f32, f32) {
         let (lo, hi) = (x.piece.min(y.piece) as usize, x.piece.max(y.piece) as usize);
-        let slope = (x.slope.max(y.slope) as f64).max(self.pieces[lo].slope);
-        let (mut slope, mut colour) = (slope, self.pieces[lo].colour_change);
+        let mut slope = (x.slope.max(y.slope) as f64).max(self.pieces[lo].slope);
+        let mut colour = self.pieces[lo].colour_change;
         for p in &self.pieces[lo + 1..=hi] {
             slope = slope.max(p.slope).max(p.step / dv);
             colour += p.colour_step + p.colour_change;
