@@ -5,6 +5,7 @@
 //! cell plane, never accumulated, and ties are stepped one axis at a time (the cell between is empty),
 //! so the segments telescope exactly as the tree walk's do.
 
+use super::cell_batch::CellBatch;
 use super::ray::{first_crossing, Frame, RayState};
 use crate::selection::DrawnCells;
 use crate::volume::Sample;
@@ -42,6 +43,8 @@ fn walk_samples<T: Sample>(
         t_next[a] = next_plane::<1>(r, a, cell[a]);
     }
     let mut base = cell[0] as usize + sy * cell[1] as usize + sz * cell[2] as usize;
+    // Drawn cells one after another go through the table a batch at a time (fast, unshaded).
+    let mut batch = f.batched.then(CellBatch::new);
     let mut t = ta;
     loop {
         let a = first_crossing(t_next);
@@ -51,30 +54,56 @@ fn walk_samples<T: Sample>(
                 let c = &s[base..base + sz + sy + 2];
                 [0, 1, sy, sy + 1, sz, sz + 1, sz + sy, sz + sy + 1].map(|k| c[k].value())
             };
-            match drawn {
-                None => r.cell_with(f, cell, corners(), t, t_exit),
-                Some(d) if d.contains(base) => r.drawn_cell(f, cell, corners(), t, t_exit),
-                Some(_) => r.skipped_cell(t, t_exit),
+            match (drawn, &mut batch) {
+                (None, None) => r.cell_with(f, cell, corners(), t, t_exit),
+                (Some(d), None) if d.contains(base) => r.drawn_cell(f, cell, corners(), t, t_exit),
+                (Some(_), None) => r.skipped_cell(t, t_exit),
+                (drawn, Some(b)) => {
+                    // Drawn by its bit, or (the whole grid) unless its samples' range is transparent.
+                    let field = match drawn {
+                        Some(d) => d.contains(base).then(|| r.cell_field(cell, &corners(), t, t_exit)),
+                        None => {
+                            let c = corners();
+                            (!f.transparent(&c)).then(|| r.cell_field(cell, &c, t, t_exit))
+                        }
+                    };
+                    let stop = match field {
+                        Some(field) => b.push(f, r, field, (t, t_exit)),
+                        None => {
+                            let stop = b.flush(f, r);
+                            if !stop {
+                                r.skipped_cell(t, t_exit);
+                            }
+                            stop
+                        }
+                    };
+                    if stop {
+                        return;
+                    }
+                }
             }
             if r.done(f) {
                 return;
             }
         }
-        if t_exit >= tb {
-            return;
-        }
-        if r.d[a] > 0.0 {
+        let leaves = if t_exit >= tb {
+            true
+        } else if r.d[a] > 0.0 {
             cell[a] += 1;
-            if cell[a] >= hi[a] {
-                return;
-            }
             base += stride[a];
+            cell[a] >= hi[a]
+        } else if cell[a] <= lo[a] {
+            true
         } else {
-            if cell[a] <= lo[a] {
-                return;
-            }
             cell[a] -= 1;
             base -= stride[a];
+            false
+        };
+        if leaves {
+            if let Some(b) = &mut batch {
+                b.flush(f, r);
+            }
+            return;
         }
         t_next[a] = next_plane::<1>(r, a, cell[a]);
         t = t_exit;

@@ -11,6 +11,7 @@
 //! threads.
 
 mod bricks;
+mod cell_batch;
 mod grid;
 pub(crate) mod ray;
 mod traverse;

@@ -22,6 +22,9 @@ pub(crate) struct Frame<'a> {
     pub central_gradients: bool,
     /// Segments go through the optics' table (the fast integrator, unshaded).
     pub tabulated: bool,
+    /// Runs of drawn cells go through the table a batch at a time ([`super::cell_batch`]): set
+    /// with `tabulated`, cleared by the test that pins a batch to one cell at a time.
+    pub batched: bool,
     /// What the selection draws per brick, for the hierarchical walk (none for a tree no taller
     /// than a brick).
     pub bricks: Option<super::bricks::BrickMap>,
@@ -46,6 +49,7 @@ impl<'a> Frame<'a> {
             zero,
             central_gradients,
             tabulated,
+            batched: tabulated,
             bricks: super::bricks::BrickMap::new(&p.tree, &p.selection),
             termination: p.optics.termination,
             depth_cue: p.scene.render.depth_cue,
@@ -61,6 +65,14 @@ impl<'a> Frame<'a> {
     #[inline]
     pub fn cell_corners(&self, c: [u32; 3]) -> [f32; 8] {
         self.samples.cell(self.dims, c)
+    }
+
+    /// True when a cell with samples `corners` is transparent throughout: the selection's table says
+    /// so of their range.
+    #[inline]
+    pub fn transparent(&self, corners: &[f32; 8]) -> bool {
+        let (lo, hi) = corners.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        self.zero.is_some_and(|z| z.is_zero_over(lo, hi))
     }
 
     /// Central-difference gradient (world units) at a sample; one-sided at the borders.
@@ -219,6 +231,22 @@ impl RayState {
         self.composite(f, seg, ta, tb);
     }
 
+    /// The lookup the last integrated cell left at `ta`, where the ray left it there.
+    #[inline]
+    pub fn carries_to(&self, ta: f32) -> Option<Carried> {
+        (self.carry_t == ta).then(|| self.ends[self.last])
+    }
+
+    /// Composites a cell's segment ([`composite`](Self::composite)) and carries its back lookup to
+    /// the cell after, as [`integrate_cell`](Self::integrate_cell) leaves it.
+    #[inline]
+    pub fn composite_cell(&mut self, f: &Frame, seg: Rgba, (ta, tb): (f32, f32), back: Carried) {
+        self.last ^= 1;
+        self.ends[self.last] = back;
+        self.carry_t = tb;
+        self.composite(f, seg, ta, tb);
+    }
+
     /// Composites a segment's own colour behind what is there, with the depth cue.
     #[inline]
     fn composite(&mut self, f: &Frame, mut seg: Rgba, ta: f32, tb: f32) {
@@ -236,8 +264,7 @@ impl RayState {
     /// A cell of the whole grid: skipped when its samples' range is transparent, else integrated.
     #[inline]
     pub fn cell_with(&mut self, f: &Frame, c: [u32; 3], corners: [f32; 8], ta: f32, tb: f32) {
-        let (lo, hi) = corners.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-        if tb > ta && f.zero.is_some_and(|z| z.is_zero_over(lo, hi)) {
+        if tb > ta && f.transparent(&corners) {
             return self.skipped_cell(ta, tb);
         }
         self.drawn_cell(f, c, corners, ta, tb)
@@ -261,6 +288,21 @@ impl RayState {
         self.leaf(ta, tb);
     }
 
+    /// Where the ray is at `ta` and `tb` in cell `c`'s local coordinates: a cell is one voxel unit
+    /// along each index axis, so they are index offsets.
+    #[inline]
+    fn cell_span(&self, c: [u32; 3], ta: f32, tb: f32) -> (Vec3, Vec3) {
+        let lo = Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32);
+        (self.o + self.d * ta - lo, self.o + self.d * tb - lo)
+    }
+
+    /// The field of cell `c` (its samples `corners`) along the ray from `ta` to `tb`.
+    #[inline]
+    pub fn cell_field(&self, c: [u32; 3], corners: &[f32; 8], ta: f32, tb: f32) -> Cubic {
+        let (u0, u1) = self.cell_span(c, ta, tb);
+        Cubic::along(corners, u0, u1 - u0)
+    }
+
     /// A cell known to be drawn, integrated with its 8 samples.
     #[inline]
     pub fn drawn_cell(&mut self, f: &Frame, c: [u32; 3], corners: [f32; 8], ta: f32, tb: f32) {
@@ -273,14 +315,11 @@ impl RayState {
             [0, 1, 2, 3, 4, 5, 6, 7]
                 .map(|k: u32| f.central_gradient(c[0] + (k & 1), c[1] + ((k >> 1) & 1), c[2] + (k >> 2)))
         });
-        // A cell is one voxel unit along each index axis: local coordinates are index offsets.
-        let lo = Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32);
-        let u0 = self.o + self.d * ta - lo;
-        let u1 = self.o + self.d * tb - lo;
         if f.tabulated {
             // The table needs only the field along the ray, not a patch with gradients.
-            return self.integrate_cell(f, &Cubic::along(&corners, u0, u1 - u0), ta, tb);
+            return self.integrate_cell(f, &self.cell_field(c, &corners, ta, tb), ta, tb);
         }
+        let (u0, u1) = self.cell_span(c, ta, tb);
         let mut patch = Patch::new(corners, u0, u1 - u0, Vec3::ONE / f.p.world.scale);
         patch.corner_gradients = grads;
         self.integrate(f, &patch, ta, tb);

@@ -65,6 +65,14 @@ pub use shading::{GradientSource, Shading};
 use crate::transfer::{extinction, TransferFunction};
 use glam::Vec3;
 
+/// A cell's segment looked up whole ([`Optics::look_up_cell`]): its colour and the bound on that
+/// lookup's error, before the transmittance in front of it weighs the bound.
+#[derive(Debug, Clone, Copy)]
+pub struct CellLookup {
+    whole: Rgba,
+    error: f32,
+}
+
 /// Which segment integrator to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -280,7 +288,8 @@ impl Optics {
     /// the back of the cell before where it continues that one (the lookup with its sums), and its
     /// own back written to `back` for the cell after — the same colour bit for bit. A cell's field
     /// is nearly always monotone along the ray (every cell of the VTK comparison views), and that
-    /// case is taken here without the general one's loop.
+    /// case is taken here without the general one's loop. It is [`look_up_cell`](Self::look_up_cell)
+    /// then [`judge_cell`](Self::judge_cell), which a batch of cells calls in two passes.
     #[inline]
     pub fn integrate_carried(
         &self,
@@ -291,11 +300,6 @@ impl Optics {
         visible: f32,
     ) -> Rgba {
         let table = self.segment_table();
-        if field.extrema().1 != 0 {
-            let (seg, b) = self.integrate_tabulated(field, length, front.map(|c| c.lookup), visible);
-            *back = table.carried(b);
-            return seg;
-        }
         let computed;
         let front = match front {
             Some(c) => c,
@@ -305,13 +309,45 @@ impl Optics {
             }
         };
         *back = table.carried(table.lookup(field.eval(1.0)));
+        let whole = self.look_up_cell(field, length, front, back);
+        self.judge_cell(field, length, (front, back), whole, visible)
+    }
+
+    /// What a cell's segment is before the ray's opacity in front of it is known: where its field
+    /// is monotone, looked up whole between its carried ends, with the bound on that lookup's
+    /// error; none where the field turns.
+    #[inline]
+    pub fn look_up_cell(&self, field: &Cubic, length: f32, front: &Carried, back: &Carried) -> Option<CellLookup> {
+        if field.extrema().1 != 0 {
+            return None;
+        }
         // As `monotone_piece` over (0, 1), whose length factor `(1 − 0)·length` is `length`.
+        let table = self.segment_table();
         let (whole, tau) = table.segment_depth_carried(front, back, length);
-        let (fl, bl) = (front.lookup, back.lookup);
-        if visible * table.lookup_error(&fl, &bl, tau, field.bend(0.0, 1.0), length) <= REFINE {
+        let error = table.lookup_error(&front.lookup, &back.lookup, tau, field.bend(0.0, 1.0), length);
+        Some(CellLookup { whole, error })
+    }
+
+    /// A cell's segment from its lookup ([`look_up_cell`](Self::look_up_cell)) once `visible`, the
+    /// transmittance in front of it, is known: the lookup where its bound allows, else refined;
+    /// a turning field integrated piece by piece.
+    #[inline]
+    pub fn judge_cell(
+        &self,
+        field: &Cubic,
+        length: f32,
+        (front, back): (&Carried, &Carried),
+        looked: Option<CellLookup>,
+        visible: f32,
+    ) -> Rgba {
+        let Some(CellLookup { whole, error }) = looked else {
+            return self.integrate_tabulated(field, length, Some(front.lookup), visible).0;
+        };
+        if visible * error <= REFINE {
             return whole;
         }
-        self.unbounded_piece(table, field, (0.0, 1.0), (fl, bl), whole, length, visible)
+        let table = self.segment_table();
+        self.unbounded_piece(table, field, (0.0, 1.0), (front.lookup, back.lookup), whole, length, visible)
     }
 
     /// One monotone piece from its end lookups: looked up whole where one lookup's bound allows,
