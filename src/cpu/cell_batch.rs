@@ -36,10 +36,26 @@ impl CellBatch {
         CellBatch { len: 0, fields: [Cubic([0.0; 4]); CELLS], spans: [(0.0, 0.0); CELLS] }
     }
 
-    /// Adds a cell whose span starts where the last one's ends (or the first); integrates the batch
-    /// once it is full. True when the ray is then opaque enough to stop.
+    /// The walk's next cell, drawn with its field along the ray or passed over (`None`), whose span
+    /// starts where the last one's ends: a drawn one joins the batch, a cell passed over ends it
+    /// (integrated first, so that cells are counted in ray order). True when the ray is then opaque
+    /// enough to stop.
     #[inline]
-    pub fn push(&mut self, f: &Frame, r: &mut RayState, field: Cubic, span: (f32, f32)) -> bool {
+    pub fn cell(&mut self, f: &Frame, r: &mut RayState, field: Option<Cubic>, span: (f32, f32)) -> bool {
+        match field {
+            Some(field) => self.push(f, r, field, span),
+            None if self.flush(f, r) => true,
+            None => {
+                r.skipped_cell(span.0, span.1);
+                false
+            }
+        }
+    }
+
+    /// Adds a drawn cell; integrates the batch once it is full. True when the ray is then opaque
+    /// enough to stop.
+    #[inline]
+    fn push(&mut self, f: &Frame, r: &mut RayState, field: Cubic, span: (f32, f32)) -> bool {
         debug_assert!(self.len == 0 || self.spans[self.len - 1].1 == span.0);
         self.fields[self.len] = field;
         self.spans[self.len] = span;

@@ -25,7 +25,9 @@ pub(crate) fn walk_selected(f: &Frame, r: &mut RayState, lo: [u32; 3], hi: [u32;
 }
 
 /// The walk over the samples in their stored type; a cell's index follows its steps. With `drawn`,
-/// a cell is drawn when its bit says so; without, when its samples' range is not transparent.
+/// a cell is drawn when its bit says so; without, when its samples' range is not transparent. Where
+/// the frame batches them, drawn cells are integrated through a [`CellBatch`], flushed before a cell
+/// passed over and where the walk leaves the box.
 fn walk_samples<T: Sample>(
     f: &Frame,
     r: &mut RayState,
@@ -67,17 +69,7 @@ fn walk_samples<T: Sample>(
                             (!f.transparent(&c)).then(|| r.cell_field(cell, &c, t, t_exit))
                         }
                     };
-                    let stop = match field {
-                        Some(field) => b.push(f, r, field, (t, t_exit)),
-                        None => {
-                            let stop = b.flush(f, r);
-                            if !stop {
-                                r.skipped_cell(t, t_exit);
-                            }
-                            stop
-                        }
-                    };
-                    if stop {
+                    if b.cell(f, r, field, (t, t_exit)) {
                         return;
                     }
                 }
