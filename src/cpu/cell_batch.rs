@@ -11,10 +11,12 @@
 //! by the opacity in front of the cell. So a batch looks up every cell's back, then the sums there,
 //! then every cell's segment, each a loop of independent chains, and composites them in order,
 //! judging each with the ray's opacity then and stopping where the ray is opaque enough (what was
-//! looked up beyond is dropped). The CT head view takes 0.91× the time (one thread, minima of 15
-//! interleaved frames), neghip's about the same: its rays cross the shell in runs of a few cells,
-//! which cells passed over cut short. Holding those in the batch too, so that it runs on across
-//! them, was slower on both (1.07–1.08×); batches of 4 or 12 cells were no faster, of 16 slower.
+//! looked up beyond is dropped). That adds instructions (the CT head view 1.09×, neghip 1.11×) and
+//! takes less time: 0.91× and 0.95× (one thread, minima of 11 interleaved frames). neghip gains less
+//! because its rays cross the shell in runs of a few cells, which cells passed over cut short.
+//! Holding those in the batch too, so that it runs on across them, was slower on both: with their
+//! spans and a front per cell (1.07–1.08×) and as counts with a front only where one follows a gap
+//! (1.05–1.06×); batches of 4 or 12 cells were no faster, of 16 slower.
 
 use super::ray::{Frame, RayState};
 use super::TableSegment;
@@ -100,11 +102,13 @@ impl CellBatch {
             }
             let visible = 1.0 - r.acc.alpha;
             let seg = optics.judge_cell(field, tb - ta, (&ends[i], &ends[i + 1]), looked[i], visible);
-            r.composite_cell(f, seg, (ta, tb), ends[i + 1]);
+            r.composite(f, seg, ta, tb);
             if r.done(f) {
+                r.carry(&ends[i + 1], tb);
                 return true;
             }
         }
+        r.carry(&ends[n], spans[n - 1].1);
         false
     }
 }

@@ -237,19 +237,18 @@ impl RayState {
         (self.carry_t == ta).then(|| self.ends[self.last])
     }
 
-    /// Composites a cell's segment ([`composite`](Self::composite)) and carries its back lookup to
+    /// Carries the lookup `back` made at `tb`, where the ray leaves the last cell integrated, to
     /// the cell after, as [`integrate_cell`](Self::integrate_cell) leaves it.
     #[inline]
-    pub fn composite_cell(&mut self, f: &Frame, seg: Rgba, (ta, tb): (f32, f32), back: Carried) {
+    pub fn carry(&mut self, back: &Carried, tb: f32) {
         self.last ^= 1;
-        self.ends[self.last] = back;
+        self.ends[self.last] = *back;
         self.carry_t = tb;
-        self.composite(f, seg, ta, tb);
     }
 
     /// Composites a segment's own colour behind what is there, with the depth cue.
     #[inline]
-    fn composite(&mut self, f: &Frame, mut seg: Rgba, ta: f32, tb: f32) {
+    pub fn composite(&mut self, f: &Frame, mut seg: Rgba, ta: f32, tb: f32) {
         let cue = f.depth_cue;
         if cue > 0.0 {
             let cam = &f.p.camera;
