@@ -20,13 +20,14 @@
 //!   Richardson extrapolation, only where a bound on one lookup's error
 //!   ([`SegmentTable::lookup_error`]: the field's bend, and colour's change on optically thick
 //!   pieces) exceeds `REFINE` (in `tabulated.rs`, with the rest of this path). Both that bound and
-//!   the test of the halves are weighed by the transmittance in front of the piece, since that is
-//!   how much of an error reaches the pixel: pieces behind nearly opaque material are not refined
-//!   (the oblique CT head 0.89× the frame, at 2.9e−5 RMS from exact instead of 1.9e−5). Its cost
-//!   per piece does not grow with length, so a coarse region is one segment's work. Chosen by the speed–error curve (`REFINE` has it): against
-//!   the integrator it replaced (one Richardson step per `accurate` piece), 512², one thread, 0.86× the
-//!   time on the neghip preset (a 4-unit opacity ramp; 1.0e−4 RMS from `accurate` against 1.5e−4)
-//!   and about the same time on the VTK comparison views (`../shared/peers`, 6e−5 from exact); the
+//!   the test of the halves are weighed by the transmittance in front of the piece, since that is how
+//!   much of an error reaches the pixel: pieces behind nearly opaque material are not refined (the
+//!   oblique CT head 0.89× the frame, at 2.9e−5 RMS from exact instead of 1.9e−5). Its cost per piece
+//!   does not grow with length, so a coarse region is one segment's work. Chosen by the speed–error
+//!   curve (`REFINE` has it): against the integrator it replaced (one Richardson step per `accurate`
+//!   piece), 512², one thread, 0.86× the time on the neghip preset (a 4-unit opacity ramp; 1.0e−4 RMS
+//!   from `accurate` against 1.5e−4) and about the same time on the VTK comparison views
+//!   (`../shared/peers`, 6e−5 from exact); the
 //!   bound took another 0.94× and 0.82–0.84× off those. Never halving is 1.5× faster on smooth
 //!   transfer functions but 1.2e−3 off on the sharp one. Shaded segments are
 //!   integrated by `accurate`'s bisection, accepting a step at the fast integrator's tolerance for
